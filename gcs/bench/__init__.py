@@ -1,0 +1,1 @@
+"""Benchmarks behind ``swarm-gcs bench``: each module prints a table with its peers side by side."""

@@ -1,0 +1,124 @@
+"""The occupancy grid the planner searches.
+
+Obstacles come from three sources, in this order: random cells at a density drawn from a
+seeded ``numpy.random.Generator`` (the paper: each cell is an obstacle when a uniform draw
+is below 0.25), rectangles in ENU metres, and explicit ``(row, col)`` cells. Agent start
+cells are then cleared, so every agent can leave its launch point. Target cells are not
+cleared: the paper lets targets overfly obstacles, and the searches treat a target's cell
+as enterable even when it is blocked (see :mod:`planner.astar`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .frames import GridGeometry
+from .mission import Mission
+
+__all__ = ["OccupancyGrid", "build_occupancy", "random_obstacles"]
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyGrid:
+    """Blocked cells over a :class:`~planner.frames.GridGeometry`.
+
+    Parameters
+    ----------
+    geometry : GridGeometry
+        Where the grid sits in ENU.
+    blocked : ndarray of bool, shape (n_rows, n_cols)
+        True where a cell is an obstacle. Stored read-only.
+    """
+
+    geometry: GridGeometry
+    blocked: np.ndarray
+
+    def __post_init__(self) -> None:
+        blocked = np.ascontiguousarray(self.blocked, dtype=bool)
+        if blocked.shape != self.geometry.shape:
+            raise ValueError(f"blocked has shape {blocked.shape}, geometry says {self.geometry.shape}")
+        blocked.setflags(write=False)
+        object.__setattr__(self, "blocked", blocked)
+        as_u8 = blocked.view(np.uint8)
+        object.__setattr__(self, "_u8", as_u8)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.geometry.shape
+
+    @property
+    def cells_u8(self) -> np.ndarray:
+        """The blocked mask as C-contiguous ``uint8`` (the kernels' input)."""
+        return self._u8  # type: ignore[attr-defined]
+
+    def is_blocked(self, rc) -> np.ndarray:
+        rc = np.asarray(rc)
+        return self.blocked[rc[..., 0], rc[..., 1]]
+
+    @classmethod
+    def from_array(cls, blocked, *, cell_m: float = 1.0, xmin: float = 0.0, ymin: float = 0.0) -> OccupancyGrid:
+        """A grid straight from a boolean array (tests, benchmarks, hand-drawn maps)."""
+        blocked = np.asarray(blocked, dtype=bool)
+        if blocked.ndim != 2:
+            raise ValueError("blocked must be 2-D (rows, cols)")
+        geom = GridGeometry(float(xmin), float(ymin), float(cell_m), blocked.shape[0], blocked.shape[1])
+        return cls(geom, blocked)
+
+
+def random_obstacles(shape: tuple[int, int], density: float, rng: np.random.Generator) -> np.ndarray:
+    """Each cell blocked independently with probability ``density``.
+
+    Returns
+    -------
+    ndarray of bool, shape ``shape``
+    """
+    if not 0.0 <= density < 1.0:
+        raise ValueError(f"density must be in [0, 1), got {density!r}")
+    return rng.random(shape) < density
+
+
+def _rect_cells(geom: GridGeometry, rect) -> tuple[slice, slice]:
+    """Row and column slices of the cells that overlap ``rect`` with positive area."""
+    xmin, ymin, xmax, ymax = rect
+    c0 = int(np.floor((xmin - geom.xmin) / geom.cell_m))
+    c1 = int(np.ceil((xmax - geom.xmin) / geom.cell_m))
+    r0 = int(np.floor((ymin - geom.ymin) / geom.cell_m))
+    r1 = int(np.ceil((ymax - geom.ymin) / geom.cell_m))
+    c0, c1 = max(c0, 0), min(c1, geom.n_cols)
+    r0, r1 = max(r0, 0), min(r1, geom.n_rows)
+    return slice(r0, max(r0, r1)), slice(c0, max(c0, c1))
+
+
+def build_occupancy(mission: Mission, *, rng: np.random.Generator | None = None) -> OccupancyGrid:
+    """Build the mission's occupancy grid.
+
+    Parameters
+    ----------
+    mission : Mission
+        Area, obstacles and agents.
+    rng : numpy.random.Generator, optional
+        Source of the random obstacles; defaults to ``default_rng(mission.obstacles.seed)``
+        so the same scenario always gives the same map, in the simulator and the GCS alike.
+
+    Returns
+    -------
+    OccupancyGrid
+    """
+    geom = mission.area.grid
+    obs = mission.obstacles
+    if rng is None:
+        rng = np.random.default_rng(obs.seed)
+    blocked = np.zeros(geom.shape, dtype=bool)
+    if obs.random_density > 0:
+        blocked |= random_obstacles(geom.shape, obs.random_density, rng)
+    for rect in obs.rects_m:
+        rows, cols = _rect_cells(geom, rect)
+        blocked[rows, cols] = True
+    for r, c in obs.cells:
+        blocked[r, c] = True
+    starts = np.array([[a.x, a.y] for a in mission.agents], dtype=float)
+    rc = geom.world_to_cell(starts)
+    blocked[rc[:, 0], rc[:, 1]] = False
+    return OccupancyGrid(geom, blocked)

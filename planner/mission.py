@@ -1,0 +1,371 @@
+"""The mission definition: area, obstacles, agents, targets and the planner's settings.
+
+These are the sections of a scenario file that the human mission initiator writes and
+that both the simulator (``vehicle_sim``) and the ground station (``gcs``) read, so they
+live here, in the package both may import. Each type is a frozen dataclass validated in
+``__post_init__``; :func:`parse_mission` and :func:`parse_planner_config` build them from
+parsed TOML and name the offending key on any error.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .frames import GridGeometry
+from .geodesy import LocalFrame
+from .schema import ScenarioError, Table
+
+__all__ = [
+    "AgentSpec",
+    "Area",
+    "Mission",
+    "Obstacles",
+    "PlannerConfig",
+    "TargetSpec",
+    "RunConfig",
+    "parse_mission",
+    "parse_planner_config",
+    "parse_run_config",
+]
+
+#: Largest grid the planner accepts (cells per side); bigger grids are a typo in cell_m.
+MAX_GRID_SIDE = 4096
+
+
+@dataclass(frozen=True)
+class Area:
+    """Mission area.
+
+    Parameters
+    ----------
+    origin : LocalFrame
+        WGS84 origin of the local ENU frame.
+    bounds_m : tuple of 4 floats
+        ``(xmin, ymin, xmax, ymax)`` in ENU metres.
+    cell_m : float
+        A* grid cell size (m).
+    """
+
+    origin: LocalFrame
+    bounds_m: tuple[float, float, float, float]
+    cell_m: float
+
+    def __post_init__(self) -> None:
+        xmin, ymin, xmax, ymax = self.bounds_m
+        if not (xmin < xmax and ymin < ymax):
+            raise ValueError("bounds_m must satisfy xmin < xmax and ymin < ymax")
+        if not self.cell_m > 0:
+            raise ValueError("cell_m must be > 0")
+
+    @property
+    def grid(self) -> GridGeometry:
+        return GridGeometry.from_bounds(self.bounds_m, self.cell_m)
+
+    def contains(self, x: float, y: float) -> bool:
+        xmin, ymin, xmax, ymax = self.bounds_m
+        return xmin <= x <= xmax and ymin <= y <= ymax
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """Obstacle definition; :func:`planner.grid.build_occupancy` turns it into cells.
+
+    Parameters
+    ----------
+    random_density : float
+        Probability in ``[0, 1)`` that each cell is an obstacle (paper: 0.25).
+    seed : int
+        Seed of the ``numpy.random.Generator`` that draws the random cells.
+    rects_m : tuple of (xmin, ymin, xmax, ymax)
+        Rectangles (ENU m); every cell that overlaps one with positive area is blocked.
+    cells : tuple of (row, col)
+        Individual blocked cells.
+    """
+
+    random_density: float = 0.0
+    seed: int = 0
+    rects_m: tuple[tuple[float, float, float, float], ...] = ()
+    cells: tuple[tuple[int, int], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.random_density < 1.0:
+            raise ValueError("random_density must be in [0, 1)")
+        for r in self.rects_m:
+            if not (r[0] < r[2] and r[1] < r[3]):
+                raise ValueError(f"rectangle {r} must satisfy xmin < xmax and ymin < ymax")
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One agent (fixed-wing vehicle) at launch; its MAVLink sysid is index + 1.
+
+    Parameters
+    ----------
+    x, y : float
+        Start position (ENU m).
+    heading_deg : float
+        Start heading, degrees clockwise from north (MAVLink's convention).
+    speed : float
+        Body forward speed ``u`` (m/s), held by the longitudinal loop.
+    alt : float
+        Altitude above the origin (m).
+    """
+
+    x: float
+    y: float
+    heading_deg: float = 90.0
+    speed: float = 25.0
+    alt: float = 120.0
+
+    def __post_init__(self) -> None:
+        if not self.speed > 0:
+            raise ValueError("speed must be > 0")
+
+    @property
+    def heading_rad(self) -> float:
+        return math.radians(self.heading_deg)
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    """One target: constant velocity from ``(x, y)`` (static when ``vx = vy = 0``).
+
+    Parameters
+    ----------
+    x, y : float
+        Nominal start position (ENU m), which the mission initiator reports to the GCS.
+    vx, vy : float
+        Velocity (m/s).
+    t_birth, t_death : float
+        The target exists for ``t_birth <= t < t_death`` (s of mission time).
+    sigma_pos_m, sigma_vel : float
+        When > 0, the simulator draws the true start position (and velocity) from a
+        Gaussian around the nominal values with these per-axis standard deviations
+        (the paper's "random target location/motion" case); the GCS still starts from
+        the nominal values and learns the truth from the feed.
+    """
+
+    x: float
+    y: float
+    vx: float = 0.0
+    vy: float = 0.0
+    t_birth: float = 0.0
+    t_death: float = 1e9
+    sigma_pos_m: float = 0.0
+    sigma_vel: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.t_birth < self.t_death:
+            raise ValueError("t_birth must be < t_death")
+        if self.sigma_pos_m < 0 or self.sigma_vel < 0:
+            raise ValueError("sigma_pos_m and sigma_vel must be >= 0")
+
+
+@dataclass(frozen=True)
+class Mission:
+    """The mission initiator's definition: where, what is in the way, who and what for."""
+
+    area: Area
+    obstacles: Obstacles
+    agents: tuple[AgentSpec, ...]
+    targets: tuple[TargetSpec, ...]
+
+    def __post_init__(self) -> None:
+        if not self.agents:
+            raise ValueError("a mission needs at least one agent")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the STAT planner and its replanning (scenario section ``[planner]``).
+
+    Parameters
+    ----------
+    replan_period_s : float
+        How often the GCS checks whether to replan (paper: 5 s, i.e. 0.2 Hz).
+    move_threshold_m : float
+        Replan when a target moved at least this far since the last plan (paper: 50 m).
+    acceptance_radius_m : float
+        Waypoint acceptance radius written into each mission item (m).
+    spare_agents : {"closest", "loiter"}
+        More agents than targets: each spare agent goes to its closest target (paper),
+        or loiters where it is.
+    extra_targets : {"optimal", "drop-farthest"}
+        More targets than agents: solve the rectangular assignment, or first leave out
+        the targets farthest from every agent (paper).
+    prune_waypoints : bool
+        Line-of-sight pruning of the A* cell path (few waypoints per mission).
+    """
+
+    replan_period_s: float = 5.0
+    move_threshold_m: float = 50.0
+    acceptance_radius_m: float = 50.0
+    spare_agents: str = "closest"
+    extra_targets: str = "optimal"
+    prune_waypoints: bool = True
+
+    def __post_init__(self) -> None:
+        if self.spare_agents not in SPARE_AGENT_POLICIES:
+            raise ValueError(f"spare_agents must be one of {SPARE_AGENT_POLICIES}")
+        if self.extra_targets not in EXTRA_TARGET_POLICIES:
+            raise ValueError(f"extra_targets must be one of {EXTRA_TARGET_POLICIES}")
+        if not (self.replan_period_s > 0 and self.move_threshold_m > 0 and self.acceptance_radius_m > 0):
+            raise ValueError("replan_period_s, move_threshold_m and acceptance_radius_m must be > 0")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Section ``[run]``, shared by the simulator and the ground station.
+
+    Parameters
+    ----------
+    duration_s : float
+        Mission time limit (s of simulated/feed time).
+    seed : int
+        Seed of the run's random streams (target draws, sensor noise, clutter, faults).
+    """
+
+    duration_s: float = 900.0
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        if not self.duration_s > 0:
+            raise ValueError("duration_s must be > 0")
+        if self.seed < 0:
+            raise ValueError("seed must be >= 0")
+
+
+def parse_run_config(root: Table) -> RunConfig:
+    """Validate the ``[run]`` section (all keys optional)."""
+    t = root.table("run")
+    defaults = RunConfig()
+    cfg = RunConfig(
+        duration_s=t.number("duration_s", defaults.duration_s, gt=0.0, max=7 * 86400.0),
+        seed=t.integer("seed", defaults.seed, min=0, max=2**63 - 1),
+    )
+    t.done()
+    return cfg
+
+
+SPARE_AGENT_POLICIES = ("closest", "loiter")
+EXTRA_TARGET_POLICIES = ("optimal", "drop-farthest")
+
+
+def parse_mission(root: Table) -> Mission:
+    """Validate the ``[area]``, ``[obstacles]``, ``[[agents]]`` and ``[[targets]]`` sections.
+
+    Parameters
+    ----------
+    root : Table
+        The document root. Only the four sections above are read (and marked used).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the first offending key.
+    """
+    area = _parse_area(root.table("area", required=True))
+    obstacles = _parse_obstacles(root.table("obstacles"), area)
+    agents = tuple(_parse_agent(t, area) for t in root.tables("agents", required=True))
+    if not agents:
+        raise ScenarioError("agents", "at least one [[agents]] table is required")
+    targets = tuple(_parse_target(t, area) for t in root.tables("targets", required=True))
+    if not targets:
+        raise ScenarioError("targets", "at least one [[targets]] table is required")
+    return Mission(area=area, obstacles=obstacles, agents=agents, targets=targets)
+
+
+def parse_planner_config(root: Table) -> PlannerConfig:
+    """Validate the ``[planner]`` section (all keys optional, defaults as documented)."""
+    t = root.table("planner")
+    defaults = PlannerConfig()
+    cfg = PlannerConfig(
+        replan_period_s=t.number("replan_period_s", defaults.replan_period_s, gt=0.0, max=3600.0),
+        move_threshold_m=t.number("move_threshold_m", defaults.move_threshold_m, gt=0.0),
+        acceptance_radius_m=t.number("acceptance_radius_m", defaults.acceptance_radius_m, gt=0.0, max=10000.0),
+        spare_agents=t.string("spare_agents", defaults.spare_agents, choices=SPARE_AGENT_POLICIES),
+        extra_targets=t.string("extra_targets", defaults.extra_targets, choices=EXTRA_TARGET_POLICIES),
+        prune_waypoints=t.boolean("prune_waypoints", defaults.prune_waypoints),
+    )
+    t.done()
+    return cfg
+
+
+def _parse_area(t: Table) -> Area:
+    o = t.table("origin", required=True)
+    origin = LocalFrame(
+        lat0=o.number("lat", min=-90.0, max=90.0),
+        lon0=o.number("lon", min=-180.0, max=180.0),
+        alt0=o.number("alt", 0.0, min=-500.0, max=9000.0),
+    )
+    o.done()
+    bounds = t.number_list("bounds_m", length=4)
+    xmin, ymin, xmax, ymax = bounds
+    if not xmin < xmax:
+        raise ScenarioError(t.key("bounds_m"), f"xmin ({xmin:g}) must be < xmax ({xmax:g})")
+    if not ymin < ymax:
+        raise ScenarioError(t.key("bounds_m"), f"ymin ({ymin:g}) must be < ymax ({ymax:g})")
+    cell = t.number("cell_m", gt=0.0)
+    side = max((xmax - xmin) / cell, (ymax - ymin) / cell)
+    if side > MAX_GRID_SIDE:
+        raise ScenarioError(t.key("cell_m"),
+                            f"gives a grid of {side:.0f} cells per side (at most {MAX_GRID_SIDE}); use larger cells")
+    t.done()
+    return Area(origin=origin, bounds_m=bounds, cell_m=cell)
+
+
+def _parse_obstacles(t: Table, area: Area) -> Obstacles:
+    density = t.number("random_density", 0.0, min=0.0, lt=1.0)
+    seed = t.integer("seed", 0, min=0)
+    rects = t.list_of_number_lists("rects_m", length=4)
+    for i, r in enumerate(rects):
+        if not (r[0] < r[2] and r[1] < r[3]):
+            raise ScenarioError(f"{t.key('rects_m')}[{i}]", "must be [xmin, ymin, xmax, ymax] with xmin < xmax, ymin < ymax")
+    cells = t.list_of_number_lists("cells", length=2, integer=True)
+    rows, cols = area.grid.shape
+    for i, (r, c) in enumerate(cells):
+        if not (0 <= r < rows and 0 <= c < cols):
+            raise ScenarioError(f"{t.key('cells')}[{i}]", f"cell [{r}, {c}] is outside the {rows}x{cols} grid")
+    t.done()
+    return Obstacles(random_density=density, seed=seed, rects_m=rects, cells=cells)
+
+
+def _parse_position(t: Table, area: Area) -> tuple[float, float]:
+    x = t.number("x")
+    y = t.number("y")
+    if not area.contains(x, y):
+        xmin, ymin, xmax, ymax = area.bounds_m
+        bad = "x" if not xmin <= x <= xmax else "y"
+        raise ScenarioError(t.key(bad), f"({x:g}, {y:g}) is outside area.bounds_m {list(area.bounds_m)}")
+    return x, y
+
+
+def _parse_agent(t: Table, area: Area) -> AgentSpec:
+    x, y = _parse_position(t, area)
+    spec = AgentSpec(
+        x=x,
+        y=y,
+        heading_deg=t.number("heading_deg", 90.0, min=-360.0, max=360.0),
+        speed=t.number("speed", 25.0, gt=0.0, max=150.0),
+        alt=t.number("alt", 120.0, min=0.0, max=5000.0),
+    )
+    t.done()
+    return spec
+
+
+def _parse_target(t: Table, area: Area) -> TargetSpec:
+    x, y = _parse_position(t, area)
+    vx = t.number("vx", 0.0, min=-150.0, max=150.0)
+    vy = t.number("vy", 0.0, min=-150.0, max=150.0)
+    t_birth = t.number("t_birth", 0.0, min=0.0)
+    t_death = t.number("t_death", 1e9, gt=0.0)
+    if not t_birth < t_death:
+        raise ScenarioError(t.key("t_death"), f"must be > t_birth ({t_birth:g}), got {t_death:g}")
+    spec = TargetSpec(
+        x=x, y=y, vx=vx, vy=vy, t_birth=t_birth, t_death=t_death,
+        sigma_pos_m=t.number("sigma_pos_m", 0.0, min=0.0),
+        sigma_vel=t.number("sigma_vel", 0.0, min=0.0),
+    )
+    t.done()
+    return spec

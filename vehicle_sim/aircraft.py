@@ -1,0 +1,94 @@
+"""A batch of fixed-wing aircraft: lateral LQR dynamics plus planar kinematics.
+
+Each aircraft flies at a constant body forward speed ``u`` (held by a longitudinal loop
+the paper does not model) and at a constant altitude. The lateral state follows
+:class:`vehicle_sim.lqr.HeadingLoop`; the position integrates the body velocities
+``(u, v)`` rotated by the heading (clockwise from north, :mod:`planner.frames`)::
+
+    xdot = u sin(psi) + v cos(psi)      (east)
+    ydot = u cos(psi) - v sin(psi)      (north)
+
+(the body y axis points to the right wing, heading + 90 degrees). The velocities are
+averaged over the step (trapezoid), so a steady turn closes its circle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .lqr import HeadingLoop
+
+__all__ = ["Fleet"]
+
+
+class Fleet:
+    """N aircraft stepped together (one array step for all).
+
+    Parameters
+    ----------
+    xy : array_like (N, 2)
+        Start positions (ENU m).
+    heading : array_like (N,)
+        Start headings (rad, clockwise from north).
+    speed : array_like (N,)
+        Body forward speeds ``u`` (m/s), > 0.
+    alt : array_like (N,)
+        Altitudes above the origin (m).
+    loop : HeadingLoop
+        The discrete lateral closed loop; its ``dt`` is the fleet's step.
+
+    Attributes
+    ----------
+    lat : ndarray (N, 5)
+        ``[v, p, r, phi, psi]`` per aircraft.
+    xy : ndarray (N, 2)
+        Positions (ENU m).
+    alive : ndarray of bool (N,)
+        Dead aircraft are frozen where they died.
+    """
+
+    def __init__(self, xy, heading, speed, alt, *, loop: HeadingLoop) -> None:
+        self.xy = np.array(xy, dtype=float).reshape(-1, 2)
+        n = self.xy.shape[0]
+        self.speed = np.array(speed, dtype=float).reshape(n)
+        self.alt = np.array(alt, dtype=float).reshape(n)
+        if np.any(self.speed <= 0):
+            raise ValueError("speeds must be > 0")
+        self.lat = np.zeros((n, 5))
+        h = np.asarray(heading, dtype=float).reshape(n)
+        self.lat[:, 4] = np.pi - np.mod(np.pi - h, 2.0 * np.pi)
+        self.alive = np.ones(n, dtype=bool)
+        self.loop = loop
+
+    @property
+    def n(self) -> int:
+        return self.xy.shape[0]
+
+    @property
+    def dt(self) -> float:
+        return self.loop.dt
+
+    @property
+    def heading(self) -> np.ndarray:
+        """Headings (N,) in ``(-pi, pi]`` rad, clockwise from north."""
+        return self.lat[:, 4]
+
+    def ground_velocity(self, lat: np.ndarray | None = None) -> np.ndarray:
+        """ENU velocity (N, 2) (m/s) of the body velocities ``(u, v)``."""
+        lat = self.lat if lat is None else lat
+        s, c = np.sin(lat[:, 4]), np.cos(lat[:, 4])
+        v = lat[:, 0]
+        return np.stack([self.speed * s + v * c, self.speed * c - v * s], axis=1)
+
+    def step(self, psi_des: np.ndarray) -> None:
+        """Advance every live aircraft by ``dt`` toward its heading command (N,) (rad)."""
+        old_vel = self.ground_velocity()
+        new = self.loop.step(self.lat, psi_des)
+        new_vel = self.ground_velocity(new)
+        dead = ~self.alive
+        if dead.any():
+            new[dead] = self.lat[dead]
+            new_vel[dead] = 0.0
+            old_vel[dead] = 0.0
+        self.xy += (0.5 * self.dt) * (old_vel + new_vel)
+        self.lat = new

@@ -1,0 +1,90 @@
+"""Feed v1 writer: scans as JSON, to a UDP peer and/or a ``.jsonl`` file.
+
+Wire format (DESIGN.md, "The measurement feed")::
+
+    {"type": "scan", "v": 1, "sensor": "central-1", "seq": 17, "t": 17.0,
+     "frame": "enu", "detections": [[512.3, -88.1], [1204.9, 330.0]]}
+
+One scan per UDP datagram, UTF-8, at most :data:`MAX_DATAGRAM` bytes; the same objects
+one per line in ``feed.jsonl``. Coordinates are rounded to millimetres. A scan that
+would not fit is cut to the detections that fit (and counted in ``truncated``): a
+datagram over the limit would be dropped whole by the receiver.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+from pathlib import Path
+
+import numpy as np
+
+from .sensor import Scan
+
+__all__ = ["FeedWriter", "MAX_DATAGRAM", "encode_scan"]
+
+#: 64 KiB, the feed's limit; also below the IPv4 UDP payload limit (65507) on purpose.
+MAX_DATAGRAM = 65507
+
+
+def encode_scan(s: Scan, *, sensor: str) -> bytes:
+    """Feed v1 JSON (UTF-8 bytes, no newline) of one scan."""
+    dets = np.round(np.asarray(s.detections, dtype=float), 3).tolist()
+    obj = {"type": "scan", "v": 1, "sensor": sensor, "seq": int(s.seq), "t": round(float(s.t), 6),
+           "frame": "enu", "detections": dets}
+    data = json.dumps(obj, separators=(",", ":")).encode("utf-8")
+    while len(data) > MAX_DATAGRAM and obj["detections"]:
+        keep = max(0, int(len(obj["detections"]) * MAX_DATAGRAM / len(data)) - 1)
+        obj["detections"] = obj["detections"][:keep]
+        data = json.dumps(obj, separators=(",", ":")).encode("utf-8")
+    return data
+
+
+class FeedWriter:
+    """Sends scans to ``udp=(host, port)`` and appends them to ``jsonl`` (either optional).
+
+    Parameters
+    ----------
+    sensor : str
+        The ``sensor`` field.
+    udp : (str, int), optional
+        Destination of the datagrams.
+    jsonl : path, optional
+        File to append one JSON object per line to.
+    """
+
+    def __init__(self, *, sensor: str, udp: tuple[str, int] | None = None, jsonl: str | Path | None = None) -> None:
+        self.sensor = sensor
+        self.sent = 0
+        self.send_errors = 0
+        self.truncated = 0
+        self._sock = None
+        self._dest = udp
+        if udp is not None:
+            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._file = open(jsonl, "a", encoding="utf-8") if jsonl is not None else None
+
+    def write(self, s: Scan) -> bytes:
+        """Emit one scan; returns the encoded datagram."""
+        data = encode_scan(s, sensor=self.sensor)
+        if len(json.loads(data)["detections"]) < len(s.detections):
+            self.truncated += 1
+        if self._sock is not None:
+            try:
+                self._sock.sendto(data, self._dest)
+                self.sent += 1
+            except OSError:
+                # Nobody listening (ICMP refused) must not stop the simulation.
+                self.send_errors += 1
+        if self._file is not None:
+            self._file.write(data.decode("utf-8") + "\n")
+            self._file.flush()
+        return data
+
+    def close(self) -> None:
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+        if self._file is not None:
+            self._file.close()
+            self._file = None

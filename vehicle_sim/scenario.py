@@ -1,0 +1,248 @@
+"""The simulator's view of a scenario file: mission, run, ``[sensor]`` and ``[faults]``.
+
+The planner package validates ``[area]``, ``[obstacles]``, ``[[agents]]``,
+``[[targets]]`` and ``[run]``; this module validates the two sections the simulator owns
+(``[sensor]`` and ``[faults]``, see :data:`planner.schema.SECTIONS`) and only checks that
+the sections the ground station owns (``[planner]``, ``[tracker]``) are tables. The
+planner's ``acceptance_radius_m`` is read too, because it is the default acceptance
+radius of mission items that carry none.
+
+Agents are named by their **0-based index** in ``[[agents]]`` (sysid = index + 1), as in
+the rest of the scenario schema.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from planner.mission import Mission, PlannerConfig, RunConfig, parse_mission, parse_planner_config, parse_run_config
+from planner.schema import SECTIONS, ScenarioError, Table, load_toml
+
+__all__ = [
+    "FaultConfig",
+    "KillEvent",
+    "LinkLossWindow",
+    "SensorConfig",
+    "SimScenario",
+    "load_sim_scenario",
+    "parse_faults",
+    "parse_sensor",
+    "parse_sim_scenario",
+]
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The third-party ("central command") sensor, section ``[sensor]``.
+
+    Parameters
+    ----------
+    rate_hz : float
+        Scans per second of simulated time (default 1).
+    p_detect : float
+        Probability that each live agent and target is detected in a scan (default 0.95).
+    sigma_m : float
+        Standard deviation of the position noise per axis (m, default 10).
+    clutter_rate : float
+        Mean number of false detections per scan, Poisson, uniform over ``bounds_m``
+        (default 20).
+    name : str
+        The ``sensor`` field of every feed scan (default ``"central-1"``).
+    """
+
+    rate_hz: float = 1.0
+    p_detect: float = 0.95
+    sigma_m: float = 10.0
+    clutter_rate: float = 20.0
+    name: str = "central-1"
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.rate_hz <= 100.0:
+            raise ValueError("rate_hz must be in (0, 100]")
+        if not 0.0 <= self.p_detect <= 1.0:
+            raise ValueError("p_detect must be in [0, 1]")
+        if not self.sigma_m >= 0.0:
+            raise ValueError("sigma_m must be >= 0")
+        if not 0.0 <= self.clutter_rate <= 1000.0:
+            raise ValueError("clutter_rate must be in [0, 1000]")
+        if not self.name:
+            raise ValueError("name must not be empty")
+
+
+@dataclass(frozen=True)
+class KillEvent:
+    """At simulated time ``t`` agent ``agent`` (0-based) dies: it stops flying, stops
+    answering on MAVLink and vanishes from the sensor."""
+
+    t: float
+    agent: int
+
+    def __post_init__(self) -> None:
+        if not self.t >= 0.0:
+            raise ValueError("t must be >= 0")
+        if self.agent < 0:
+            raise ValueError("agent must be >= 0")
+
+
+@dataclass(frozen=True)
+class LinkLossWindow:
+    """During ``t <= time < t_end`` the MAVLink link of ``agent`` (or of every agent when
+    ``agent`` is None) drops every packet, both directions. The aircraft keeps flying."""
+
+    t: float
+    t_end: float
+    agent: int | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.t < self.t_end:
+            raise ValueError("link loss window needs 0 <= t < t_end")
+        if self.agent is not None and self.agent < 0:
+            raise ValueError("agent must be >= 0")
+
+    def covers(self, agent: int, time: float) -> bool:
+        """Whether this window cuts ``agent``'s link at simulated ``time`` (s)."""
+        return (self.agent is None or self.agent == agent) and self.t <= time < self.t_end
+
+
+@dataclass(frozen=True)
+class FaultConfig:
+    """Section ``[faults]``.
+
+    Parameters
+    ----------
+    kills : tuple of KillEvent
+    link_loss : tuple of LinkLossWindow
+    packet_loss : float
+        Probability in ``[0, 1)`` that any one MAVLink packet (either direction) is
+        dropped; drawn from the run's seeded generator.
+    """
+
+    kills: tuple[KillEvent, ...] = ()
+    link_loss: tuple[LinkLossWindow, ...] = ()
+    packet_loss: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.packet_loss < 1.0:
+            raise ValueError("packet_loss must be in [0, 1)")
+
+    def link_down(self, agent: int, time: float) -> bool:
+        """Whether a link-loss window covers ``agent`` at simulated ``time``."""
+        return any(w.covers(agent, time) for w in self.link_loss)
+
+
+@dataclass(frozen=True)
+class SimScenario:
+    """Everything the simulator needs from a scenario file.
+
+    Attributes
+    ----------
+    mission : Mission
+    run : RunConfig
+    sensor : SensorConfig
+    faults : FaultConfig
+    planner : PlannerConfig
+        Only ``acceptance_radius_m`` is used (default acceptance radius of mission items).
+    raw : dict
+        The parsed TOML document (written back as the run folder's ``scenario.toml``).
+    """
+
+    mission: Mission
+    run: RunConfig = field(default_factory=RunConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    faults: FaultConfig = field(default_factory=FaultConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    raw: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.mission.agents)
+        for k in self.faults.kills:
+            if k.agent >= n:
+                raise ValueError(f"kill event names agent {k.agent}, the scenario has {n}")
+        for w in self.faults.link_loss:
+            if w.agent is not None and w.agent >= n:
+                raise ValueError(f"link loss names agent {w.agent}, the scenario has {n}")
+
+
+FAULT_KINDS = ("kill", "link_loss")
+
+
+def parse_sensor(root: Table) -> SensorConfig:
+    """Validate ``[sensor]`` (all keys optional, defaults as :class:`SensorConfig`)."""
+    t = root.table("sensor")
+    d = SensorConfig()
+    cfg = SensorConfig(
+        rate_hz=t.number("rate_hz", d.rate_hz, gt=0.0, max=100.0),
+        p_detect=t.number("p_detect", d.p_detect, min=0.0, max=1.0),
+        sigma_m=t.number("sigma_m", d.sigma_m, min=0.0, max=10000.0),
+        clutter_rate=t.number("clutter_rate", d.clutter_rate, min=0.0, max=1000.0),
+        name=t.string("name", d.name),
+    )
+    if not cfg.name:
+        raise ScenarioError(t.key("name"), "must not be empty")
+    t.done()
+    return cfg
+
+
+def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
+    """Validate ``[faults]``.
+
+    ``events`` is an array of tables, each with ``t`` (s) and ``kind``:
+
+    - ``kind = "kill"``: ``agent`` (0-based index, required);
+    - ``kind = "link_loss"``: ``t_end`` (s, > t) and optional ``agent`` (all agents
+      when absent).
+
+    ``packet_loss`` (probability per packet, default 0) applies to every link.
+    """
+    t = root.table("faults")
+    kills: list[KillEvent] = []
+    windows: list[LinkLossWindow] = []
+    for ev in t.tables("events"):
+        kind = ev.string("kind", choices=FAULT_KINDS)
+        start = ev.number("t", min=0.0)
+        if kind == "kill":
+            agent = ev.integer("agent", min=0, max=n_agents - 1)
+            kills.append(KillEvent(t=start, agent=agent))
+        else:
+            t_end = ev.number("t_end")
+            if not t_end > start:
+                raise ScenarioError(ev.key("t_end"), f"must be > t ({start:g}), got {t_end:g}")
+            agent = ev.integer("agent", min=0, max=n_agents - 1) if ev.has("agent") else None
+            windows.append(LinkLossWindow(t=start, t_end=t_end, agent=agent))
+        ev.done()
+    cfg = FaultConfig(kills=tuple(kills), link_loss=tuple(windows),
+                      packet_loss=t.number("packet_loss", 0.0, min=0.0, lt=1.0))
+    t.done()
+    return cfg
+
+
+def parse_sim_scenario(data: dict) -> SimScenario:
+    """Validate a parsed scenario document for the simulator.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the first offending key; unknown top-level sections are errors.
+    """
+    root = Table(data, "")
+    for name in data:
+        if name not in SECTIONS:
+            raise ScenarioError(name, f"unknown section (known: {', '.join(sorted(SECTIONS))})")
+    mission = parse_mission(root)
+    run = parse_run_config(root)
+    sensor = parse_sensor(root)
+    faults = parse_faults(root, n_agents=len(mission.agents))
+    # [planner] is the GCS's; its acceptance radius is the default of mission items, so
+    # read it through the planner's own validator (one definition of the range).
+    planner_cfg = parse_planner_config(root)
+    tracker = root.table("tracker")  # the GCS validates its contents
+    del tracker
+    root.done()
+    return SimScenario(mission=mission, run=run, sensor=sensor, faults=faults,
+                       planner=planner_cfg, raw=data)
+
+
+def load_sim_scenario(path: str | Path) -> SimScenario:
+    """Read and validate a scenario TOML file (see :func:`parse_sim_scenario`)."""
+    return parse_sim_scenario(load_toml(path))

@@ -1,0 +1,287 @@
+"""The simulated world in lockstep: aircraft, targets, sensor, faults, safety truth.
+
+No sockets, no clocks: a caller advances simulated time with :meth:`World.step` or
+:meth:`World.run_until`, sets missions directly, and reads state arrays. The networked
+simulator (:mod:`vehicle_sim.runtime`) and the GCS's offline runner both drive this one
+class, so both fly the same dynamics. For a given scenario and seed every run is
+identical.
+
+Random streams are spawned from ``numpy.random.SeedSequence(seed)`` in a fixed order:
+``[targets, sensor, links]``, so e.g. adding packet loss does not change the sensor's
+noise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.grid import build_occupancy
+
+from .aircraft import Fleet
+from .guidance import DEFAULT_LOITER_RADIUS_M
+from .lqr import HeadingLoop
+from .navigator import HOLD, LOITER, ROUTE, NavPoint, Navigator, Reached
+from .safety import SafetyMonitor
+from .scenario import SimScenario
+from .sensor import Scan, scan
+from .targets import TargetSet
+
+__all__ = ["BASE_DT", "World"]
+
+#: The simulation step (s): the paper's 100 Hz.
+BASE_DT = 0.01
+
+
+class World:
+    """Lockstep world.
+
+    Parameters
+    ----------
+    scenario : SimScenario
+    seed : int, optional
+        Overrides ``scenario.run.seed``.
+    design : {"paper", "dlqr"}
+        Heading-loop discretisation (:class:`vehicle_sim.lqr.HeadingLoop`).
+    sensor : bool
+        Produce scans (off for benchmarks of the dynamics alone).
+
+    Attributes
+    ----------
+    fleet : Fleet
+    targets : TargetSet
+    navigator : Navigator
+    safety : SafetyMonitor
+    grid : planner.grid.OccupancyGrid
+    rng_links : numpy.random.Generator
+        The packet-loss stream, for the MAVLink layer.
+    """
+
+    def __init__(self, scenario: SimScenario, *, seed: int | None = None, design: str = "paper",
+                 sensor: bool = True) -> None:
+        self.scenario = scenario
+        self.seed = scenario.run.seed if seed is None else int(seed)
+        ss = np.random.SeedSequence(self.seed)
+        rng_targets, rng_sensor, rng_links = (np.random.default_rng(s) for s in ss.spawn(3))
+        self.rng_sensor = rng_sensor
+        self.rng_links = rng_links
+        m = scenario.mission
+        self.bounds = m.area.bounds_m
+        agents = m.agents
+        self.start_xy = np.array([[a.x, a.y] for a in agents], dtype=float)
+        self.fleet = Fleet(self.start_xy, [a.heading_rad for a in agents], [a.speed for a in agents],
+                           [a.alt for a in agents], loop=HeadingLoop(BASE_DT, design))
+        self.targets = TargetSet(m.targets, self.bounds, rng=rng_targets)
+        self.navigator = Navigator(self.start_xy)
+        self.grid = build_occupancy(m)
+        self.acceptance_m = scenario.planner.acceptance_radius_m
+        self.safety = SafetyMonitor(self.grid, len(agents), len(m.targets),
+                                    arrival_radius_m=self.acceptance_m, start_xy=self.start_xy)
+        self.n_steps = 0
+        self.sensor_on = sensor
+        self._scan_period_steps = 1.0 / (scenario.sensor.rate_hz * BASE_DT)
+        self._next_scan = 0
+        self._scans: list[Scan] = []
+        self._reached: list[Reached] = []
+        self._kills = sorted(scenario.faults.kills, key=lambda k: k.t)
+        self.killed_at: dict[int, float] = {}
+        self._lag = self.fleet.loop.ramp_lag_s
+        self._apply_kills()
+        self._maybe_scan()
+
+    # -- time ----------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulated time (s), an exact multiple of :data:`BASE_DT`."""
+        return self.n_steps * BASE_DT
+
+    @property
+    def n_agents(self) -> int:
+        return self.fleet.n
+
+    @property
+    def n_targets(self) -> int:
+        return self.targets.m
+
+    def step(self, dt: float = BASE_DT) -> list[Reached]:
+        """Advance by ``dt`` (s), rounded to whole 100 Hz steps (at least one).
+
+        Returns
+        -------
+        list of Reached
+            Mission points reached during this call, in order.
+        """
+        n = max(1, int(round(dt / BASE_DT)))
+        return self._advance(n)
+
+    def run_until(self, t: float) -> list[Reached]:
+        """Advance until simulated time ``t`` (s) (no-op if already there)."""
+        n = int(math.floor(t / BASE_DT + 1e-9)) - self.n_steps
+        return self._advance(n) if n > 0 else []
+
+    def _advance(self, n: int) -> list[Reached]:
+        events: list[Reached] = []
+        f, nav = self.fleet, self.navigator
+        for _ in range(n):
+            t0 = self.t
+            self.targets.step(t0, BASE_DT)
+            psi_des = nav.headings(f.xy, f.speed, f.heading, lag_s=self._lag)
+            f.step(psi_des)
+            self.n_steps += 1
+            t = self.t
+            events.extend(nav.update(f.xy, t, active=f.alive))
+            self.safety.update(t, f.xy, f.alive, self.targets.xy, self.targets.alive(t))
+            if self._kills:
+                self._apply_kills()
+            self._maybe_scan()
+        self._reached.extend(events)
+        return events
+
+    def _apply_kills(self) -> None:
+        while self._kills and self._kills[0].t <= self.t + 1e-9:
+            self.kill(self._kills.pop(0).agent)
+
+    def _maybe_scan(self) -> None:
+        if not self.sensor_on:
+            return
+        while self.n_steps >= self._next_scan * self._scan_period_steps - 1e-6:
+            k = self._next_scan
+            self._next_scan += 1
+            t = self.t
+            objs = np.concatenate([self.fleet.xy[self.fleet.alive], self.targets.xy[self.targets.alive(t)]])
+            self._scans.append(scan(objs, self.scenario.sensor, self.bounds, rng=self.rng_sensor, seq=k, t=t))
+
+    # -- missions and modes (what the MAVLink layer or the offline runner calls) ---------
+    def set_route(self, i: int, route: tuple[NavPoint, ...], *, index: int = 0) -> None:
+        """Fly ``route`` (a tuple of :class:`NavPoint`) from ``route[index]``."""
+        self.navigator.set_route(i, route, index=index)
+
+    def set_mission(self, i: int, waypoints, *, acceptance_m: float | None = None,
+                    loiter_radius_m: float = DEFAULT_LOITER_RADIUS_M) -> None:
+        """Fly through ``waypoints`` (K, 2) (ENU m), then circle the last one.
+
+        Waypoint ``k`` is reported as reached with ``seq = k + 1`` (item 0 is home, as in
+        a MAVLink mission).
+        """
+        acc = self.acceptance_m if acceptance_m is None else float(acceptance_m)
+        wps = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+        route = tuple(NavPoint(float(x), float(y), seq=k + 1, acceptance_m=acc, loiter_radius_m=loiter_radius_m)
+                      for k, (x, y) in enumerate(wps))
+        self.navigator.set_route(i, route)
+
+    def loiter(self, i: int, centre=None, *, radius_m: float = DEFAULT_LOITER_RADIUS_M) -> None:
+        """Circle ``centre`` (ENU m; default: where the aircraft is)."""
+        self.navigator.loiter(i, self.fleet.xy[i].copy() if centre is None else centre, radius_m=radius_m)
+
+    def return_to_launch(self, i: int, *, home=None) -> None:
+        """Fly to ``home`` (default the launch point) and circle it."""
+        home = self.start_xy[i] if home is None else np.asarray(home, dtype=float)
+        self.navigator.set_route(i, (NavPoint(float(home[0]), float(home[1]), seq=-1, acceptance_m=self.acceptance_m,
+                                              loiter=True),))
+
+    def hold_heading(self, i: int) -> None:
+        """Keep the current heading (MANUAL)."""
+        self.navigator.hold(i, float(self.fleet.heading[i]))
+
+    def kill(self, i: int) -> None:
+        """Agent ``i`` dies: frozen, no longer seen by the sensor or checked for safety."""
+        if self.fleet.alive[i]:
+            self.fleet.alive[i] = False
+            self.killed_at[i] = self.t
+
+    # -- outputs -------------------------------------------------------------------------
+    def drain_scans(self) -> list[Scan]:
+        """Scans produced since the last call, oldest first."""
+        out, self._scans = self._scans, []
+        return out
+
+    def drain_reached(self) -> list[Reached]:
+        """Reached events since the last call (the same ones ``step`` returned)."""
+        out, self._reached = self._reached, []
+        return out
+
+    @property
+    def agent_xy(self) -> np.ndarray:
+        """Agent positions (N, 2) (ENU m); a view, do not modify."""
+        return self.fleet.xy
+
+    @property
+    def agent_heading(self) -> np.ndarray:
+        """Agent headings (N,) (rad, cw from north, in (-pi, pi])."""
+        return self.fleet.heading
+
+    @property
+    def agent_velocity(self) -> np.ndarray:
+        """Agent ground velocities (N, 2) (m/s)."""
+        v = self.fleet.ground_velocity()
+        v[~self.fleet.alive] = 0.0
+        return v
+
+    @property
+    def agent_alive(self) -> np.ndarray:
+        return self.fleet.alive
+
+    @property
+    def target_xy(self) -> np.ndarray:
+        """Target positions (M, 2) (ENU m)."""
+        return self.targets.xy
+
+    @property
+    def target_velocity(self) -> np.ndarray:
+        """Target velocities (M, 2) (m/s)."""
+        return self.targets.vel
+
+    @property
+    def target_alive(self) -> np.ndarray:
+        """Targets alive now (M,)."""
+        return self.targets.alive(self.t)
+
+    def truth_record(self) -> dict:
+        """The true state now, as one ``truth.jsonl`` line (JSON-ready).
+
+        ``{"t": s, "agents": [{"id": i, "sysid": i+1, "x", "y", "alt", "heading_deg",
+        "vx", "vy", "bank_deg", "alive", "mode", "wp_seq"}], "targets": [{"id": j, "x", "y",
+        "vx", "vy", "alive"}]}`` in ENU metres and m/s.
+        """
+        f = self.fleet
+        vel = self.agent_velocity
+        names = {ROUTE: "route", LOITER: "loiter", HOLD: "hold"}
+        agents = [{
+            "id": i, "sysid": i + 1,
+            "x": round(float(f.xy[i, 0]), 3), "y": round(float(f.xy[i, 1]), 3), "alt": float(f.alt[i]),
+            "heading_deg": round(math.degrees(float(f.heading[i])) % 360.0, 3),
+            "vx": round(float(vel[i, 0]), 3), "vy": round(float(vel[i, 1]), 3),
+            "bank_deg": round(math.degrees(float(f.lat[i, 3])), 3),
+            "alive": bool(f.alive[i]), "mode": names[int(self.navigator.mode[i])],
+            "wp_seq": self.navigator.current_seq(i),
+        } for i in range(f.n)]
+        live = self.target_alive
+        targets = [{
+            "id": j, "x": round(float(self.targets.xy[j, 0]), 3), "y": round(float(self.targets.xy[j, 1]), 3),
+            "vx": round(float(self.targets.vel[j, 0]), 3), "vy": round(float(self.targets.vel[j, 1]), 3),
+            "alive": bool(live[j]),
+        } for j in range(self.targets.m)]
+        return {"t": round(self.t, 6), "agents": agents, "targets": targets}
+
+    def safety_summary(self) -> dict:
+        """Safety truth (JSON-ready): the :class:`SafetyMonitor` matrices plus, per agent,
+        the target nearest the last point of its route (its assignment) with the minimum
+        distance to it and the arrival time."""
+        out = self.safety.summary()
+        assigned = []
+        for i in range(self.n_agents):
+            route = self.navigator.routes[i]
+            if not route or self.n_targets == 0:
+                assigned.append(None)
+                continue
+            end = np.array([route[-1].x, route[-1].y])
+            j = int(np.argmin(np.hypot(*(self.targets.xy - end).T)))
+            md = self.safety.min_dist[i, j]
+            ta = self.safety.t_arrival[i, j]
+            assigned.append({"agent": i, "target": j,
+                             "min_dist_m": round(float(md), 3) if np.isfinite(md) else None,
+                             "t_arrival_s": round(float(ta), 3) if np.isfinite(ta) else None})
+        out["assigned"] = assigned
+        out["killed_at_s"] = {str(k): v for k, v in self.killed_at.items()}
+        return out

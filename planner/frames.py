@@ -108,11 +108,9 @@ class GridGeometry:
             boundary (or a hair outside it) maps to the edge cell.
         """
         xy = np.asarray(xy, dtype=float)
-        col = np.floor((xy[..., 0] - self.xmin) / self.cell_m).astype(np.int64)
-        row = np.floor((xy[..., 1] - self.ymin) / self.cell_m).astype(np.int64)
-        np.clip(row, 0, self.n_rows - 1, out=row)
-        np.clip(col, 0, self.n_cols - 1, out=col)
-        return np.stack([row, col], axis=-1)
+        col = np.clip(np.floor((xy[..., 0] - self.xmin) / self.cell_m), 0, self.n_cols - 1)
+        row = np.clip(np.floor((xy[..., 1] - self.ymin) / self.cell_m), 0, self.n_rows - 1)
+        return np.stack([row, col], axis=-1).astype(np.int64)
 
     def cell_to_world(self, rc: np.ndarray) -> np.ndarray:
         """Centre of each cell.

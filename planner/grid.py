@@ -36,7 +36,8 @@ class OccupancyGrid:
     blocked: np.ndarray
 
     def __post_init__(self) -> None:
-        blocked = np.ascontiguousarray(self.blocked, dtype=bool)
+        # Own a private copy: freezing the caller's array in place would surprise them.
+        blocked = np.array(self.blocked, dtype=bool, order="C", copy=True)
         if blocked.shape != self.geometry.shape:
             raise ValueError(f"blocked has shape {blocked.shape}, geometry says {self.geometry.shape}")
         blocked.setflags(write=False)

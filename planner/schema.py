@@ -88,6 +88,11 @@ class Table:
         self._used: set[str] = set()
 
     # -- helpers -------------------------------------------------------------------------
+    @property
+    def path(self) -> str:
+        """Dotted location of this table (``""`` for the document root)."""
+        return self._path
+
     def key(self, name: str) -> str:
         """Dotted path of ``name`` inside this table."""
         return f"{self._path}.{name}" if self._path else name

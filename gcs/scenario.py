@@ -1,0 +1,114 @@
+"""The ground station's view of a scenario file (schema v1, ``docs/scenario.md``).
+
+The whole file is validated before anything runs, so nothing is half-applied:
+
+* the mission definition, ``[planner]`` and ``[run]`` by :mod:`planner.mission`;
+* ``[tracker.agents]`` and ``[tracker.targets]`` here, into :mod:`tracker.config` types;
+* ``[sensor]`` and ``[faults]`` belong to the simulator; the ground station never acts on
+  them (a real sensor and real faults are not configured by a file) and only checks that
+  they are tables. ``swarm-sim`` validates their values.
+
+Any problem raises :class:`planner.schema.ScenarioError` naming the dotted key; the
+command line turns it into one message and exit code 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from planner.mission import (Mission, PlannerConfig, RunConfig, parse_mission,
+                             parse_planner_config, parse_run_config)
+from planner.schema import SECTIONS, ScenarioError, Table, load_toml
+from tracker.config import BirthComponent, GLMBConfig
+
+__all__ = ["Scenario", "load_scenario", "parse_scenario"]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything the ground station reads from a scenario file.
+
+    Parameters
+    ----------
+    mission : Mission
+    planner : PlannerConfig
+    run : RunConfig
+    tracker_agents, tracker_targets : GLMBConfig
+        The two GLMB filters' settings. Births default to the agents' launch points and
+        to the targets' nominal start positions.
+    source : dict
+        The parsed document, kept to write the resolved scenario into a run folder.
+    """
+
+    mission: Mission
+    planner: PlannerConfig
+    run: RunConfig
+    tracker_agents: GLMBConfig
+    tracker_targets: GLMBConfig
+    source: dict
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; raises :class:`ScenarioError` on any problem."""
+    return parse_scenario(load_toml(path))
+
+
+def parse_scenario(doc: dict[str, Any]) -> Scenario:
+    """Validate a parsed scenario document (see :func:`load_scenario`)."""
+    root = Table(doc, "")
+    for name in doc:
+        if name not in SECTIONS:
+            raise ScenarioError(name, f"unknown section (schema v1 has: {', '.join(SECTIONS)})")
+    mission = parse_mission(root)
+    planner = parse_planner_config(root)
+    run = parse_run_config(root)
+    tracker = root.table("tracker")
+    agents_births = tuple(BirthComponent(x=a.x, y=a.y) for a in mission.agents)
+    targets_births = tuple(BirthComponent(x=t.x, y=t.y) for t in mission.targets)
+    tracker_agents = _parse_glmb(tracker.table("agents"), default_births=agents_births)
+    tracker_targets = _parse_glmb(tracker.table("targets"), default_births=targets_births)
+    tracker.done()
+    for name in ("sensor", "faults"):
+        root.table(name)  # checks it is a table; its values are the simulator's to validate
+    root.done()
+    return Scenario(mission, planner, run, tracker_agents, tracker_targets, doc)
+
+
+def _parse_glmb(t: Table, *, default_births: tuple[BirthComponent, ...]) -> GLMBConfig:
+    d = GLMBConfig()
+    if t.has("births"):
+        births = tuple(_parse_birth(b) for b in t.tables("births"))
+    else:
+        births = default_births
+    kwargs = dict(
+        p_survival=t.number("p_survival", d.p_survival, gt=0.0, lt=1.0),
+        p_detect=t.number("p_detect", d.p_detect, gt=0.0, lt=1.0),
+        sigma_accel=t.number("sigma_accel", d.sigma_accel, gt=0.0),
+        sigma_meas_m=t.number("sigma_meas_m", d.sigma_meas_m, gt=0.0),
+        clutter_rate=t.number("clutter_rate", d.clutter_rate, gt=0.0),
+        max_hypotheses=t.integer("max_hypotheses", d.max_hypotheses, min=1, max=1_000_000),
+        adaptive_birth=t.boolean("adaptive_birth", d.adaptive_birth),
+        births=births,
+    )
+    t.done()
+    try:
+        return GLMBConfig(**kwargs)
+    except ValueError as exc:  # a cross-field rule of the tracker's own validation
+        raise ScenarioError(t.path, str(exc).rstrip(".")) from None
+
+
+def _parse_birth(t: Table) -> BirthComponent:
+    b = BirthComponent(
+        x=t.number("x"),
+        y=t.number("y"),
+        vx=t.number("vx", 0.0),
+        vy=t.number("vy", 0.0),
+        sigma_pos_m=t.number("sigma_pos_m", 50.0, gt=0.0),
+        sigma_vel=t.number("sigma_vel", 10.0, gt=0.0),
+        r=t.number("r", 0.03, gt=0.0, lt=1.0),
+    )
+    t.done()
+    return b
+

@@ -1,0 +1,142 @@
+"""STAT: simultaneous target assignment and trajectory (the paper's planner).
+
+One call does the paper's steps 2-4: the agent x target matrix of A* path lengths
+(from one cost field per target, see :mod:`planner.cost_field`), the Hungarian
+assignment on it (:mod:`planner.assignment`), and each assigned agent's path turned into
+waypoints (:mod:`planner.waypoints`). :class:`StatPlanner` keeps the cost fields between
+calls, so a replan after one target moved grows one field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .assignment import assign_targets
+from .astar import GridPath
+from .cost_field import CostFieldCache
+from .grid import OccupancyGrid
+from .mission import PlannerConfig
+from .waypoints import path_to_waypoints
+
+__all__ = ["AgentPlan", "Plan", "StatPlanner"]
+
+
+@dataclass(frozen=True, eq=False)
+class AgentPlan:
+    """One agent's part of a plan.
+
+    Parameters
+    ----------
+    agent, target : int
+        Indices into the agent and target arrays given to :meth:`StatPlanner.plan`.
+    path : GridPath
+        The A* cell path.
+    waypoints : ndarray of shape (W, 2)
+        ENU metres from the agent's position to the target's, both included.
+    """
+
+    agent: int
+    target: int
+    path: GridPath
+    waypoints: np.ndarray
+
+    @property
+    def path_m(self) -> float:
+        return self.path.length_m
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A whole swarm plan.
+
+    Parameters
+    ----------
+    assignments : tuple of AgentPlan
+        One per agent that has a target, by increasing agent index.
+    unassigned_targets : tuple of int
+    idle_agents : tuple of int
+        Agents without a target (spare agents under ``"loiter"``, or agents that reach
+        no target).
+    cost : ndarray of shape (N, M)
+        The path-length matrix (m) the assignment was solved on.
+    """
+
+    assignments: tuple[AgentPlan, ...]
+    unassigned_targets: tuple[int, ...]
+    idle_agents: tuple[int, ...]
+    cost: np.ndarray
+
+    def to_json(self) -> dict:
+        """The ``plan --json`` object of DESIGN.md."""
+        return {
+            "assignments": [
+                {"agent": a.agent, "target": a.target, "path_m": round(a.path_m, 3),
+                 "waypoints": [[round(float(x), 3), round(float(y), 3)] for x, y in a.waypoints]}
+                for a in self.assignments
+            ],
+            "unassigned_targets": list(self.unassigned_targets),
+            "idle_agents": list(self.idle_agents),
+        }
+
+
+class StatPlanner:
+    """Assignment and paths for a swarm on one occupancy grid.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    config : PlannerConfig, optional
+        Count policies and waypoint pruning; defaults as documented there.
+    workers : int, optional
+        Threads for growing cost fields (see :class:`~planner.cost_field.CostFieldCache`).
+    """
+
+    def __init__(self, grid: OccupancyGrid, config: PlannerConfig | None = None, *, workers: int | None = None) -> None:
+        self.grid = grid
+        self.config = config if config is not None else PlannerConfig()
+        self.fields = CostFieldCache(grid, workers=workers)
+
+    def plan(self, agent_xy, target_xy) -> Plan:
+        """Assign targets and plan a path for every assigned agent.
+
+        Parameters
+        ----------
+        agent_xy : array_like of shape (N, 2)
+            Agent positions, ENU metres (inside the grid).
+        target_xy : array_like of shape (M, 2)
+            Target positions, ENU metres (inside the grid).
+
+        Returns
+        -------
+        Plan
+
+        Raises
+        ------
+        planner.assignment.InfeasibleAssignmentError
+            When no agent can reach any target.
+        ValueError
+            When a position lies outside the grid.
+        """
+        geom = self.grid.geometry
+        agent_xy = np.asarray(agent_xy, dtype=float).reshape(-1, 2)
+        target_xy = np.asarray(target_xy, dtype=float).reshape(-1, 2)
+        for name, xy in (("agent", agent_xy), ("target", target_xy)):
+            outside = np.flatnonzero(~geom.contains(xy))
+            if len(outside):
+                i = int(outside[0])
+                raise ValueError(f"{name} {i} at {tuple(np.round(xy[i], 1))} is outside the planning grid")
+        agent_rc = geom.world_to_cell(agent_xy)
+        target_rc = geom.world_to_cell(target_xy)
+        cost = self.fields.cost_matrix(agent_rc, target_rc)
+        result = assign_targets(cost, spare_agents=self.config.spare_agents,
+                                extra_targets=self.config.extra_targets)
+        plans = []
+        for a, t in result.pairs():
+            path = self.fields.path(agent_rc[a], target_rc[t])
+            wps = path_to_waypoints(self.grid, path.cells, start_xy=agent_xy[a], end_xy=target_xy[t],
+                                    prune=self.config.prune_waypoints)
+            plans.append(AgentPlan(a, t, path, wps))
+        idle = tuple(int(a) for a in np.flatnonzero(result.target_of_agent < 0))
+        return Plan(tuple(plans), result.unassigned_targets, idle, cost)

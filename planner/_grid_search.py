@@ -28,6 +28,8 @@ import numpy as np
 
 SQRT2 = np.sqrt(2.0)
 UNREACHED = -1
+#: Hidden points in a row after which line-of-sight pruning stops looking further.
+LOOKAHEAD = 12
 
 # Neighbour offsets in a fixed order (deterministic tie-breaking everywhere).
 _DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1], dtype=np.int64)
@@ -439,9 +441,12 @@ def segment_clear(blocked, u0, v0, u1, v1, ok_r0, ok_c0, ok_r1, ok_c1):
 def prune_path(blocked, pts, ok_r0, ok_c0, ok_r1, ok_c1):
     """Greedy line-of-sight pruning of a polyline (grid units, shape (K, 2) of (u, v)).
 
-    From each kept point, the farthest point of the following run that is in sight is kept
-    next. A step between consecutive points is always taken (it is one legal grid move), so
-    the result always reaches the last point.
+    From each kept point, the farthest later point in sight is kept next. Sight is not
+    monotone along a grid path (a staircase around an obstacle's corner hides a few points,
+    then reveals the ones beyond), so the scan goes on past hidden points and gives up
+    only after ``LOOKAHEAD`` hidden points in a row, which keeps it linear in the path
+    length. A step between consecutive points is always taken (it is one legal grid move),
+    so the result always reaches the last point.
 
     Returns
     -------
@@ -458,9 +463,14 @@ def prune_path(blocked, pts, ok_r0, ok_c0, ok_r1, ok_c1):
     while anchor < k - 1:
         nxt = anchor + 1
         j = anchor + 2
-        while j < k and segment_clear(blocked, pts[anchor, 0], pts[anchor, 1], pts[j, 0], pts[j, 1],
-                                      ok_r0, ok_c0, ok_r1, ok_c1):
-            nxt = j
+        misses = 0
+        while j < k and misses < LOOKAHEAD:
+            if segment_clear(blocked, pts[anchor, 0], pts[anchor, 1], pts[j, 0], pts[j, 1],
+                             ok_r0, ok_c0, ok_r1, ok_c1):
+                nxt = j
+                misses = 0
+            else:
+                misses += 1
             j += 1
         keep[n_keep] = nxt
         n_keep += 1

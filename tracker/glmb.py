@@ -1,0 +1,354 @@
+"""The delta-GLMB filter with joint prediction and update (Vo, Vo, Hoang, IEEE TSP 65(8), 2017).
+
+Representation
+--------------
+The filter density is a delta-GLMB: a set of hypotheses, each a set of track components,
+with log-weights. Track components live in one table (``means``, ``covs``, ``labels``);
+a hypothesis is a sorted list of row indices into that table (CSR: ``hyp_ptr``,
+``hyp_idx``). Several hypotheses share a component when they agree on its association
+history, so every prediction and Kalman update is computed once per component (and per
+measurement) and shared.
+
+One scan (Sec. IV of the paper)
+-------------------------------
+1. Predict every component over ``dt`` and append the birth terms of this scan; these are
+   the rows ``i`` of the joint problem, labelled; births get labels ``(scan, index)``.
+2. Per row, the innovation and gain once; per gated (row, measurement) pair the
+   log-likelihood. The row costs are, for a surviving component and a birth term
+   (``r_B``) respectively:
+   ``eta(-1) = 1 - P_S | 1 - r_B``, ``eta(0) = P_S (1 - P_D) | r_B (1 - P_D)``,
+   ``eta(j) = P_S P_D q(z_j) / kappa | r_B P_D q_B(z_j) / kappa`` with clutter intensity
+   ``kappa = lambda / area``.
+3. For each prior hypothesis, a Gibbs chain over its rows plus all birth rows, with a
+   sample budget proportional to the square root of its weight; the distinct samples are
+   its children, with weight ``w_parent * prod_i eta_i(gamma_i)``.
+4. Children holding the same set of components are merged (weights add), weights are
+   normalised in the log domain, hypotheses below a threshold are pruned and the rest capped.
+5. The component table is rebuilt from the components the kept hypotheses use: a missed
+   detection keeps the prediction, a detection takes the pair's posterior.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.special import logsumexp
+from scipy.stats import chi2
+
+from . import kalman
+from .birth import AdaptiveBirth, BirthTerms, configured_births
+from .config import GLMBConfig
+from .estimate import TrackEstimate, cardinality_distribution, extract_estimates
+from .gibbs import GibbsProblem, sample
+from .models import ConstantVelocity, MeasurementModel, MotionModel, PositionMeasurement
+
+__all__ = ["GLMBFilter"]
+
+_SENTINEL = np.iinfo(np.int64).max
+
+
+def _validate_detections(detections, ndim: int) -> np.ndarray:
+    z = np.asarray(detections, dtype=float)
+    if z.size == 0:
+        return np.zeros((0, ndim))
+    if z.ndim != 2 or z.shape[1] != ndim:
+        raise ValueError(f"detections must have shape (N, {ndim}), got {z.shape}")
+    if not np.all(np.isfinite(z)):
+        raise ValueError("detections must be finite")
+    return z
+
+
+class GLMBFilter:
+    """Delta-GLMB multi-target filter with joint prediction/update and Gibbs truncation.
+
+    Parameters
+    ----------
+    config : GLMBConfig
+    bounds : tuple of 4 floats
+        ``(xmin, ymin, xmax, ymax)`` in ENU metres: the surveillance region over which
+        clutter is uniform (clutter intensity ``clutter_rate / area``).
+    rng : numpy.random.Generator
+        The only source of randomness (Gibbs sampling).
+    motion : MotionModel, optional
+        Defaults to :class:`~tracker.models.ConstantVelocity` with ``config.sigma_accel``.
+    measurement : MeasurementModel, optional
+        Defaults to :class:`~tracker.models.PositionMeasurement` with ``config.sigma_meas_m``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from tracker import GLMBConfig, BirthComponent, GLMBFilter
+    >>> cfg = GLMBConfig(births=(BirthComponent(0.0, 0.0),))
+    >>> f = GLMBFilter(cfg, bounds=(-1000.0, -1000.0, 1000.0, 1000.0), rng=np.random.default_rng(0))
+    >>> estimates = f.step(0.0, np.array([[1.0, 2.0]]))
+    """
+
+    def __init__(
+        self,
+        config: GLMBConfig,
+        *,
+        bounds: tuple[float, float, float, float],
+        rng: np.random.Generator,
+        motion: MotionModel | None = None,
+        measurement: MeasurementModel | None = None,
+    ) -> None:
+        if not isinstance(config, GLMBConfig):
+            raise TypeError("config must be a GLMBConfig")
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError("rng must be a numpy.random.Generator")
+        b = tuple(float(v) for v in bounds)
+        if len(b) != 4 or not all(math.isfinite(v) for v in b) or b[2] <= b[0] or b[3] <= b[1]:
+            raise ValueError(f"bounds must be finite (xmin, ymin, xmax, ymax) with xmax > xmin, ymax > ymin; got {bounds!r}")
+        self.config = config
+        self.bounds = b
+        self._rng = rng
+        self.motion = motion if motion is not None else ConstantVelocity(config.sigma_accel)
+        self.measurement = measurement if measurement is not None else PositionMeasurement(config.sigma_meas_m)
+        n = self.motion.ndim_state
+        self._area = (b[2] - b[0]) * (b[3] - b[1])
+        self._log_kappa = math.log(config.clutter_rate / self._area)
+        self._gate = float(chi2.ppf(config.gate_probability, self.measurement.ndim_meas))
+        self._births = configured_births(config.births)
+        self._adaptive = (
+            AdaptiveBirth(
+                rate=config.adaptive_birth_rate,
+                r_max=config.adaptive_birth_r_max,
+                min_r=config.adaptive_birth_min_r,
+                sigma_pos_m=config.sigma_meas_m,
+                sigma_vel=config.adaptive_birth_sigma_vel,
+                max_births=config.max_adaptive_births,
+            )
+            if config.adaptive_birth
+            else None
+        )
+        self._pending = BirthTerms.empty()
+        # Component table and hypotheses (start: one empty hypothesis with weight 1).
+        self._means = np.zeros((0, n))
+        self._covs = np.zeros((0, n, n))
+        self._labels = np.zeros((0, 2), dtype=np.int64)
+        self._log_w = np.zeros(1)
+        self._hyp_ptr = np.zeros(2, dtype=np.int64)
+        self._hyp_idx = np.zeros(0, dtype=np.int64)
+        self._time: float | None = None
+        self._scan = 0
+        self._assoc_prob = np.zeros(0)
+        self._estimates: list[TrackEstimate] = []
+
+    # ------------------------------------------------------------------ inspection
+    @property
+    def scan_index(self) -> int:
+        """Number of scans processed so far (the next scan's index)."""
+        return self._scan
+
+    @property
+    def time(self) -> float | None:
+        """Timestamp of the last scan, seconds (None before the first)."""
+        return self._time
+
+    @property
+    def num_hypotheses(self) -> int:
+        """Number of hypotheses of the current density."""
+        return int(self._log_w.shape[0])
+
+    @property
+    def num_components(self) -> int:
+        """Number of distinct track components held by the hypotheses."""
+        return int(self._means.shape[0])
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Normalised hypothesis weights, shape (H,)."""
+        return np.exp(self._log_w)
+
+    @property
+    def cardinality_pmf(self) -> np.ndarray:
+        """Posterior cardinality distribution, shape (N_max + 1,)."""
+        return cardinality_distribution(self.weights, np.diff(self._hyp_ptr))
+
+    @property
+    def association_probabilities(self) -> np.ndarray:
+        """Per detection of the last scan, the probability it was associated with a track, shape (M,)."""
+        return self._assoc_prob.copy()
+
+    @property
+    def estimates(self) -> list[TrackEstimate]:
+        """The estimates of the last scan."""
+        return list(self._estimates)
+
+    def existence_probabilities(self) -> dict[tuple[int, int], float]:
+        """Existence probability of every label held by some hypothesis."""
+        if self._hyp_idx.shape[0] == 0:
+            return {}
+        keys, inv = np.unique(self._labels, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        w = np.repeat(self.weights, np.diff(self._hyp_ptr))
+        r = np.bincount(inv[self._hyp_idx], weights=w, minlength=keys.shape[0])
+        return {(int(k[0]), int(k[1])): float(min(1.0, v)) for k, v in zip(keys, r) if v > 0}
+
+    # ------------------------------------------------------------------ the filter
+    def step(self, t: float, detections: np.ndarray) -> list[TrackEstimate]:
+        """Process one scan: joint prediction to ``t`` and update with ``detections``.
+
+        Parameters
+        ----------
+        t : float
+            Scan timestamp, seconds; not earlier than the previous scan's.
+        detections : ndarray, shape (N, 2)
+            Detected positions, ENU metres (``N`` may be 0).
+
+        Returns
+        -------
+        list of TrackEstimate
+            The estimates after the scan, sorted by label.
+        """
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError("t must be finite")
+        if self._time is not None and t < self._time:
+            raise ValueError(f"scan time {t} is earlier than the previous scan's {self._time}")
+        z = _validate_detections(detections, self.measurement.ndim_meas)
+        dt = 0.0 if self._time is None else t - self._time
+        cfg = self.config
+        n_meas = z.shape[0]
+
+        # 1. Prediction of the components and this scan's birth terms.
+        means_s, covs_s = kalman.predict(self.motion, self._means, self._covs, dt)
+        births = self._births
+        if len(self._pending):
+            pm, pc = kalman.predict(self.motion, self._pending.means, self._pending.covs, dt)
+            births = BirthTerms.concatenate(births, BirthTerms(pm, pc, self._pending.r))
+        n_surv = means_s.shape[0]
+        n_birth = len(births)
+        rows_means = np.concatenate([means_s, births.means]) if n_birth else means_s
+        rows_covs = np.concatenate([covs_s, births.covs]) if n_birth else covs_s
+        birth_labels = np.stack([np.full(n_birth, self._scan), np.arange(n_birth)], axis=1).astype(np.int64)
+        rows_labels = np.concatenate([self._labels, birth_labels])
+        n_rows = n_surv + n_birth
+
+        # 2. Per-row innovations, per-pair likelihoods, gating and costs.
+        innov = kalman.innovate(self.measurement, rows_means, rows_covs)
+        log_exist = np.concatenate([np.full(n_surv, math.log(cfg.p_survival)), np.log(births.r)])
+        log_absent = np.concatenate([np.full(n_surv, math.log1p(-cfg.p_survival)), np.log1p(-births.r)])
+        log_miss = log_exist + math.log1p(-cfg.p_detect)
+        if n_meas and n_rows:
+            d2, loglik = kalman.pair_statistics(self.measurement, innov, z)
+            g_rows, g_meas = np.nonzero(d2 < self._gate)
+            g_val = log_exist[g_rows] + math.log(cfg.p_detect) + loglik[g_rows, g_meas] - self._log_kappa
+        else:
+            g_rows = np.zeros(0, dtype=np.int64)
+            g_meas = np.zeros(0, dtype=np.int64)
+            g_val = np.zeros(0)
+        gate_ptr = np.zeros(n_rows + 1, dtype=np.int64)
+        np.cumsum(np.bincount(g_rows, minlength=n_rows), out=gate_ptr[1:])
+        problem = GibbsProblem(log_absent, log_miss, gate_ptr, g_meas, g_val, n_meas)
+
+        # 3. Gibbs chains: each prior hypothesis's rows plus all birth rows.
+        n_hyp = self._log_w.shape[0]
+        sizes = np.diff(self._hyp_ptr)
+        new_ptr = self._hyp_ptr + np.arange(n_hyp + 1) * n_birth
+        hyp_rows = np.empty(int(new_ptr[-1]), dtype=np.int64)
+        hyp_of_entry = np.repeat(np.arange(n_hyp), sizes)
+        pos_in_hyp = np.arange(self._hyp_idx.shape[0]) - self._hyp_ptr[hyp_of_entry]
+        hyp_rows[new_ptr[hyp_of_entry] + pos_in_hyp] = self._hyp_idx
+        if n_birth:
+            birth_pos = (new_ptr[:-1] + sizes)[:, None] + np.arange(n_birth)[None, :]
+            hyp_rows[birth_pos.reshape(-1)] = np.tile(np.arange(n_surv, n_rows), n_hyp)
+        sqrt_w = np.exp(0.5 * (self._log_w - np.max(self._log_w)))
+        budgets = np.maximum(1, np.rint(cfg.gibbs_samples * sqrt_w / np.sum(sqrt_w))).astype(np.int64)
+        assign, sample_hyp, sample_ptr, cost = sample(problem, new_ptr, hyp_rows, budgets, rng=self._rng)
+
+        # Component ids of the children: row * (M + 1) + association (0 = missed).
+        n_samples = sample_hyp.shape[0]
+        sample_of_entry = np.repeat(np.arange(n_samples), np.diff(sample_ptr))
+        slot = np.arange(assign.shape[0]) - sample_ptr[sample_of_entry]
+        entry_rows = hyp_rows[new_ptr[sample_hyp[sample_of_entry]] + slot]
+        ids = np.where(assign >= 0, entry_rows * (n_meas + 1) + assign, _SENTINEL)
+        width = int(np.max(np.diff(new_ptr))) if n_hyp else 0
+        keys = np.full((n_samples, max(width, 1)), _SENTINEL, dtype=np.int64)
+        keys[sample_of_entry, slot] = ids
+        keys.sort(axis=1)
+        present = keys != _SENTINEL
+        n_cols = max(1, int(np.max(np.sum(present, axis=1))) if n_samples else 0)
+        keys = keys[:, :n_cols]
+
+        # Distinct samples per parent, then merge children with equal component sets.
+        parent_keys = np.concatenate([sample_hyp[:, None], keys], axis=1)
+        _, first = np.unique(parent_keys, axis=0, return_index=True)
+        child_log_w = self._log_w[sample_hyp[first]] + cost[first]
+        child_keys = keys[first]
+        finite = np.isfinite(child_log_w)
+        child_log_w, child_keys = child_log_w[finite], child_keys[finite]
+        if child_log_w.shape[0] == 0:
+            self._reset_empty(t)
+            return []
+        groups, group_of = np.unique(child_keys, axis=0, return_inverse=True)
+        group_of = group_of.reshape(-1)
+        order = np.argsort(group_of, kind="stable")
+        starts = np.flatnonzero(np.r_[True, np.diff(group_of[order]) != 0])
+        log_w = np.logaddexp.reduceat(child_log_w[order], starts)
+        log_w -= logsumexp(log_w)
+
+        # 4. Pruning and capping.
+        keep = np.flatnonzero(log_w >= math.log(cfg.hypothesis_threshold)) if cfg.hypothesis_threshold > 0 else np.arange(log_w.shape[0])
+        if keep.shape[0] == 0:
+            keep = np.array([int(np.argmax(log_w))])
+        if keep.shape[0] > cfg.max_hypotheses:
+            top = np.argpartition(-log_w[keep], cfg.max_hypotheses - 1)[: cfg.max_hypotheses]
+            keep = keep[top]
+        keep = keep[np.argsort(-log_w[keep], kind="stable")]
+        log_w = log_w[keep] - logsumexp(log_w[keep])
+        groups = groups[keep]
+
+        # 5. Rebuild the component table from the components in use.
+        held = groups != _SENTINEL
+        counts = np.sum(held, axis=1)
+        flat = groups[held]  # row-major: hypothesis by hypothesis, ascending ids
+        uid, new_idx = np.unique(flat, return_inverse=True)
+        new_idx = new_idx.reshape(-1).astype(np.int64)
+        rows = uid // (n_meas + 1)
+        meas = uid % (n_meas + 1) - 1  # -1: missed
+        detected = meas >= 0
+        means_new = rows_means[rows].copy()
+        covs_new = rows_covs[rows].copy()
+        if np.any(detected):
+            means_new[detected] = kalman.updated_means(
+                self.measurement, rows_means, innov, z, rows[detected], meas[detected]
+            )
+            covs_new[detected] = innov.cov_post[rows[detected]]
+        self._means = means_new
+        self._covs = covs_new
+        self._labels = rows_labels[rows]
+        self._log_w = log_w
+        self._hyp_ptr = np.zeros(log_w.shape[0] + 1, dtype=np.int64)
+        np.cumsum(counts, out=self._hyp_ptr[1:])
+        self._hyp_idx = new_idx
+
+        # Association probability of each detection (for adaptive birth and two-filter use).
+        w = np.exp(log_w)
+        entry_w = np.repeat(w, counts)
+        entry_meas = meas[new_idx]
+        used = entry_meas >= 0
+        self._assoc_prob = np.minimum(
+            1.0, np.bincount(entry_meas[used], weights=entry_w[used], minlength=n_meas)
+        )
+        if self._adaptive is not None:
+            self._pending = self._adaptive.propose(z, self._assoc_prob)
+
+        self._time = t
+        self._scan += 1
+        self._estimates = extract_estimates(w, self._hyp_ptr, self._hyp_idx, self._means, self._covs, self._labels)
+        return list(self._estimates)
+
+    def _reset_empty(self, t: float) -> None:
+        n = self.motion.ndim_state
+        self._means = np.zeros((0, n))
+        self._covs = np.zeros((0, n, n))
+        self._labels = np.zeros((0, 2), dtype=np.int64)
+        self._log_w = np.zeros(1)
+        self._hyp_ptr = np.zeros(2, dtype=np.int64)
+        self._hyp_idx = np.zeros(0, dtype=np.int64)
+        self._assoc_prob = np.zeros(0)
+        self._time = t
+        self._scan += 1
+        self._estimates = []

@@ -1,0 +1,206 @@
+"""Multi-object distances: OSPA (Schuhmacher, Vo, Vo, TSP 2008) and OSPA(2) for tracks.
+
+OSPA of order ``p`` with cut-off ``c`` between finite sets ``X`` (m points) and ``Y``
+(n points), ``m <= n``::
+
+    d(X, Y) = ( (1/n) * ( min_pi sum_i d_c(x_i, y_pi(i))^p + c^p (n - m) ) )^(1/p)
+
+with ``d_c(x, y) = min(c, |x - y|)``; 0 when both sets are empty, ``c`` when exactly one is.
+Its localisation and cardinality components are ``((1/n) sum d_c^p)^(1/p)`` and
+``((1/n) c^p (n - m))^(1/p)``; they combine as ``d^p = loc^p + card^p`` (they add only
+for ``p = 1``).
+
+OSPA(2) (Beard, Vo, Vo, "OSPA(2): Using the OSPA metric to evaluate multi-target
+tracking performance", 2017/2020) is OSPA between sets of *tracks*, with the base distance
+between two tracks ``x, y`` over a window being the time average, over the scans where at
+least one of them exists, of the OSPA distance (cut-off ``c``) between the singleton or
+empty sets ``{x(t)}`` and ``{y(t)}``: ``min(c, |x(t) - y(t)|)`` when both exist, ``c``
+when only one does. Tracks are arrays over a common scan grid, NaN where absent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+__all__ = ["OSPAComponents", "ospa", "ospa_components", "track_distance_matrix", "ospa2", "tracks_from_estimates"]
+
+
+@dataclass(frozen=True)
+class OSPAComponents:
+    """OSPA and its parts.
+
+    Attributes
+    ----------
+    distance : float
+        The OSPA distance (units of the points).
+    localisation : float
+        Localisation component.
+    cardinality : float
+        Cardinality component. ``distance**p == localisation**p + cardinality**p``.
+    """
+
+    distance: float
+    localisation: float
+    cardinality: float
+
+
+def _check(c: float, p: float) -> None:
+    if not (np.isfinite(c) and c > 0):
+        raise ValueError(f"c must be finite and > 0, got {c!r}")
+    if not (np.isfinite(p) and p >= 1):
+        raise ValueError(f"p must be finite and >= 1, got {p!r}")
+
+
+def _ospa_from_cost(cost_cp: np.ndarray, m: int, n: int, c: float, p: float) -> OSPAComponents:
+    """OSPA from the (m, n) matrix of cut-off distances raised to ``p`` (m <= n)."""
+    if n == 0:
+        return OSPAComponents(0.0, 0.0, 0.0)
+    if m == 0:
+        return OSPAComponents(float(c), 0.0, float(c))
+    rows, cols = linear_sum_assignment(cost_cp)
+    loc_p = float(np.sum(cost_cp[rows, cols])) / n
+    card_p = (c**p) * (n - m) / n
+    return OSPAComponents(
+        distance=float((loc_p + card_p) ** (1.0 / p)),
+        localisation=float(loc_p ** (1.0 / p)),
+        cardinality=float(card_p ** (1.0 / p)),
+    )
+
+
+def ospa_components(X: np.ndarray, Y: np.ndarray, *, c: float, p: float = 1.0) -> OSPAComponents:
+    """OSPA distance between two point sets, with its localisation and cardinality parts.
+
+    Parameters
+    ----------
+    X : ndarray, shape (m, d)
+    Y : ndarray, shape (n, d)
+        Points of the same dimension ``d`` (any ``m``, ``n`` including 0).
+    c : float
+        Cut-off, > 0 (units of the points).
+    p : float
+        Order, >= 1.
+
+    Returns
+    -------
+    OSPAComponents
+    """
+    _check(c, p)
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    X = X.reshape(X.shape[0], -1) if X.size else np.zeros((0, Y.shape[1] if Y.ndim == 2 else 1))
+    Y = Y.reshape(Y.shape[0], -1) if Y.size else np.zeros((0, X.shape[1]))
+    if X.shape[0] > Y.shape[0]:
+        X, Y = Y, X
+    m, n = X.shape[0], Y.shape[0]
+    if m and X.shape[1] != Y.shape[1]:
+        raise ValueError("X and Y must have the same point dimension")
+    if m == 0:
+        return _ospa_from_cost(np.zeros((0, n)), 0, n, c, p)
+    dist = np.sqrt(np.sum((X[:, None, :] - Y[None, :, :]) ** 2, axis=2))
+    return _ospa_from_cost(np.minimum(dist, c) ** p, m, n, c, p)
+
+
+def ospa(X: np.ndarray, Y: np.ndarray, *, c: float, p: float = 1.0) -> float:
+    """OSPA distance between point sets ``X`` (m, d) and ``Y`` (n, d); see :func:`ospa_components`."""
+    return ospa_components(X, Y, c=c, p=p).distance
+
+
+def track_distance_matrix(X: np.ndarray, Y: np.ndarray, *, c: float, weights: np.ndarray | None = None) -> np.ndarray:
+    """OSPA(2) base distances between every pair of tracks.
+
+    Parameters
+    ----------
+    X : ndarray, shape (m, K, d)
+    Y : ndarray, shape (n, K, d)
+        Tracks on a common grid of ``K`` scans; NaN (in any coordinate) where absent.
+    c : float
+        Cut-off, > 0.
+    weights : ndarray, shape (K,), optional
+        Non-negative time weights (default uniform).
+
+    Returns
+    -------
+    ndarray, shape (m, n)
+        ``sum_t w_t d_t / sum_t w_t`` over scans where either track exists (0 if neither
+        ever does), with ``d_t = min(c, |x(t) - y(t)|)`` if both exist, ``c`` if one does.
+    """
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    k_count = X.shape[1] if X.ndim == 3 else Y.shape[1]
+    w = np.ones(k_count) if weights is None else np.asarray(weights, dtype=float)
+    if w.shape != (k_count,) or np.any(w < 0):
+        raise ValueError("weights must be non-negative with shape (K,)")
+    px = np.all(np.isfinite(X), axis=2)  # (m, K)
+    py = np.all(np.isfinite(Y), axis=2)
+    Xf = np.where(px[..., None], X, 0.0)
+    Yf = np.where(py[..., None], Y, 0.0)
+    dist = np.sqrt(np.sum((Xf[:, None] - Yf[None, :]) ** 2, axis=3))  # (m, n, K)
+    both = px[:, None, :] & py[None, :, :]
+    either = px[:, None, :] | py[None, :, :]
+    d_t = np.where(both, np.minimum(dist, c), np.where(either, c, 0.0))
+    num = np.sum(d_t * w, axis=2)
+    den = np.sum(either * w, axis=2)
+    return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+
+
+def ospa2(
+    X: np.ndarray, Y: np.ndarray, *, c: float, p: float = 1.0, weights: np.ndarray | None = None
+) -> OSPAComponents:
+    """OSPA(2) distance between two sets of tracks over a window.
+
+    Parameters
+    ----------
+    X : ndarray, shape (m, K, d)
+    Y : ndarray, shape (n, K, d)
+        Tracks on the window's ``K`` scans, NaN where absent. Tracks absent over the whole
+        window still count as elements of the sets; drop them first if that is not meant.
+    c : float
+        Cut-off, > 0.
+    p : float
+        Order, >= 1.
+    weights : ndarray, shape (K,), optional
+        Time weights of the base distance.
+
+    Returns
+    -------
+    OSPAComponents
+    """
+    _check(c, p)
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    if X.shape[0] > Y.shape[0]:
+        X, Y = Y, X
+    m, n = X.shape[0], Y.shape[0]
+    if m == 0:
+        return _ospa_from_cost(np.zeros((0, n)), 0, n, c, p)
+    base = track_distance_matrix(X, Y, c=c, weights=weights)
+    return _ospa_from_cost(np.minimum(base, c) ** p, m, n, c, p)
+
+
+def tracks_from_estimates(estimates_per_scan, *, dims: tuple[int, ...] = (0, 2)) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """Arrange per-scan estimates as tracks (by label) for :func:`ospa2`.
+
+    Parameters
+    ----------
+    estimates_per_scan : sequence of sequences of TrackEstimate
+        ``K`` scans.
+    dims : tuple of int
+        State coordinates to keep (default the position ``(x, y)``).
+
+    Returns
+    -------
+    labels : list of (int, int)
+        Sorted labels, one per track.
+    tracks : ndarray, shape (len(labels), K, len(dims))
+        NaN where a label is not estimated.
+    """
+    labels = sorted({e.label for scan in estimates_per_scan for e in scan})
+    index = {lab: i for i, lab in enumerate(labels)}
+    out = np.full((len(labels), len(estimates_per_scan), len(dims)), np.nan)
+    for k, scan in enumerate(estimates_per_scan):
+        for e in scan:
+            out[index[e.label], k] = e.mean[list(dims)]
+    return labels, out

@@ -1,0 +1,223 @@
+"""Simulated tracking scenarios: ground truth and sensor scans (pure; explicit ``rng``).
+
+:func:`vo_benchmark_truth` is the linear-Gaussian scenario of B.-N. Vo's reference code
+and most GLMB papers (12 targets over 100 one-second scans, up to 10 at a time, born at
+four sites, two dying at scan 70). :func:`many_targets_truth` is a scale case.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import BirthComponent, GLMBConfig
+
+__all__ = [
+    "Truth",
+    "vo_benchmark_truth",
+    "vo_benchmark_config",
+    "VO_BOUNDS",
+    "many_targets_truth",
+    "simulate_scans",
+]
+
+#: Surveillance region of the standard benchmark, ``(xmin, ymin, xmax, ymax)`` metres.
+VO_BOUNDS = (-1000.0, -1000.0, 1000.0, 1000.0)
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth of a scenario on a scan grid.
+
+    Attributes
+    ----------
+    times : ndarray, shape (K,)
+        Scan timestamps, seconds.
+    states : ndarray, shape (K, N, 4)
+        ``[x, vx, y, vy]`` of target ``n`` at scan ``k``; NaN while absent.
+    """
+
+    times: np.ndarray
+    states: np.ndarray
+
+    def __post_init__(self) -> None:
+        times = np.asarray(self.times, dtype=float)
+        states = np.asarray(self.states, dtype=float)
+        if states.ndim != 3 or states.shape[0] != times.shape[0] or states.shape[2] != 4:
+            raise ValueError("states must have shape (K, N, 4) with K = len(times)")
+        if np.any(np.diff(times) < 0):
+            raise ValueError("times must be non-decreasing")
+        object.__setattr__(self, "times", times)
+        object.__setattr__(self, "states", states)
+
+    @property
+    def present(self) -> np.ndarray:
+        """Presence mask, shape (K, N)."""
+        return np.all(np.isfinite(self.states), axis=2)
+
+    @property
+    def cardinality(self) -> np.ndarray:
+        """Number of targets present per scan, shape (K,)."""
+        return np.sum(self.present, axis=1)
+
+    def positions(self, k: int) -> np.ndarray:
+        """Positions of the targets present at scan ``k``, shape (n_k, 2)."""
+        s = self.states[k][self.present[k]]
+        return s[:, [0, 2]]
+
+
+def _propagate(starts: np.ndarray, births: np.ndarray, deaths: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Noiseless constant-velocity trajectories; present for birth <= k < death (scan indices)."""
+    k_count = times.shape[0]
+    out = np.full((k_count, starts.shape[0], 4), np.nan)
+    for n in range(starts.shape[0]):
+        s = starts[n].copy()
+        for k in range(births[n], min(deaths[n], k_count)):
+            if k > births[n]:
+                dt = times[k] - times[k - 1]
+                s = np.array([s[0] + dt * s[1], s[1], s[2] + dt * s[3], s[3]])
+            out[k, n] = s
+    return out
+
+
+def vo_benchmark_truth() -> Truth:
+    """The 12-target truth of Vo's linear-Gaussian benchmark (100 scans, T = 1 s).
+
+    Scan ``k`` (0-based) is at ``t = k + 1`` seconds. Births at scans 0, 19, 39, 59, 79
+    from the four sites (0, 0), (400, -600), (-800, -200), (-200, 800); two targets die at
+    scan 69. Motion is noiseless constant velocity.
+
+    Returns
+    -------
+    Truth
+    """
+    starts = np.array(
+        [
+            [0.0, 0.0, 0.0, -10.0],
+            [400.0, -10.0, -600.0, 5.0],
+            [-800.0, 20.0, -200.0, -5.0],
+            [400.0, -7.0, -600.0, -4.0],
+            [400.0, -2.5, -600.0, 10.0],
+            [0.0, 7.5, 0.0, -5.0],
+            [-800.0, 12.0, -200.0, 7.0],
+            [-200.0, 15.0, 800.0, -10.0],
+            [-800.0, 3.0, -200.0, 15.0],
+            [-200.0, -3.0, 800.0, -15.0],
+            [0.0, -20.0, 0.0, -15.0],
+            [-200.0, 15.0, 800.0, -5.0],
+        ]
+    )
+    # 1-based birth/death scans of the reference code, converted to 0-based.
+    births = np.array([1, 1, 1, 20, 20, 20, 40, 40, 60, 60, 80, 80]) - 1
+    deaths = np.array([70, 101, 70, 101, 101, 101, 101, 101, 101, 101, 101, 101]) - 1
+    times = np.arange(1.0, 101.0)
+    return Truth(times, _propagate(starts, births, deaths, times))
+
+
+def vo_benchmark_config(**overrides) -> GLMBConfig:
+    """The filter parameters of the standard benchmark.
+
+    ``sigma_accel = 5``, ``P_S = 0.99``, ``P_D = 0.98``, ``sigma_meas = 10`` m,
+    ``lambda = 30``; four birth terms with ``r = 0.03`` and standard deviation 10 (m and
+    m/s) at the four sites. Keyword arguments override fields of :class:`GLMBConfig`.
+    """
+    sites = ((0.0, 0.0), (400.0, -600.0), (-800.0, -200.0), (-200.0, 800.0))
+    births = tuple(BirthComponent(x, y, sigma_pos_m=10.0, sigma_vel=10.0, r=0.03) for x, y in sites)
+    params = dict(
+        p_survival=0.99,
+        p_detect=0.98,
+        sigma_accel=5.0,
+        sigma_meas_m=10.0,
+        clutter_rate=30.0,
+        births=births,
+        max_hypotheses=1000,
+        gibbs_samples=1000,
+    )
+    params.update(overrides)
+    return GLMBConfig(**params)
+
+
+def many_targets_truth(
+    n_targets: int = 50,
+    *,
+    rng: np.random.Generator,
+    n_sites: int = 10,
+    n_scans: int = 100,
+    wave_every: int = 10,
+    speed_range: tuple[float, float] = (2.0, 6.0),
+    bounds: tuple[float, float, float, float] = VO_BOUNDS,
+) -> tuple[Truth, tuple[BirthComponent, ...]]:
+    """A scale case: ``n_targets`` born in waves at ``n_sites`` sites, all alive to the end.
+
+    Sites are on a ring of radius 60 % of the region's half-width; wave ``w`` (at scan
+    ``w * wave_every``) gives birth to one target per site, with a random heading and a
+    speed in ``speed_range`` m/s, so the number present grows to ``n_targets``.
+
+    Returns
+    -------
+    truth : Truth
+    births : tuple of BirthComponent
+        One per site (std 10 m and 10 m/s, ``r = 0.03``), for the filter's configuration.
+    """
+    cx = 0.5 * (bounds[0] + bounds[2])
+    cy = 0.5 * (bounds[1] + bounds[3])
+    radius = 0.6 * 0.5 * min(bounds[2] - bounds[0], bounds[3] - bounds[1])
+    ang = 2.0 * np.pi * np.arange(n_sites) / n_sites
+    sites = np.stack([cx + radius * np.cos(ang), cy + radius * np.sin(ang)], axis=1)
+    starts = np.zeros((n_targets, 4))
+    births = np.zeros(n_targets, dtype=np.int64)
+    for n in range(n_targets):
+        site = sites[n % n_sites]
+        heading = rng.uniform(0.0, 2.0 * np.pi)
+        speed = rng.uniform(*speed_range)
+        starts[n] = [site[0], speed * np.cos(heading), site[1], speed * np.sin(heading)]
+        births[n] = (n // n_sites) * wave_every
+    deaths = np.full(n_targets, n_scans)
+    times = np.arange(1.0, n_scans + 1.0)
+    truth = Truth(times, _propagate(starts, births, deaths, times))
+    comps = tuple(BirthComponent(float(x), float(y), sigma_pos_m=10.0, sigma_vel=10.0, r=0.03) for x, y in sites)
+    return truth, comps
+
+
+def simulate_scans(
+    truth: Truth,
+    *,
+    p_detect: float,
+    sigma_m: float,
+    clutter_rate: float,
+    bounds: tuple[float, float, float, float],
+    rng: np.random.Generator,
+) -> list[np.ndarray]:
+    """Sensor scans of a truth: detections with probability ``p_detect`` plus Poisson clutter.
+
+    Parameters
+    ----------
+    truth : Truth
+    p_detect : float
+        Detection probability per present target and scan.
+    sigma_m : float
+        Position noise standard deviation per axis, metres.
+    clutter_rate : float
+        Mean number of false detections per scan, uniform over ``bounds``.
+    bounds : tuple of 4 floats
+        ``(xmin, ymin, xmax, ymax)`` metres.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    list of ndarray, each shape (M_k, 2)
+        Detections of each scan in random order (target detections and clutter mixed).
+    """
+    scans = []
+    lo = np.array([bounds[0], bounds[1]])
+    hi = np.array([bounds[2], bounds[3]])
+    for k in range(truth.times.shape[0]):
+        pos = truth.positions(k)
+        hit = rng.random(pos.shape[0]) < p_detect
+        det = pos[hit] + sigma_m * rng.standard_normal((int(np.sum(hit)), 2))
+        n_clutter = rng.poisson(clutter_rate)
+        clutter = lo + (hi - lo) * rng.random((n_clutter, 2))
+        z = np.concatenate([det, clutter])
+        scans.append(z[rng.permutation(z.shape[0])])
+    return scans

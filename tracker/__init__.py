@@ -11,6 +11,7 @@ Main entry points
 
 from .config import BirthComponent, GLMBConfig
 from .estimate import TrackEstimate
+from .exclusion import unexplained_by_estimates, unexplained_mask
 from .glmb import GLMBFilter
 from .metrics import OSPAComponents, ospa, ospa2, ospa_components
 
@@ -23,4 +24,6 @@ __all__ = [
     "ospa",
     "ospa2",
     "ospa_components",
+    "unexplained_mask",
+    "unexplained_by_estimates",
 ]

@@ -1,0 +1,143 @@
+"""``swarm-sim``: the SITL-style simulated swarm on MAVLink plus the sensor feed.
+
+::
+
+    swarm-sim SCENARIO [--speedup K] [--port-base 14550] [--single-port HOST:PORT]
+              [--feed HOST:PORT] [--out DIR] [--duration S] [--seed N]
+
+Exit codes: 0 finished (duration reached or SIGINT/SIGTERM), 2 bad usage or scenario
+(one message naming the key), 1 anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import math
+import signal
+import sys
+from pathlib import Path
+
+from planner.schema import ScenarioError
+
+__all__ = ["main"]
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse would exit(2) itself; keep control of the code
+        raise _UsageError(message)
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    try:
+        p = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"port must be an integer, got {port!r}") from None
+    if not 1 <= p <= 65535:
+        raise argparse.ArgumentTypeError(f"port out of range: {p}")
+    return host, p
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="swarm-sim", description="Simulated fixed-wing swarm: MAVLink 2 vehicles and a sensor feed.")
+    p.add_argument("scenario", help="scenario TOML file")
+    p.add_argument("--speedup", type=_positive, default=1.0,
+                   help="simulated seconds per wall second (default 1; 'inf' = as fast as possible)")
+    p.add_argument("--port-base", type=int, default=14550,
+                   help="vehicle i sends to 127.0.0.1:PORT_BASE+10*i (default 14550)")
+    p.add_argument("--single-port", type=_host_port, metavar="HOST:PORT",
+                   help="all vehicles on one destination, routed by sysid")
+    p.add_argument("--feed", type=_host_port, metavar="HOST:PORT", help="send feed v1 datagrams here")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="run folder for feed.jsonl, truth.jsonl, safety.json (default runs/<UTC time>)")
+    p.add_argument("--duration", type=_positive, metavar="S", help="simulated seconds (default [run].duration_s)")
+    p.add_argument("--seed", type=int, metavar="N", help="overrides [run].seed")
+    p.add_argument("--no-telemetry", action="store_true", help="no MAVLink at all (feed only)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the simulator; see the module docstring for the exit codes."""
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as exc:
+        print(f"swarm-sim: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    if args.seed is not None and args.seed < 0:
+        print("swarm-sim: --seed must be >= 0", file=sys.stderr)
+        return 2
+    if not 1 <= args.port_base <= 65535 - 10 * 0:
+        print("swarm-sim: --port-base out of range", file=sys.stderr)
+        return 2
+    from .runtime import RuntimeOptions, SimRuntime
+    from .scenario import load_sim_scenario
+    from .world import World
+
+    try:
+        scenario = load_sim_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"swarm-sim: {exc}", file=sys.stderr)
+        return 2
+    n = len(scenario.mission.agents)
+    if args.single_port is None and args.port_base + 10 * (n - 1) > 65535:
+        print(f"swarm-sim: --port-base {args.port_base} leaves no port for vehicle {n - 1}", file=sys.stderr)
+        return 2
+    out = args.out or Path("runs") / _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ-sim")
+    runtime = None
+    try:
+        world = World(scenario, seed=args.seed)
+        opts = RuntimeOptions(speedup=args.speedup, port_base=args.port_base, single_port=args.single_port,
+                              feed=args.feed, out_dir=out, telemetry=not args.no_telemetry)
+        runtime = SimRuntime(world, opts)
+        (Path(out) / "scenario.toml").write_bytes(Path(args.scenario).read_bytes())
+
+        def _on_signal(signum, frame):
+            runtime.stop()
+
+        old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            duration = args.duration if args.duration is not None else scenario.run.duration_s
+            mode = f"single port {args.single_port[0]}:{args.single_port[1]}" if args.single_port else \
+                f"ports {args.port_base}..{args.port_base + 10 * (n - 1)}"
+            print(f"swarm-sim: {n} vehicles ({mode}), {len(scenario.mission.targets)} targets, "
+                  f"speedup {args.speedup:g}, {duration:g} s, run folder {out}", flush=True)
+            wall = runtime.run(duration)
+            runtime.write_summary()
+            rate = world.t / wall if wall > 0 else math.inf
+            print(f"swarm-sim: stopped at t={world.t:.2f} s after {wall:.1f} s wall ({rate:.1f}x)", flush=True)
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+        return 0
+    except OSError as exc:
+        print(f"swarm-sim: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - last resort, the exit code says "other"
+        print(f"swarm-sim: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if runtime is not None:
+            runtime.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

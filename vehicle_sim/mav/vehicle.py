@@ -1,0 +1,360 @@
+"""One simulated ArduPlane-like vehicle on MAVLink 2.
+
+The vehicle is a view onto aircraft ``index`` of a :class:`vehicle_sim.world.World`: it
+reports the aircraft's state, serves its mission (:class:`MissionServer`), and turns
+modes and mission changes into :class:`~vehicle_sim.navigator.NavPoint` routes.
+
+Identity: ``sysid = index + 1``, ``compid = 1`` (MAV_COMP_ID_AUTOPILOT1), HEARTBEAT type
+``MAV_TYPE_FIXED_WING`` and autopilot ``MAV_AUTOPILOT_ARDUPILOTMEGA`` with ArduPlane's
+custom mode numbers, so MAVProxy and QGroundControl show mode names.
+
+Modes (ArduPlane numbers)
+    ``AUTO`` (10) flies the mission from the current item; ``LOITER`` (12) and
+    ``CIRCLE`` (1) circle where the aircraft is; ``RTL`` (11) flies home and circles it;
+    ``MANUAL`` (0) keeps the heading. Other modes are refused (``MAV_RESULT_DENIED``).
+    The vehicle starts airborne, armed, in AUTO without a mission, circling its launch
+    point.
+
+Current item rules (ArduPilot's)
+    Entering AUTO (or ``MISSION_START``) with current item 0 starts at item 1.
+    A mission uploaded while none was running (current item 0) starts at item 1 if the
+    vehicle is in AUTO. A mission **replaced in flight keeps the current index**: the
+    vehicle flies on to the *new* list's item with that index (clamped to the last item)
+    until the GCS sets another one with ``MISSION_SET_CURRENT`` or
+    ``MAV_CMD_DO_SET_MISSION_CURRENT``. After the last item the vehicle circles it and the
+    current index stays on it.
+
+Targeting: messages with ``target_system``/``target_component`` are handled when they name
+this vehicle or broadcast (0). Any exception while handling one message is counted and
+the message dropped, so no datagram can stop the vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from planner.geodesy import LocalFrame
+
+from ..guidance import DEFAULT_LOITER_RADIUS_M
+from ..navigator import NavPoint
+from .mission_server import MISSION, MissionItem, MissionServer
+
+__all__ = ["MODES", "Vehicle"]
+
+MANUAL, CIRCLE, AUTO, RTL, LOITER = 0, 1, 10, 11, 12
+MODES = {"MANUAL": MANUAL, "CIRCLE": CIRCLE, "AUTO": AUTO, "RTL": RTL, "LOITER": LOITER}
+FORCE_DISARM_MAGIC = 21196
+
+CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
+#: Reported as ArduPlane 4.5.0 (official), so tools pick the plane's mode table.
+FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255
+
+
+class _Writer:
+    """The file object a pymavlink ``MAVLink`` encoder writes packed bytes to."""
+
+    def __init__(self, sink: Callable[[bytes], None]) -> None:
+        self.write = sink
+
+
+class Vehicle:
+    """MAVLink endpoint of one simulated aircraft.
+
+    Parameters
+    ----------
+    index : int
+        Aircraft index in the world (sysid = index + 1).
+    world : World
+    send : callable(bytes)
+        Transmits one datagram (the runtime routes it to the vehicle's link).
+    frame : LocalFrame
+        Mission origin, for ENU <-> WGS84.
+    clock : callable() -> float
+        Wall clock (s) of the mission protocol timeouts.
+    capacity : int
+        Mission items per type.
+    """
+
+    def __init__(self, index: int, world, send: Callable[[bytes], None], *, frame: LocalFrame,
+                 clock: Callable[[], float] = time.monotonic, capacity: int = 724) -> None:
+        self.index = index
+        self.sysid = index + 1
+        self.compid = mavlink.MAV_COMP_ID_AUTOPILOT1
+        self.world = world
+        self.frame = frame
+        self._send_bytes = send
+        self.mav = mavlink.MAVLink(_Writer(self._write), srcSystem=self.sysid, srcComponent=self.compid)
+        self.mode = AUTO
+        self.armed = True
+        self.current = 0
+        self.errors = 0
+        self.handled = 0
+        self.last_gcs_heartbeat: float | None = None
+        self._clock = clock
+        home_xy = world.start_xy[index]
+        lat, lon, _ = frame.enu_to_geodetic(float(home_xy[0]), float(home_xy[1]), 0.0)
+        self.home_latlon = (float(lat), float(lon))
+        self.home_xy = np.array(home_xy, dtype=float)
+        self.missions = MissionServer(self.mav, self._send_msg, home=self._home_item,
+                                      on_change=self._mission_changed, capacity=capacity, clock=clock)
+        self._nav_seqs: list[int] = []
+
+    # -- transmit ------------------------------------------------------------------------
+    def _write(self, buf) -> None:
+        self._send_bytes(bytes(buf))
+
+    def _send_msg(self, msg) -> None:
+        self.mav.send(msg)
+
+    @property
+    def t_boot_ms(self) -> int:
+        return int(round(self.world.t * 1000.0))
+
+    # -- state helpers -------------------------------------------------------------------
+    def _home_item(self) -> MissionItem:
+        return MissionItem(seq=0, frame=mavlink.MAV_FRAME_GLOBAL, command=mavlink.MAV_CMD_NAV_WAYPOINT, current=0,
+                           autocontinue=1, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+                           x=int(round(self.home_latlon[0] * 1e7)), y=int(round(self.home_latlon[1] * 1e7)),
+                           z=float(self.frame.alt0))
+
+    def _route(self) -> tuple[NavPoint, ...]:
+        """The MISSION list's navigation items as ENU NavPoints (item 0, home, excluded)."""
+        pts = []
+        acc_default = self.world.acceptance_m
+        for it in self.missions.items(MISSION)[1:]:
+            cmd = it.command
+            if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                pts.append(NavPoint(float(self.home_xy[0]), float(self.home_xy[1]), seq=it.seq,
+                                    acceptance_m=acc_default, loiter=True))
+                continue
+            if cmd not in (mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_UNLIM,
+                           mavlink.MAV_CMD_NAV_LOITER_TURNS, mavlink.MAV_CMD_NAV_LOITER_TIME,
+                           mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LOITER_TO_ALT):
+                continue
+            if it.x == 0 and it.y == 0:
+                continue  # "no position" (e.g. a takeoff at the current location)
+            xy = self.frame.latlon_to_xy(np.array([it.lat, it.lon]))
+            acc = acc_default
+            if cmd == mavlink.MAV_CMD_NAV_WAYPOINT and math.isfinite(it.param2) and it.param2 > 0:
+                acc = float(it.param2)
+            radius, direction = DEFAULT_LOITER_RADIUS_M, 1
+            if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM and math.isfinite(it.param3) and it.param3 != 0:
+                radius, direction = abs(float(it.param3)), (1 if it.param3 > 0 else -1)
+            pts.append(NavPoint(float(xy[0]), float(xy[1]), seq=it.seq, acceptance_m=acc,
+                                loiter=cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM, loiter_radius_m=radius,
+                                direction=direction))
+        return tuple(pts)
+
+    def _fly_auto(self) -> None:
+        """Point the navigator at the mission from the current item."""
+        route = self._route()
+        self._nav_seqs = [p.seq for p in route]
+        if not route:
+            self.world.loiter(self.index, self.home_xy)
+            return
+        if self.current == 0:
+            self.current = 1
+        n = self.missions.count(MISSION)
+        self.current = min(self.current, n - 1)
+        idx = next((k for k, s in enumerate(self._nav_seqs) if s >= self.current), len(route) - 1)
+        self.world.set_route(self.index, route, index=idx)
+
+    def _set_mode(self, mode: int) -> bool:
+        if mode not in MODES.values():
+            return False
+        self.mode = mode
+        if mode == AUTO:
+            self._fly_auto()
+        elif mode in (LOITER, CIRCLE):
+            self.world.loiter(self.index)
+        elif mode == RTL:
+            self.world.return_to_launch(self.index, home=self.home_xy)
+        else:
+            self.world.hold_heading(self.index)
+        self.send_heartbeat()
+        return True
+
+    def _set_current(self, seq: int) -> bool:
+        if not 0 <= seq < self.missions.count(MISSION):
+            return False
+        self.current = seq
+        if self.mode == AUTO:
+            self._fly_auto()
+        self.send_mission_current()
+        return True
+
+    def _mission_changed(self, mission_type: int) -> None:
+        if mission_type != MISSION:
+            return
+        n = self.missions.count(MISSION)
+        if n <= 1:
+            self.current = 0
+        elif self.current >= n:
+            self.current = n - 1
+        if self.mode == AUTO:
+            self._fly_auto()
+        self.send_mission_current()
+
+    # -- receive -------------------------------------------------------------------------
+    def handle(self, msg) -> None:
+        """Handle one decoded message (any exception is contained and counted)."""
+        try:
+            self._handle(msg)
+        except Exception:  # noqa: BLE001 - one bad message must never stop the vehicle
+            self.errors += 1
+
+    def _addressed(self, msg) -> bool:
+        ts = getattr(msg, "target_system", None)
+        if ts is None:
+            return True
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, self.sysid) and tc in (0, self.compid)
+
+    def _handle(self, msg) -> None:
+        t = msg.get_type()
+        if t == "BAD_DATA":
+            self.errors += 1
+            return
+        if t == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_GCS:
+                self.last_gcs_heartbeat = self._clock()
+            return
+        if not self._addressed(msg):
+            return
+        self.handled += 1
+        if self.missions.handle(msg):
+            return
+        if t == "MISSION_SET_CURRENT":
+            if not self._set_current(int(msg.seq)):
+                self.send_mission_current()
+        elif t == "COMMAND_LONG":
+            result = self._command(int(msg.command), [msg.param1, msg.param2, msg.param3, msg.param4,
+                                                      msg.param5, msg.param6, msg.param7])
+            self._send_msg(self.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(),
+                                                       msg.get_srcComponent()))
+        elif t == "COMMAND_INT":
+            result = self._command(int(msg.command), [msg.param1, msg.param2, msg.param3, msg.param4,
+                                                      msg.x, msg.y, msg.z])
+            self._send_msg(self.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(),
+                                                       msg.get_srcComponent()))
+        elif t == "SET_MODE":
+            if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                self._set_mode(int(msg.custom_mode))
+        elif t == "PARAM_REQUEST_LIST":
+            # No parameters; say so, so tools stop asking.
+            self._send_msg(self.mav.param_value_encode(b"SYSID_THISMAV", float(self.sysid),
+                                                       mavlink.MAV_PARAM_TYPE_INT32, 1, 0))
+
+    def _command(self, cmd: int, p: list) -> int:
+        ok, no, unsup = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] >= 0.5:
+                self.armed = True
+                return ok
+            # ArduPlane refuses to disarm in flight unless forced.
+            if int(round(p[1])) == FORCE_DISARM_MAGIC:
+                self.armed = False
+                return ok
+            return no
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            if int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return ok if self._set_mode(int(p[1])) else no
+            return no
+        if cmd == mavlink.MAV_CMD_MISSION_START:
+            if not self._route():
+                return no
+            first = int(p[0])
+            self.current = first if first > 0 else 1
+            return ok if self._set_mode(AUTO) else no
+        if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            return ok if self._set_current(int(p[0])) else no
+        if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return ok if self._set_mode(RTL) else no
+        if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM:
+            return ok if self._set_mode(LOITER) else no
+        if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self.send_autopilot_version()
+            return ok
+        if cmd == mavlink.MAV_CMD_GET_HOME_POSITION:
+            self.send_home_position()
+            return ok
+        if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            senders = {
+                mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.send_autopilot_version,
+                mavlink.MAVLINK_MSG_ID_HOME_POSITION: self.send_home_position,
+                mavlink.MAVLINK_MSG_ID_HEARTBEAT: self.send_heartbeat,
+                mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: self.send_mission_current,
+                mavlink.MAVLINK_MSG_ID_SYS_STATUS: self.send_sys_status,
+            }
+            fn = senders.get(int(p[0]))
+            if fn is None:
+                return unsup
+            fn()
+            return ok
+        return unsup
+
+    # -- events from the world -----------------------------------------------------------
+    def on_reached(self, seq: int) -> None:
+        """The navigator reached mission item ``seq``."""
+        self._send_msg(self.mav.mission_item_reached_encode(seq))
+        if self.mode != AUTO:
+            return
+        # The navigator has moved on (or, after the last item, stays on it and circles).
+        cur = self.world.navigator.current_seq(self.index)
+        if cur >= 0:
+            self.current = cur
+        self.send_mission_current()
+
+    # -- telemetry -----------------------------------------------------------------------
+    def send_heartbeat(self) -> None:
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if self.mode == MANUAL:
+            base |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        else:
+            base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
+            if self.mode in (AUTO, RTL, LOITER, CIRCLE):
+                base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
+        status = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
+        self._send_msg(self.mav.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                 base, self.mode, status, 3))
+
+    def send_position(self, lat: float, lon: float) -> None:
+        """GLOBAL_POSITION_INT and ATTITUDE; ``lat``/``lon`` (deg) precomputed in batch."""
+        w, i = self.world, self.index
+        alt = float(w.fleet.alt[i])
+        vel = w.fleet.ground_velocity()[i] if w.fleet.alive[i] else np.zeros(2)
+        psi = float(w.fleet.heading[i])
+        hdg = int(round(math.degrees(psi) * 100.0)) % 36000
+        self._send_msg(self.mav.global_position_int_encode(
+            self.t_boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
+            int(round((self.frame.alt0 + alt) * 1000.0)), int(round(alt * 1000.0)),
+            int(round(vel[1] * 100.0)), int(round(vel[0] * 100.0)), 0, hdg))
+        lat_state = w.fleet.lat[i]
+        self._send_msg(self.mav.attitude_encode(self.t_boot_ms, float(lat_state[3]), 0.0, psi,
+                                                float(lat_state[1]), 0.0, float(lat_state[2])))
+
+    def send_sys_status(self, *, drop_rate_pct: float = 0.0) -> None:
+        self._send_msg(self.mav.sys_status_encode(0, 0, 0, 100, 12600, -1, 100,
+                                                  int(min(10000, drop_rate_pct * 100)), 0, 0, 0, 0, 0))
+
+    def send_mission_current(self) -> None:
+        self._send_msg(self.mav.mission_current_encode(self.current, self.missions.count(MISSION)))
+
+    def send_home_position(self) -> None:
+        lat, lon = self.home_latlon
+        self._send_msg(self.mav.home_position_encode(int(round(lat * 1e7)), int(round(lon * 1e7)),
+                                                     int(round(self.frame.alt0 * 1000)), 0.0, 0.0, 0.0,
+                                                     [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.t_boot_ms * 1000))
+
+    def send_autopilot_version(self) -> None:
+        self._send_msg(self.mav.autopilot_version_encode(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8,
+                                                         [0] * 8, 0, 0, self.sysid))

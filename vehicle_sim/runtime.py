@@ -1,0 +1,322 @@
+"""The networked simulator: the lockstep World plus MAVLink vehicles, feed and clock.
+
+:class:`SimRuntime` owns the sockets. Each loop iteration it reads every link, steps the
+world until simulated time catches up with ``speedup * wall time`` (at most
+:data:`MAX_CATCHUP_STEPS` per iteration, so a slow machine runs slower than asked rather
+than freezing the links), sends the telemetry that is due (rates in *simulated* time,
+HEARTBEAT also at least once per wall second), hands reached items to their vehicles, and
+writes the scans (feed) and truth.
+
+Link modes
+    default: vehicle ``i`` has its own socket sending to ``127.0.0.1:port_base + 10 i``;
+    ``single_port``: every vehicle shares one socket sending to one ``HOST:PORT`` and
+    incoming messages are routed by ``target_system`` (0 = all), as mavlink-router and
+    Skybrush do for swarms.
+
+Faults: killed agents send and answer nothing; link-loss windows drop every datagram of
+the agent's link, both directions; ``packet_loss`` drops each datagram with that
+probability, drawn from the world's seeded ``rng_links``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import selectors
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from .feed import FeedWriter
+from .mav.link import UdpLink
+from .mav.vehicle import Vehicle
+from .world import BASE_DT, World
+
+__all__ = ["RuntimeOptions", "SimRuntime"]
+
+MAX_CATCHUP_STEPS = 200
+_PARSER_RESET_LEN = mavlink.HEADER_LEN_V1 + 2
+
+
+@dataclass(frozen=True)
+class RuntimeOptions:
+    """Options of the networked simulator (all keyword-only in the CLI).
+
+    Parameters
+    ----------
+    speedup : float
+        Simulated seconds per wall second; ``math.inf`` runs as fast as the CPU allows.
+    port_base : int
+        Vehicle ``i`` sends to ``127.0.0.1:port_base + 10 i``.
+    single_port : (host, port), optional
+        All vehicles on one destination, routed by sysid.
+    feed : (host, port), optional
+        Feed v1 datagrams go there.
+    out_dir : path, optional
+        Run folder for ``feed.jsonl``, ``truth.jsonl``, ``safety.json``.
+    telemetry : bool
+        Send MAVLink at all (off: world + feed only, for benchmarks).
+    position_hz : float
+        GLOBAL_POSITION_INT and ATTITUDE rate (simulated Hz), >= 4 by default.
+    """
+
+    speedup: float = 1.0
+    port_base: int = 14550
+    single_port: tuple[str, int] | None = None
+    feed: tuple[str, int] | None = None
+    out_dir: str | Path | None = None
+    telemetry: bool = True
+    position_hz: float = 4.0
+
+    def __post_init__(self) -> None:
+        if not self.speedup > 0:
+            raise ValueError("speedup must be > 0")
+        if not 1 <= self.port_base <= 65535:
+            raise ValueError("port_base must be a UDP port")
+        if not self.position_hz > 0:
+            raise ValueError("position_hz must be > 0")
+
+
+class _Parser:
+    """A pymavlink decoder reset before each datagram (see :mod:`vehicle_sim.mav.link`)."""
+
+    def __init__(self) -> None:
+        self.mav = mavlink.MAVLink(None)
+        self.mav.robust_parsing = True
+        self.bad = 0
+
+    def parse(self, data: bytes) -> list:
+        m = self.mav
+        m.buf = bytearray()
+        m.buf_index = 0
+        m.expected_length = _PARSER_RESET_LEN
+        m.have_prefix_error = False
+        try:
+            msgs = m.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - malformed input from the network
+            self.bad += 1
+            return []
+        return msgs
+
+
+class SimRuntime:
+    """World + vehicles + sockets, run in real (scaled) time.
+
+    Parameters
+    ----------
+    world : World
+    options : RuntimeOptions
+    clock : callable() -> float
+        Wall clock (s), ``time.monotonic`` by default.
+    """
+
+    def __init__(self, world: World, options: RuntimeOptions, *, clock=time.monotonic) -> None:
+        self.world = world
+        self.opt = options
+        self._clock = clock
+        self.faults = world.scenario.faults
+        self.frame = world.scenario.mission.area.origin
+        n = world.n_agents
+        self.links: list[UdpLink] = []
+        self.vehicles: list[Vehicle] = []
+        self.dropped = np.zeros(n, dtype=np.int64)
+        self.sent = np.zeros(n, dtype=np.int64)
+        self._parsers: list[_Parser] = []
+        if options.telemetry:
+            if options.single_port is not None:
+                link = UdpLink(options.single_port, clock=clock)
+                self.links.append(link)
+                self._parsers.append(_Parser())
+                self._link_of = [0] * n
+            else:
+                for i in range(n):
+                    self.links.append(UdpLink(("127.0.0.1", options.port_base + 10 * i), clock=clock))
+                    self._parsers.append(_Parser())
+                self._link_of = list(range(n))
+            for i in range(n):
+                self.vehicles.append(Vehicle(i, world, self._sender(i), frame=self.frame, clock=clock))
+        self._sel = selectors.DefaultSelector()
+        for k, link in enumerate(self.links):
+            self._sel.register(link.sock, selectors.EVENT_READ, k)
+        out = Path(options.out_dir) if options.out_dir is not None else None
+        self.out_dir = out
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+        self.feed = FeedWriter(sensor=world.scenario.sensor.name, udp=options.feed,
+                               jsonl=(out / "feed.jsonl") if out is not None else None)
+        self._truth = open(out / "truth.jsonl", "a", encoding="utf-8") if out is not None else None
+        self._pos_period = max(1, int(round(1.0 / (options.position_hz * BASE_DT))))
+        self._slow_period = int(round(1.0 / BASE_DT))  # 1 Hz
+        self._home_period = int(round(10.0 / BASE_DT))
+        self._last_pos = self._last_slow = self._last_home = -10**9
+        self._last_wall_hb = -math.inf
+        self._stop = False
+        self._wall0 = None
+        self._sim0 = 0.0
+
+    # -- faults --------------------------------------------------------------------------
+    def _lost(self, i: int) -> bool:
+        """Whether one datagram of agent ``i``'s link is lost now."""
+        w = self.world
+        if not w.fleet.alive[i]:
+            return True
+        if self.faults.link_loss and self.faults.link_down(i, w.t):
+            return True
+        if self.faults.packet_loss > 0 and w.rng_links.random() < self.faults.packet_loss:
+            return True
+        return False
+
+    def _sender(self, i: int):
+        link_index = self._link_of[i]
+
+        def send(data: bytes) -> None:
+            if self._lost(i):
+                self.dropped[i] += 1
+                return
+            self.sent[i] += 1
+            self.links[link_index].send(data)
+        return send
+
+    # -- receive -------------------------------------------------------------------------
+    def poll_links(self, timeout: float = 0.0) -> int:
+        """Read and dispatch every pending datagram; returns how many were read."""
+        if not self.links:
+            if timeout > 0:
+                time.sleep(timeout)
+            return 0
+        n = 0
+        for key, _ in self._sel.select(timeout):
+            k = key.data
+            for data in self.links[k].receive():
+                n += 1
+                msgs = self._parsers[k].parse(data)
+                if not msgs:
+                    continue
+                if self.opt.single_port is None:
+                    targets = [k]
+                else:
+                    targets = None
+                for msg in msgs:
+                    if targets is None:
+                        ts = getattr(msg, "target_system", 0) or 0
+                        dest = range(len(self.vehicles)) if ts == 0 else ([ts - 1] if ts <= len(self.vehicles) else [])
+                    else:
+                        dest = targets
+                    for i in dest:
+                        if self._lost(i):
+                            self.dropped[i] += 1
+                            continue
+                        self.vehicles[i].handle(msg)
+        for v in self.vehicles:
+            if v.missions.upload is not None and self.world.fleet.alive[v.index]:
+                v.missions.poll()
+        return n
+
+    # -- telemetry -----------------------------------------------------------------------
+    def send_telemetry(self, *, force_heartbeat: bool = False) -> None:
+        if not self.vehicles:
+            return
+        w = self.world
+        steps = w.n_steps
+        if steps - self._last_pos >= self._pos_period:
+            self._last_pos = steps
+            xy = w.fleet.xy
+            lat, lon, _ = self.frame.enu_to_geodetic(xy[:, 0], xy[:, 1], 0.0)
+            lat = np.atleast_1d(lat)
+            lon = np.atleast_1d(lon)
+            for v in self.vehicles:
+                v.send_position(float(lat[v.index]), float(lon[v.index]))
+        slow = steps - self._last_slow >= self._slow_period
+        now = self._clock()
+        if slow or force_heartbeat or now - self._last_wall_hb >= 1.0:
+            self._last_wall_hb = now
+            for v in self.vehicles:
+                v.send_heartbeat()
+        if slow:
+            self._last_slow = steps
+            for v in self.vehicles:
+                tot = self.sent[v.index] + self.dropped[v.index]
+                v.send_sys_status(drop_rate_pct=100.0 * self.dropped[v.index] / tot if tot else 0.0)
+                v.send_mission_current()
+        if steps - self._last_home >= self._home_period:
+            self._last_home = steps
+            for v in self.vehicles:
+                v.send_home_position()
+
+    # -- outputs -------------------------------------------------------------------------
+    def _emit(self) -> None:
+        w = self.world
+        for ev in w.drain_reached():
+            if self.vehicles:
+                self.vehicles[ev.agent].on_reached(ev.seq)
+        for s in w.drain_scans():
+            self.feed.write(s)
+            if self._truth is not None:
+                self._truth.write(json.dumps(w.truth_record(), separators=(",", ":")) + "\n")
+
+    # -- main loop -----------------------------------------------------------------------
+    def stop(self) -> None:
+        """Ask :meth:`run` to return after the current iteration (signal-safe)."""
+        self._stop = True
+
+    def run(self, duration_s: float, *, wall_limit_s: float | None = None) -> float:
+        """Run until simulated ``duration_s``, :meth:`stop`, or ``wall_limit_s`` of wall time.
+
+        Returns
+        -------
+        float
+            Wall seconds spent.
+        """
+        w = self.world
+        wall0 = self._clock()
+        sim0 = w.t
+        chunk = 5 if math.isinf(self.opt.speedup) else 1
+        self._emit()
+        self.send_telemetry(force_heartbeat=True)
+        while not self._stop and w.t < duration_s - 1e-9:
+            now = self._clock()
+            if wall_limit_s is not None and now - wall0 >= wall_limit_s:
+                break
+            if math.isinf(self.opt.speedup):
+                todo = chunk
+            else:
+                target = sim0 + (now - wall0) * self.opt.speedup
+                todo = min(MAX_CATCHUP_STEPS, int(math.floor((target - w.t) / BASE_DT + 1e-9)))
+            todo = min(todo, int(round((duration_s - w.t) / BASE_DT)))
+            if todo <= 0:
+                wait = (w.t + BASE_DT - sim0) / self.opt.speedup - (now - wall0)
+                self.poll_links(timeout=min(max(wait, 0.0), 0.05))
+                continue
+            pos_left = self._pos_period - (w.n_steps - self._last_pos)
+            while todo > 0:
+                k = min(todo, max(1, pos_left))
+                w.step(k * BASE_DT)
+                todo -= k
+                self._emit()
+                self.send_telemetry()
+                pos_left = self._pos_period
+            self.poll_links(0.0)
+        self._emit()
+        return self._clock() - wall0
+
+    def write_summary(self) -> None:
+        """``safety.json`` in the run folder (when there is one)."""
+        if self.out_dir is None:
+            return
+        summary = self.world.safety_summary()
+        summary["links"] = {"sent": self.sent.tolist(), "dropped": self.dropped.tolist()}
+        summary["feed"] = {"sent": self.feed.sent, "send_errors": self.feed.send_errors,
+                           "truncated": self.feed.truncated}
+        (self.out_dir / "safety.json").write_text(json.dumps(summary, indent=1))
+
+    def close(self) -> None:
+        self._sel.close()
+        for link in self.links:
+            link.close()
+        self.feed.close()
+        if self._truth is not None:
+            self._truth.close()
+            self._truth = None

@@ -105,6 +105,7 @@ class Vehicle:
         self.missions = MissionServer(self.mav, self._send_msg, home=self._home_item,
                                       on_change=self._mission_changed, capacity=capacity, clock=clock)
         self._nav_seqs: list[int] = []
+        self._after_ack: list = []
 
     # -- transmit ------------------------------------------------------------------------
     def _write(self, buf) -> None:
@@ -234,16 +235,19 @@ class Vehicle:
         if t == "MISSION_SET_CURRENT":
             if not self._set_current(int(msg.seq)):
                 self.send_mission_current()
-        elif t == "COMMAND_LONG":
-            result = self._command(int(msg.command), [msg.param1, msg.param2, msg.param3, msg.param4,
-                                                      msg.param5, msg.param6, msg.param7])
+        elif t in ("COMMAND_LONG", "COMMAND_INT"):
+            if t == "COMMAND_LONG":
+                params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+            else:
+                params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z]
+            self._after_ack = []
+            result = self._command(int(msg.command), params)
             self._send_msg(self.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(),
                                                        msg.get_srcComponent()))
-        elif t == "COMMAND_INT":
-            result = self._command(int(msg.command), [msg.param1, msg.param2, msg.param3, msg.param4,
-                                                      msg.x, msg.y, msg.z])
-            self._send_msg(self.mav.command_ack_encode(msg.command, result, 0, 0, msg.get_srcSystem(),
-                                                       msg.get_srcComponent()))
+            # Requested messages follow their ACK (MAV_CMD_REQUEST_MESSAGE's order).
+            for fn in self._after_ack:
+                fn()
+            self._after_ack = []
         elif t == "SET_MODE":
             if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 self._set_mode(int(msg.custom_mode))
@@ -280,10 +284,10 @@ class Vehicle:
         if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM:
             return ok if self._set_mode(LOITER) else no
         if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            self.send_autopilot_version()
+            self._after_ack.append(self.send_autopilot_version)
             return ok
         if cmd == mavlink.MAV_CMD_GET_HOME_POSITION:
-            self.send_home_position()
+            self._after_ack.append(self.send_home_position)
             return ok
         if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
             senders = {
@@ -296,7 +300,7 @@ class Vehicle:
             fn = senders.get(int(p[0]))
             if fn is None:
                 return unsup
-            fn()
+            self._after_ack.append(fn)
             return ok
         return unsup
 

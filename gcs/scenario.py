@@ -90,6 +90,10 @@ def _parse_glmb(t: Table, *, default_births: tuple[BirthComponent, ...]) -> GLMB
         clutter_rate=t.number("clutter_rate", d.clutter_rate, gt=0.0),
         max_hypotheses=t.integer("max_hypotheses", d.max_hypotheses, min=1, max=1_000_000),
         adaptive_birth=t.boolean("adaptive_birth", d.adaptive_birth),
+        adaptive_birth_rate=t.number("adaptive_birth_rate", d.adaptive_birth_rate, gt=0.0),
+        adaptive_birth_sigma_vel=t.number("adaptive_birth_sigma_vel", d.adaptive_birth_sigma_vel, gt=0.0),
+        gibbs_samples=t.integer("gibbs_samples", d.gibbs_samples, min=1, max=1_000_000),
+        gate_probability=t.number("gate_probability", d.gate_probability, gt=0.0, lt=1.0),
         births=births,
     )
     t.done()

@@ -98,6 +98,48 @@ class StatPlanner:
         self.config = config if config is not None else PlannerConfig()
         self.fields = CostFieldCache(grid, workers=workers)
 
+    def _cells(self, name: str, xy) -> tuple[np.ndarray, np.ndarray]:
+        geom = self.grid.geometry
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        outside = np.flatnonzero(~geom.contains(xy))
+        if len(outside):
+            i = int(outside[0])
+            raise ValueError(f"{name} {i} at {tuple(np.round(xy[i], 1))} is outside the planning grid")
+        return xy, geom.world_to_cell(xy)
+
+    def cost_matrix(self, agent_xy, target_xy) -> np.ndarray:
+        """Shortest path lengths (m), shape (N, M), ``inf`` where unreachable."""
+        _, agent_rc = self._cells("agent", agent_xy)
+        _, target_rc = self._cells("target", target_xy)
+        return self.fields.cost_matrix(agent_rc, target_rc)
+
+    def paths(self, agent_xy, goal_xy, pairs) -> tuple[AgentPlan, ...]:
+        """Paths and waypoints for chosen ``(agent, target)`` pairs.
+
+        Parameters
+        ----------
+        agent_xy : array_like of shape (N, 2)
+        goal_xy : array_like of shape (M, 2)
+            Where each target's path ends (its position, or an intercept point).
+        pairs : iterable of (int, int)
+
+        Returns
+        -------
+        tuple of AgentPlan
+            Unreachable pairs are left out.
+        """
+        agent_xy, agent_rc = self._cells("agent", agent_xy)
+        goal_xy, goal_rc = self._cells("goal", goal_xy)
+        out = []
+        for a, t in pairs:
+            path = self.fields.path(agent_rc[a], goal_rc[t])
+            if not path.reachable:
+                continue
+            wps = path_to_waypoints(self.grid, path.cells, start_xy=agent_xy[a], end_xy=goal_xy[t],
+                                    prune=self.config.prune_waypoints)
+            out.append(AgentPlan(int(a), int(t), path, wps))
+        return tuple(out)
+
     def plan(self, agent_xy, target_xy) -> Plan:
         """Assign targets and plan a path for every assigned agent.
 
@@ -119,24 +161,9 @@ class StatPlanner:
         ValueError
             When a position lies outside the grid.
         """
-        geom = self.grid.geometry
-        agent_xy = np.asarray(agent_xy, dtype=float).reshape(-1, 2)
-        target_xy = np.asarray(target_xy, dtype=float).reshape(-1, 2)
-        for name, xy in (("agent", agent_xy), ("target", target_xy)):
-            outside = np.flatnonzero(~geom.contains(xy))
-            if len(outside):
-                i = int(outside[0])
-                raise ValueError(f"{name} {i} at {tuple(np.round(xy[i], 1))} is outside the planning grid")
-        agent_rc = geom.world_to_cell(agent_xy)
-        target_rc = geom.world_to_cell(target_xy)
-        cost = self.fields.cost_matrix(agent_rc, target_rc)
+        cost = self.cost_matrix(agent_xy, target_xy)
         result = assign_targets(cost, spare_agents=self.config.spare_agents,
                                 extra_targets=self.config.extra_targets)
-        plans = []
-        for a, t in result.pairs():
-            path = self.fields.path(agent_rc[a], target_rc[t])
-            wps = path_to_waypoints(self.grid, path.cells, start_xy=agent_xy[a], end_xy=target_xy[t],
-                                    prune=self.config.prune_waypoints)
-            plans.append(AgentPlan(a, t, path, wps))
+        plans = self.paths(agent_xy, target_xy, result.pairs())
         idle = tuple(int(a) for a in np.flatnonzero(result.target_of_agent < 0))
-        return Plan(tuple(plans), result.unassigned_targets, idle, cost)
+        return Plan(plans, result.unassigned_targets, idle, cost)

@@ -1,0 +1,8 @@
+"""The ground station's decisions, free of I/O: two GLMB trackers, identities, the
+replan trigger and the STAT planner, stepped on feed time (see :class:`Brain`)."""
+
+from .brain import Brain
+from .config import BrainConfig
+from .events import MissionOrder, ReplanRecord, ScanInput, VehicleState
+
+__all__ = ["Brain", "BrainConfig", "MissionOrder", "ReplanRecord", "ScanInput", "VehicleState"]

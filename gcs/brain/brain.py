@@ -1,0 +1,306 @@
+"""The brain: the paper's algorithm loop, stepped on feed time, with no I/O.
+
+Inputs are scans (:class:`ScanInput`) and vehicle telemetry (:class:`VehicleState`);
+outputs are :class:`MissionOrder` s. Per scan both GLMB filters step (the target filter
+optionally without the detections the agents explain); every ``replan_period_s`` of feed
+time the agents' and targets' estimates are compared with what the last plan was made
+from, and a replan assigns and plans again when a target moved at least
+``move_threshold_m``, appeared or vanished, or an agent was lost (the paper's trigger,
+extended). Only the agents whose target changed, or whose target moved, get a new mission.
+
+Decisions beyond the paper, each documented in :class:`BrainConfig`: plans start from a
+lead point ahead of each fixed-wing; an assignment is kept unless the new one is better
+by a margin; moving targets are met where they will be (intercept); an agent that reached
+its target stays on it (a captured target is no longer reassigned).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from planner.assignment import InfeasibleAssignmentError, assign_targets
+from planner.frames import heading_vector
+from planner.grid import OccupancyGrid, build_occupancy
+from planner.replan import PlanBasis, replan_decision
+from planner.stat import StatPlanner
+
+from ..scenario import Scenario
+from .config import BrainConfig
+from .events import MissionOrder, ReplanRecord, ScanInput, VehicleState
+from .identity import AgentRegistry, TargetRegistry
+from .intercept import intercept_points
+from .trackers import TrackerPair
+
+__all__ = ["Brain"]
+
+
+class Brain:
+    """Decisions of the ground station.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    config : BrainConfig, optional
+    rng : numpy.random.Generator
+        Source of the trackers' randomness (Gibbs sampling).
+    grid : OccupancyGrid, optional
+        Defaults to the scenario's obstacle map.
+    truth_oracle : callable, optional
+        ``f(t) -> (target_ids, target_xy (M, 2), target_v (M, 2), agent_xy (N, 2),
+        agent_heading (N,), agent_alive (N,))``: plan on these instead of the trackers'
+        estimates (the offline runner's ``--truth-planning``: the same missions with
+        perfect knowledge). The trackers still run, for the metrics.
+    """
+
+    def __init__(self, scenario: Scenario, *, rng: np.random.Generator, config: BrainConfig | None = None,
+                 grid: OccupancyGrid | None = None, truth_oracle=None) -> None:
+        self.scenario = scenario
+        self.config = config if config is not None else BrainConfig()
+        mission = scenario.mission
+        self.bounds = mission.area.bounds_m
+        self.grid = grid if grid is not None else build_occupancy(mission)
+        self.planner = StatPlanner(self.grid, scenario.planner)
+        self.trackers = TrackerPair(scenario.tracker_agents, scenario.tracker_targets, bounds=self.bounds, rng=rng,
+                                    drop_agent_detections=self.config.drop_agent_detections)
+        self.truth_oracle = truth_oracle
+        n = len(mission.agents)
+        self.speeds = np.array([a.speed for a in mission.agents], dtype=float)
+        self.alts = np.array([a.alt for a in mission.agents], dtype=float)
+        self._start_xy = np.array([[a.x, a.y] for a in mission.agents], dtype=float)
+        self._start_heading = np.array([a.heading_rad for a in mission.agents], dtype=float)
+        self.agents: AgentRegistry | None = None
+        self.targets: TargetRegistry | None = None
+        self.assignment: dict[int, int] = {}          # agent -> target id
+        self.captured: dict[int, float] = {}          # agent -> feed time it reached its target
+        self.lost: set[int] = set()
+        self.orders: list[MissionOrder] = []
+        self.replans: list[ReplanRecord] = []
+        self.agent_estimates: list = []
+        self.target_estimates: list = []
+        self.t: float | None = None
+        self._basis: PlanBasis | None = None
+        self._next_check = math.inf
+        self._plan_index = 0
+        self._n = n
+
+    # -- inputs --------------------------------------------------------------------------
+    def start(self, t0: float = 0.0) -> list[MissionOrder]:
+        """The initial plan: launch points to the mission's targets (nominal positions)."""
+        mission = self.scenario.mission
+        cfg = self.config
+        self.t = float(t0)
+        self.agents = AgentRegistry(self._start_xy, self._start_heading, self.speeds, t0=t0, gate_m=cfg.agent_gate_m)
+        seeds = np.array([[tg.x, tg.y] for tg in mission.targets], dtype=float)
+        # The initial plan knows positions, not motion: velocities come from the tracker.
+        self.targets = TargetRegistry(seeds, np.zeros_like(seeds), [tg.t_birth for tg in mission.targets], t0=t0,
+                                      gate_m=cfg.target_gate_m, confirm_scans=cfg.confirm_scans,
+                                      drop_scans=cfg.drop_scans, bounds=self.bounds)
+        self._next_check = t0 + self.scenario.planner.replan_period_s
+        return self._replan(t0, ("initial plan",), initial=True)
+
+    def on_vehicle_state(self, state: VehicleState) -> None:
+        """Telemetry from a vehicle (ignored in the measurement-only mode)."""
+        if self.agents is None:
+            raise RuntimeError("call start() first")
+        if not 0 <= state.agent < self._n:
+            return
+        self.agents.on_telemetry(state.agent, state.t, (state.x, state.y), state.heading)
+        if state.agent in self.lost and self.config.position_source != "tracker":
+            self.lost.discard(state.agent)  # it is back; the next check plans it in
+
+    def on_scan(self, scan: ScanInput) -> list[MissionOrder]:
+        """Step both trackers on a scan; replan when a check is due and the trigger fires."""
+        if self.agents is None:
+            raise RuntimeError("call start() first")
+        cfg = self.config
+        t = scan.t
+        self.t = t
+        # Agents' positions as known before this scan explain their detections; in the
+        # measurement-only mode the agent filter's own estimates do.
+        known = None
+        if cfg.position_source != "tracker":
+            known = np.array([self.agents.state(i, t, source="telemetry", fresh_s=cfg.telemetry_fresh_s)[0]
+                              for i in range(self._n) if i not in self.lost]).reshape(-1, 2)
+        agent_est, target_est = self.trackers.step(t, scan.detections, agent_positions=known)
+        self.agent_estimates = agent_est
+        self.target_estimates = target_est
+        self.agents.update(t, [e.label for e in agent_est], [e.position for e in agent_est],
+                           [e.velocity for e in agent_est], fresh_s=cfg.telemetry_fresh_s)
+        self.targets.update(t, [e.label for e in target_est], [e.position for e in target_est],
+                            [e.velocity for e in target_est])
+        self._update_lost(t)
+        self._update_captures(t)
+        if t + 1e-9 < self._next_check:
+            return []
+        period = self.scenario.planner.replan_period_s
+        while self._next_check <= t + 1e-9:
+            self._next_check += period
+        decision = self._decide(t)
+        if decision is None:
+            return []
+        return self._replan(t, decision.reasons, decision=decision)
+
+    # -- state ---------------------------------------------------------------------------
+    def agent_state(self, agent: int, t: float | None = None):
+        """``(xy, heading, last_seen)`` under the configured position source."""
+        t = self.t if t is None else t
+        if self.truth_oracle is not None:
+            _, _, _, axy, ahead, _ = self.truth_oracle(t)
+            return axy[agent].copy(), float(ahead[agent]), t
+        return self.agents.state(agent, t, source=self.config.position_source, fresh_s=self.config.telemetry_fresh_s)
+
+    def live_targets(self, t: float | None = None):
+        """``(ids, xy (K, 2), v (K, 2))`` the planner works on now."""
+        t = self.t if t is None else t
+        if self.truth_oracle is not None:
+            ids, xy, v, *_ = self.truth_oracle(t)
+            return tuple(ids), np.asarray(xy, float).reshape(-1, 2), np.asarray(v, float).reshape(-1, 2)
+        return self.targets.live(t)
+
+    def alive_agents(self) -> list[int]:
+        if self.truth_oracle is not None:
+            alive = self.truth_oracle(self.t)[5]
+            return [i for i in range(self._n) if alive[i]]
+        return [i for i in range(self._n) if i not in self.lost]
+
+    @property
+    def mission_complete(self) -> bool:
+        """Every agent alive has reached its target, and as many targets are reached as can be."""
+        alive = self.alive_agents()
+        if not alive:
+            return False
+        ids, _, _ = self.live_targets()
+        reached = {self.assignment[i] for i in alive if i in self.captured and i in self.assignment}
+        need = min(len(alive), len(ids))
+        return all(i in self.captured for i in alive if i in self.assignment) and len(reached) >= need
+
+    # -- internals -----------------------------------------------------------------------
+    def _update_lost(self, t: float) -> None:
+        if self.truth_oracle is not None:
+            return
+        src = self.config.position_source
+        for i in range(self._n):
+            if i not in self.lost and t - self.agents.last_seen(i, source=src) > self.config.agent_timeout_s:
+                self.lost.add(i)
+
+    def _update_captures(self, t: float) -> None:
+        ids, xy, _ = self.live_targets(t)
+        where = dict(zip(ids, xy))
+        radius = self.scenario.planner.acceptance_radius_m
+        for i, tid in self.assignment.items():
+            if i in self.captured or i in self.lost or tid not in where:
+                continue
+            pos, _, _ = self.agent_state(i, t)
+            if np.hypot(*(pos - where[tid])) <= radius:
+                self.captured[i] = t
+
+    def _decide(self, t: float):
+        ids, xy, _ = self.live_targets(t)
+        decision = replan_decision(self._basis, target_ids=ids, target_xy=xy, agent_ids=tuple(self.alive_agents()),
+                                   move_threshold_m=self.scenario.planner.move_threshold_m)
+        return decision if decision.replan else None
+
+    def _lead_point(self, xy: np.ndarray, heading: float, speed: float) -> np.ndarray:
+        xmin, ymin, xmax, ymax = self.bounds
+        lead = xy + heading_vector(heading) * speed * self.config.lead_time_s
+        eps = 1e-6
+        return np.clip(lead, [xmin + eps, ymin + eps], [xmax - eps, ymax - eps])
+
+    def _replan(self, t: float, reasons, *, initial: bool = False, decision=None) -> list[MissionOrder]:
+        t_start = time.perf_counter()  # compute time of the decision, for the log; decisions never read it
+        cfg = self.config
+        planner_cfg = self.scenario.planner
+        alive = self.alive_agents()
+        # Agents that reached their target stay on it; the others are (re)assigned.
+        locked = {i: self.assignment[i] for i in alive if i in self.captured and i in self.assignment}
+        ids, txy, tv = self.live_targets(t)
+        where = {tid: k for k, tid in enumerate(ids)}
+        locked = {i: tid for i, tid in locked.items() if tid in where}
+        free_agents = [i for i in alive if i not in locked]
+        free_targets = [k for k, tid in enumerate(ids) if tid not in set(locked.values())]
+        states = {i: self.agent_state(i, t) for i in alive}
+        start_xy = np.array([states[i][0] if initial else self._lead_point(states[i][0], states[i][1], self.speeds[i])
+                             for i in free_agents]).reshape(-1, 2)
+        xmin, ymin, xmax, ymax = self.bounds
+        start_xy = np.clip(start_xy, [xmin, ymin], [xmax, ymax])
+        new_assignment: dict[int, int] = dict(locked)
+        aims: dict[int, np.ndarray] = {i: txy[where[tid]] for i, tid in locked.items()}
+        kept = False
+        if free_agents and free_targets:
+            f_xy, f_v = txy[free_targets], tv[free_targets]
+            cost = self.planner.cost_matrix(start_xy, f_xy)
+            if cfg.intercept and not initial:
+                aim, length = intercept_points(start_xy, self.speeds[free_agents], f_xy, f_v, cost,
+                                               bounds=self.bounds, iterations=cfg.intercept_iterations)
+            else:
+                aim = np.broadcast_to(f_xy[None, :, :], cost.shape + (2,))
+                length = cost
+            try:
+                cand = assign_targets(length, spare_agents=planner_cfg.spare_agents,
+                                      extra_targets=planner_cfg.extra_targets)
+                pairs = cand.pairs()
+            except InfeasibleAssignmentError:
+                pairs = []
+            pairs, kept = self._keep_or_switch(pairs, length, free_agents, [ids[k] for k in free_targets])
+            for a, k in pairs:
+                agent = free_agents[a]
+                new_assignment[agent] = ids[free_targets[k]]
+                aims[agent] = aim[a, k]
+        # Who gets a new mission: new or changed assignments, and agents whose target moved.
+        moved = set(decision.moved) if decision is not None else set()
+        orders = []
+        self._plan_index += 0 if initial else 1
+        for agent in sorted(new_assignment):
+            tid = new_assignment[agent]
+            old = self.assignment.get(agent)
+            if not initial and old == tid and tid not in moved and agent not in getattr(decision, "agents_joined", ()):
+                continue
+            why = ("initial plan" if initial else
+                   f"assigned target {tid}" + (f" (was {old})" if old is not None and old != tid else "")
+                   + "; " + "; ".join(reasons))
+            order = self._order(agent, tid, aims[agent], states[agent], t, why, lead=not initial and agent not in locked)
+            if order is not None:
+                orders.append(order)
+        self.assignment = new_assignment
+        live_agents = tuple(alive)
+        self._basis = PlanBasis(target_ids=ids, target_xy=txy, agent_ids=live_agents)
+        self.orders.extend(orders)
+        self.replans.append(ReplanRecord(t=t, plan_index=self._plan_index, reasons=tuple(reasons),
+                                         assignments=tuple(sorted(new_assignment.items())), kept_previous=kept,
+                                         compute_s=time.perf_counter() - t_start))
+        return orders
+
+    def _keep_or_switch(self, pairs, length, free_agents, free_ids):
+        """Keep the previous assignment unless the new one is better by the margin."""
+        prev = [(a, free_ids.index(self.assignment[ag])) for a, ag in enumerate(free_agents)
+                if ag in self.assignment and self.assignment[ag] in free_ids]
+        prev = [(a, k) for a, k in prev if np.isfinite(length[a, k])]
+        if not prev or not pairs:
+            return pairs, False
+        new_targets = {k for _, k in pairs}
+        old_targets = {k for _, k in prev}
+        # The old assignment must still cover as much as the new one, agents and targets.
+        if len(prev) < len(pairs) or len(old_targets) < len(new_targets):
+            return pairs, False
+        total_new = sum(length[a, k] for a, k in pairs)
+        total_old = sum(length[a, k] for a, k in prev)
+        if total_new < total_old * (1.0 - self.config.switch_margin):
+            return pairs, False
+        return prev, True
+
+    def _order(self, agent, tid, aim, state, t, why, *, lead: bool) -> MissionOrder | None:
+        xy, heading, _ = state
+        start = self._lead_point(xy, heading, self.speeds[agent]) if lead else xy
+        plans = self.planner.paths(np.array([start]), np.array([aim]), [(0, 0)])
+        if not plans:
+            return None
+        wps = plans[0].waypoints
+        if lead:
+            wps = np.vstack([xy[None, :], wps])
+        if len(wps) < 2:
+            wps = np.vstack([xy[None, :], aim[None, :]])
+        return MissionOrder(agent=agent, t=t, waypoints=wps, target_id=int(tid), reason=why,
+                            plan_index=self._plan_index)

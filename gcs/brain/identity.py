@@ -1,0 +1,285 @@
+"""Who is who: stable target ids over tracker labels, and agent tracks matched to vehicles.
+
+A GLMB label is fixed for a track's life, but a track can die (missed detections, an
+agent flying over its target) and be born again with a new label. The planner must not
+see that as one target vanishing and another appearing, or every glitch would reassign
+the swarm. :class:`TargetRegistry` keeps one stable integer id per target: a new track
+takes over the id of a known target whose track is gone when it is born within a gate of
+where that target should be now, and the mission's targets are the first ids (their
+scenario indices), so a plan can always be traced back to the scenario.
+
+:class:`AgentRegistry` does the same for agents, which have a fixed identity (the
+vehicle): each agent track is matched to the vehicle whose telemetry, or last estimate,
+it is closest to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+__all__ = ["AgentRegistry", "TargetRegistry"]
+
+
+def _gated_matching(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
+    """Minimum-cost matching keeping only pairs within ``gate``."""
+    if cost.size == 0:
+        return []
+    big = gate * 10.0 + 1.0
+    work = np.where(cost <= gate, cost, big)
+    rows, cols = linear_sum_assignment(work)
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if cost[r, c] <= gate]
+
+
+@dataclass
+class _Target:
+    id: int
+    xy: np.ndarray
+    v: np.ndarray
+    t_last: float
+    t_active: float = 0.0          # may be bound to a track from this time on
+    label: tuple | None = None
+    streak: int = 0                # scans in a row with a bound track
+    missing: int = 0               # scans in a row without one
+    confirmed: bool = False
+    gone: bool = False
+
+    def predicted(self, t: float) -> np.ndarray:
+        return self.xy + self.v * max(0.0, t - self.t_last)
+
+
+class TargetRegistry:
+    """Stable target ids over tracker labels.
+
+    Parameters
+    ----------
+    seeds_xy, seeds_v : ndarray of shape (M, 2)
+        The mission's targets (nominal positions and velocities); they get ids ``0..M-1``.
+    seeds_t_birth : ndarray of shape (M,)
+        When each mission target appears; those present at ``t0`` count as live from the
+        start (the initial plan is made on them), later ones once a track confirms them.
+    t0 : float
+    gate_m : float
+    confirm_scans, drop_scans : int
+    bounds : (xmin, ymin, xmax, ymax)
+        Extrapolated positions are kept inside the area.
+    """
+
+    def __init__(self, seeds_xy, seeds_v, seeds_t_birth, *, t0: float, gate_m: float, confirm_scans: int,
+                 drop_scans: int, bounds) -> None:
+        self.gate_m = gate_m
+        self.confirm_scans = confirm_scans
+        self.drop_scans = drop_scans
+        self.bounds = bounds
+        self._targets: list[_Target] = []
+        for j, (xy, v, tb) in enumerate(zip(np.asarray(seeds_xy, float), np.asarray(seeds_v, float),
+                                            np.asarray(seeds_t_birth, float))):
+            present = tb <= t0
+            # A seed known at the start is confirmed: the mission initiator vouched for it.
+            # It gets acquisition time before it can be dropped (tracks need scans to form).
+            self._targets.append(_Target(j, xy.copy(), v.copy(), t_last=max(t0, tb), t_active=tb,
+                                         confirmed=present, missing=-confirm_scans))
+        self._by_label: dict[tuple, _Target] = {}
+
+    def _clip(self, xy: np.ndarray) -> np.ndarray:
+        xmin, ymin, xmax, ymax = self.bounds
+        return np.clip(xy, [xmin, ymin], [xmax, ymax])
+
+    def update(self, t: float, labels, positions, velocities) -> None:
+        """Take one scan's target estimates.
+
+        Parameters
+        ----------
+        t : float
+        labels : sequence of (int, int)
+        positions, velocities : ndarray of shape (K, 2)
+        """
+        positions = np.asarray(positions, float).reshape(-1, 2)
+        velocities = np.asarray(velocities, float).reshape(-1, 2)
+        seen: set[int] = set()
+        unbound = []
+        for k, label in enumerate(map(tuple, labels)):
+            tgt = self._by_label.get(label)
+            if tgt is None:
+                unbound.append(k)
+            else:
+                self._observe(tgt, t, positions[k], velocities[k])
+                seen.add(tgt.id)
+        # Labels that vanished free their target for a successor track.
+        live_labels = set(map(tuple, labels))
+        for label in [lb for lb in self._by_label if lb not in live_labels]:
+            self._by_label.pop(label).label = None
+        if unbound:
+            cands = [g for g in self._targets if g.label is None and g.id not in seen and t >= g.t_active - 1.0]
+            if cands:
+                pred = np.array([self._clip(g.predicted(t)) for g in cands])
+                cost = np.hypot(*(positions[unbound][:, None, :] - pred[None, :, :]).transpose(2, 0, 1))
+                for r, c in _gated_matching(cost, self.gate_m):
+                    k = unbound[r]
+                    g = cands[c]
+                    g.label = tuple(labels[k])
+                    g.gone = False
+                    self._by_label[g.label] = g
+                    self._observe(g, t, positions[k], velocities[k])
+                    seen.add(g.id)
+            for k in unbound:
+                label = tuple(labels[k])
+                if label in self._by_label:
+                    continue
+                g = _Target(len(self._targets), positions[k].copy(), velocities[k].copy(), t_last=t, t_active=t,
+                            label=label)
+                self._targets.append(g)
+                self._by_label[label] = g
+                self._observe(g, t, positions[k], velocities[k])
+                seen.add(g.id)
+        for g in self._targets:
+            if g.id not in seen and t >= g.t_active:
+                g.streak = 0
+                g.missing += 1
+                if g.confirmed and g.missing >= self.drop_scans:
+                    g.gone = True
+
+    def _observe(self, g: _Target, t: float, xy: np.ndarray, v: np.ndarray) -> None:
+        g.xy = xy.copy()
+        g.v = v.copy()
+        g.t_last = t
+        g.streak = max(g.streak, 0) + 1
+        g.missing = 0
+        g.gone = False
+        if g.streak >= self.confirm_scans:
+            g.confirmed = True
+
+    def live(self, t: float) -> tuple[tuple[int, ...], np.ndarray, np.ndarray]:
+        """Targets that count now: ``(ids, positions (K, 2), velocities (K, 2))``.
+
+        A target whose track is missing for a scan or two is extrapolated from its last
+        estimate; the mission's targets not yet acquired stand at their nominal positions.
+        """
+        ids, xy, v = [], [], []
+        for g in self._targets:
+            if g.confirmed and not g.gone and t >= g.t_active:
+                ids.append(g.id)
+                xy.append(self._clip(g.predicted(t)))
+                v.append(g.v)
+        return tuple(ids), np.array(xy).reshape(-1, 2), np.array(v).reshape(-1, 2)
+
+    def label_of(self, target_id: int) -> tuple | None:
+        return self._targets[target_id].label if 0 <= target_id < len(self._targets) else None
+
+
+@dataclass
+class _Agent:
+    xy: np.ndarray
+    heading: float
+    speed: float
+    track_xy: np.ndarray | None = None
+    track_v: np.ndarray | None = None
+    track_t: float = -np.inf
+    tel_xy: np.ndarray | None = None
+    tel_heading: float = 0.0
+    tel_t: float = -np.inf
+    label: tuple | None = None
+
+
+class AgentRegistry:
+    """Agent tracks matched to vehicles, and each vehicle's best position now.
+
+    Parameters
+    ----------
+    start_xy : ndarray of shape (N, 2)
+    start_heading : ndarray of shape (N,)
+        Radians clockwise from north.
+    speed : ndarray of shape (N,)
+        Forward speeds (m/s).
+    t0 : float
+    gate_m : float
+    """
+
+    def __init__(self, start_xy, start_heading, speed, *, t0: float, gate_m: float) -> None:
+        self.gate_m = gate_m
+        self.t0 = t0
+        self._agents = [_Agent(np.asarray(xy, float).copy(), float(h), float(s))
+                        for xy, h, s in zip(start_xy, start_heading, speed)]
+        self._by_label: dict[tuple, int] = {}
+
+    @property
+    def n(self) -> int:
+        return len(self._agents)
+
+    def on_telemetry(self, agent: int, t: float, xy, heading: float) -> None:
+        a = self._agents[agent]
+        if t >= a.tel_t:
+            a.tel_xy = np.asarray(xy, float).copy()
+            a.tel_heading = float(heading)
+            a.tel_t = float(t)
+
+    def _reference(self, a: _Agent, t: float, fresh_s: float) -> np.ndarray:
+        if a.tel_xy is not None and t - a.tel_t <= fresh_s:
+            return a.tel_xy
+        if a.track_xy is not None:
+            return a.track_xy + a.track_v * (t - a.track_t)
+        if a.tel_xy is not None:
+            return a.tel_xy
+        return a.xy
+
+    def update(self, t: float, labels, positions, velocities, *, fresh_s: float) -> None:
+        """Take one scan's agent estimates and match new tracks to vehicles."""
+        positions = np.asarray(positions, float).reshape(-1, 2)
+        velocities = np.asarray(velocities, float).reshape(-1, 2)
+        labels = [tuple(lb) for lb in labels]
+        live = set(labels)
+        for label in [lb for lb in self._by_label if lb not in live]:
+            self._agents[self._by_label.pop(label)].label = None
+        unbound = []
+        for k, label in enumerate(labels):
+            i = self._by_label.get(label)
+            if i is None:
+                unbound.append(k)
+                continue
+            a = self._agents[i]
+            # A bound track that drifted far from fresh telemetry is not this agent's any more.
+            if a.tel_xy is not None and t - a.tel_t <= fresh_s and np.hypot(*(positions[k] - a.tel_xy)) > 2 * self.gate_m:
+                del self._by_label[label]
+                a.label = None
+                unbound.append(k)
+                continue
+            a.track_xy, a.track_v, a.track_t = positions[k].copy(), velocities[k].copy(), t
+        free = [i for i, a in enumerate(self._agents) if a.label is None]
+        if unbound and free:
+            refs = np.array([self._reference(self._agents[i], t, fresh_s) for i in free])
+            pos = positions[unbound]
+            cost = np.hypot(*(pos[:, None, :] - refs[None, :, :]).transpose(2, 0, 1))
+            for r, c in _gated_matching(cost, self.gate_m):
+                k, i = unbound[r], free[c]
+                a = self._agents[i]
+                a.label = labels[k]
+                self._by_label[a.label] = i
+                a.track_xy, a.track_v, a.track_t = positions[k].copy(), velocities[k].copy(), t
+
+    def state(self, agent: int, t: float, *, source: str, fresh_s: float) -> tuple[np.ndarray, float, float]:
+        """``(position (2,), heading (rad), last seen (s))`` of one agent under a position source."""
+        a = self._agents[agent]
+        tel_ok = a.tel_xy is not None and source in ("both", "telemetry")
+        trk_ok = a.track_xy is not None and source in ("both", "tracker")
+        use_tel = tel_ok and (source == "telemetry" or t - a.tel_t <= fresh_s or not trk_ok or a.tel_t >= a.track_t)
+        if use_tel:
+            return a.tel_xy.copy(), a.tel_heading, a.tel_t
+        if trk_ok:
+            v = a.track_v
+            heading = float(np.arctan2(v[0], v[1])) if np.hypot(*v) > 1.0 else a.heading
+            return a.track_xy + v * max(0.0, t - a.track_t), heading, a.track_t
+        return a.xy.copy(), a.heading, self.t0
+
+    def last_seen(self, agent: int, *, source: str) -> float:
+        a = self._agents[agent]
+        seen = [self.t0]
+        if source in ("both", "telemetry"):
+            seen.append(a.tel_t)
+        if source in ("both", "tracker"):
+            seen.append(a.track_t)
+        return max(seen)
+
+    def speed(self, agent: int) -> float:
+        return self._agents[agent].speed

@@ -1,0 +1,143 @@
+"""Mission metrics from truth: what the offline runner measures, per run and over seeds.
+
+:class:`MissionJudge` watches a run from the simulator's truth: which true target each
+agent's assigned target id is, when the agent comes within the acceptance radius of it (a
+capture), and when the mission is complete (as many distinct targets captured, each by
+its assigned agent, as there are agents alive and targets live, and every agent alive has
+reached its own). :class:`TrackingScore` accumulates OSPA per scan and OSPA(2) over a
+sliding window for one tracker. :func:`summarise` turns per-run metrics into mean,
+median and 90 % interval over seeds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tracker.metrics import ospa_components, ospa2
+
+__all__ = ["MissionJudge", "TrackingScore", "summarise"]
+
+
+class MissionJudge:
+    """Captures and completion from truth.
+
+    Parameters
+    ----------
+    n_agents, n_targets : int
+    radius_m : float
+        Acceptance radius: a capture is an agent this close to its assigned target.
+    """
+
+    def __init__(self, n_agents: int, n_targets: int, *, radius_m: float) -> None:
+        self.radius_m = radius_m
+        self.n_targets = n_targets
+        self.capture_t = np.full(n_targets, np.nan)            # first capture of each true target
+        self.agent_capture_t = np.full(n_agents, np.nan)        # when each agent reached its current target
+        self._assigned = np.full(n_agents, -1)
+        self.t_complete = math.nan
+
+    def true_target_of(self, target_id: int, est_xy, truth_xy, truth_alive) -> int:
+        """The true target a brain target id stands for: the mission's ids are the scenario
+        indices; a target found later is the live true target nearest its estimate."""
+        if 0 <= target_id < self.n_targets:
+            return int(target_id)
+        if est_xy is None or not np.any(truth_alive):
+            return -1
+        d = np.hypot(*(np.asarray(truth_xy) - np.asarray(est_xy)).T)
+        d[~np.asarray(truth_alive)] = np.inf
+        return int(np.argmin(d))
+
+    def update(self, t: float, assigned_true: np.ndarray, agent_xy, agent_alive, target_xy, target_alive) -> None:
+        """One look at the truth; ``assigned_true[i]`` is agent i's true target or -1."""
+        assigned_true = np.asarray(assigned_true)
+        changed = assigned_true != self._assigned
+        self.agent_capture_t[changed] = np.nan
+        self._assigned = assigned_true.copy()
+        for i, j in enumerate(assigned_true):
+            if j < 0 or not agent_alive[i] or not target_alive[j] or not np.isnan(self.agent_capture_t[i]):
+                continue
+            if np.hypot(*(agent_xy[i] - target_xy[j])) <= self.radius_m:
+                self.agent_capture_t[i] = t
+                if np.isnan(self.capture_t[j]):
+                    self.capture_t[j] = t
+        if math.isnan(self.t_complete) and self._complete(agent_alive, target_alive):
+            self.t_complete = t
+
+    def _complete(self, agent_alive, target_alive) -> bool:
+        alive = np.flatnonzero(agent_alive)
+        if len(alive) == 0:
+            return False
+        mine = [i for i in alive if self._assigned[i] >= 0]
+        if not all(not np.isnan(self.agent_capture_t[i]) for i in mine):
+            return False
+        reached = {int(self._assigned[i]) for i in mine}
+        return len(reached) >= min(len(alive), int(np.sum(target_alive)))
+
+    @property
+    def complete(self) -> bool:
+        return not math.isnan(self.t_complete)
+
+
+class TrackingScore:
+    """OSPA (per scan) and OSPA(2) (sliding window) of one tracker against truth.
+
+    Parameters
+    ----------
+    c, p : float
+        Cut-off (m) and order (the paper's evaluation: c = 100 m, p = 1).
+    window : int
+        Scans per OSPA(2) window.
+    """
+
+    def __init__(self, *, c: float = 100.0, p: float = 1.0, window: int = 10) -> None:
+        self.c, self.p, self.window = c, p, window
+        self.t: list[float] = []
+        self.ospa: list[float] = []
+        self.ospa2: list[float] = []
+        self.n_est: list[int] = []
+        self.n_true: list[int] = []
+        self._est_hist: list[dict] = []
+        self._true_hist: list[dict] = []
+
+    def update(self, t: float, est: dict, truth: dict) -> None:
+        """``est`` and ``truth`` map a track label / true id to its position (2,)."""
+        X = np.array(list(truth.values())).reshape(-1, 2)
+        Y = np.array(list(est.values())).reshape(-1, 2)
+        self.t.append(t)
+        self.ospa.append(ospa_components(X, Y, c=self.c, p=self.p).distance)
+        self.n_est.append(len(est))
+        self.n_true.append(len(truth))
+        self._est_hist.append(est)
+        self._true_hist.append(truth)
+        self._est_hist = self._est_hist[-self.window:]
+        self._true_hist = self._true_hist[-self.window:]
+        self.ospa2.append(ospa2(self._tracks(self._true_hist), self._tracks(self._est_hist), c=self.c, p=self.p).distance)
+
+    @staticmethod
+    def _tracks(hist: list[dict]) -> np.ndarray:
+        keys = sorted({k for h in hist for k in h})
+        out = np.full((len(keys), len(hist), 2), np.nan)
+        for j, h in enumerate(hist):
+            for i, k in enumerate(keys):
+                if k in h:
+                    out[i, j] = h[k]
+        return out
+
+    def summary(self) -> dict:
+        card = np.abs(np.array(self.n_est) - np.array(self.n_true)) if self.t else np.zeros(0)
+        return {
+            "ospa_mean_m": float(np.mean(self.ospa)) if self.ospa else None,
+            "ospa2_mean_m": float(np.mean(self.ospa2)) if self.ospa2 else None,
+            "cardinality_error_mean": float(np.mean(card)) if len(card) else None,
+        }
+
+
+def summarise(values) -> dict:
+    """Mean, median and 90 % interval (5th-95th percentile) of finite values."""
+    arr = np.array([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    if len(arr) == 0:
+        return {"n": 0, "mean": None, "median": None, "p05": None, "p95": None}
+    return {"n": int(len(arr)), "mean": float(arr.mean()), "median": float(np.median(arr)),
+            "p05": float(np.percentile(arr, 5)), "p95": float(np.percentile(arr, 95))}

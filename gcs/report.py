@@ -1,0 +1,198 @@
+"""The run folder's report: figures in the style of the paper and ``report.md``.
+
+* ``truth.png``: true agent and target trajectories, start (o) and end (x) markers,
+  obstacles as black dots (the paper's Figures 4, 6, 8, 10);
+* ``estimates.png``: both GLMB filters' estimates as black-outlined circles over the
+  clutter drawn as transparent grey triangles (Figures 3, 5, 7, 9);
+* ``ospa.png``: OSPA, OSPA(2) and cardinality over time for both trackers;
+* ``plans.png``: the planned paths of every replan, lighter for older plans.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_report"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _area_axes(ax, run):
+    xmin, ymin, xmax, ymax = run.scenario.mission.area.bounds_m
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
+    ax.set_aspect("equal")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+
+
+def _obstacle_dots(ax, run, **kw):
+    grid = run.grid
+    rc = np.argwhere(grid.blocked)
+    xy = grid.geometry.cell_to_world(rc)
+    ax.plot(xy[:, 0], xy[:, 1], "s", color="black", ms=kw.get("ms", 2.2), alpha=kw.get("alpha", 0.55), lw=0,
+            label="obstacle")
+
+
+def _truth_figure(run, path: Path):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 6.6))
+    _obstacle_dots(ax, run)
+    A = np.array([t["agents"] for t in run.truth])          # (K, N, 2)
+    T = np.array([t["targets"] for t in run.truth])         # (K, M, 2)
+    a_alive = np.array([t["agent_alive"] for t in run.truth])
+    t_alive = np.array([t["target_alive"] for t in run.truth])
+    for i in range(A.shape[1]):
+        k = np.flatnonzero(a_alive[:, i])
+        if len(k):
+            ax.plot(A[k, i, 0], A[k, i, 1], "-", color="tab:blue", lw=1.4, label="agent" if i == 0 else None)
+            ax.plot(A[k[0], i, 0], A[k[0], i, 1], "o", mfc="none", mec="red", ms=9, mew=2)
+            ax.plot(A[k[-1], i, 0], A[k[-1], i, 1], "x", color="red", ms=9, mew=2)
+    for j in range(T.shape[1]):
+        k = np.flatnonzero(t_alive[:, j])
+        if len(k):
+            ax.plot(T[k, j, 0], T[k, j, 1], "-", color="tab:orange", lw=1.6, label="target" if j == 0 else None)
+            ax.plot(T[k[0], j, 0], T[k[0], j, 1], "o", mfc="none", mec="red", ms=9, mew=2)
+            ax.plot(T[k[-1], j, 0], T[k[-1], j, 1], "x", color="red", ms=9, mew=2)
+    _area_axes(ax, run)
+    ax.set_title("Ground truth: agents and targets (o start, x end), obstacles")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _estimates_figure(run, path: Path):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 6.6))
+    clutter = [det[mask] for _, det, mask in run.scans if len(det)]
+    if clutter:
+        c = np.concatenate(clutter)
+        ax.plot(c[:, 0], c[:, 1], "^", color="grey", alpha=0.12, ms=3, lw=0, label="clutter")
+    for key, colour, label in (("agents", "tab:blue", "agent estimates"), ("targets", "tab:orange", "target estimates")):
+        pts = np.array([[e["x"], e["y"]] for line in run.estimates for e in line[key]]).reshape(-1, 2)
+        if len(pts):
+            ax.plot(pts[:, 0], pts[:, 1], "o", mfc=colour, mec="black", mew=0.8, ms=5, lw=0, label=label)
+    _area_axes(ax, run)
+    ax.set_title("GLMB estimates (agents, targets) over clutter")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _ospa_figure(run, path: Path):
+    plt = _plt()
+    s = run.metrics["ospa_series"]
+    t = np.array(s["t"])
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
+    for col, key in enumerate(("agents", "targets")):
+        ax = axes[0, col]
+        ax.plot(t, s[key], label="OSPA", lw=1.2)
+        ax.plot(t, s[f"{key}_ospa2"], label="OSPA(2), 10 scans", lw=1.2)
+        ax.set_ylim(0, 105)
+        ax.set_ylabel("m (c = 100, p = 1)")
+        ax.set_title(f"{key} tracker")
+        ax.legend(fontsize=8)
+        ax = axes[1, col]
+        n_est, n_true = s[f"{key}_card"]
+        ax.step(t, n_true, where="post", color="black", lw=1.5, label="true")
+        ax.step(t, n_est, where="post", color="tab:red", lw=1.0, label="estimated")
+        ax.set_ylabel("cardinality")
+        ax.set_xlabel("time (s)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plans_figure(run, path: Path):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 6.6))
+    _obstacle_dots(ax, run, alpha=0.35)
+    n_plans = max((o.plan_index for o in run.orders), default=0) + 1
+    cmap = plt.get_cmap("tab10")
+    for o in run.orders:
+        age = o.plan_index / max(n_plans - 1, 1)
+        ax.plot(o.waypoints[:, 0], o.waypoints[:, 1], "-", color=cmap(o.agent % 10), lw=0.9,
+                alpha=0.25 + 0.75 * age)
+    for i, a in enumerate(run.scenario.mission.agents):
+        ax.plot(a.x, a.y, "o", mfc="none", mec=cmap(i % 10), ms=9, mew=2, label=f"agent {i + 1}")
+    _area_axes(ax, run)
+    ax.set_title(f"Planned paths over {n_plans} plans (darker: later)")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fmt(v, unit=""):
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.2f}{unit}"
+    return f"{v}{unit}"
+
+
+def write_report(run, out_dir: Path, *, seeds_summary: dict | None = None, title: str = "Mission report") -> Path:
+    """Write the figures and ``report.md`` of one run into ``out_dir``; returns the report's path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    figures = {}
+    if run.truth:
+        for name, fn in (("truth", _truth_figure), ("estimates", _estimates_figure), ("ospa", _ospa_figure),
+                         ("plans", _plans_figure)):
+            fn(run, out_dir / f"{name}.png")
+            figures[name] = f"{name}.png"
+    m = run.metrics
+    lines = [f"# {title}", "",
+             f"Seed {m['seed']}; planning on {'truth' if m['truth_planning'] else 'tracker estimates'}.", "",
+             "| metric | value |", "|---|---|",
+             f"| mission completed | {m['completed']} |",
+             f"| time to complete | {_fmt(m['t_complete_s'], ' s')} |",
+             f"| capture times per target | {', '.join(_fmt(v) for v in m['capture_t_s'])} (s) |",
+             f"| path flown per agent | {', '.join(f'{v:.0f}' for v in m['path_flown_m'])} (m) |",
+             f"| obstacle cell entries | {m['obstacle_entries']} |",
+             f"| replans | {m['replans']} |",
+             f"| agents tracker: OSPA / OSPA(2) / card. error | {_fmt(m['agents']['ospa_mean_m'])} m / "
+             f"{_fmt(m['agents']['ospa2_mean_m'])} m / {_fmt(m['agents']['cardinality_error_mean'])} |",
+             f"| targets tracker: OSPA / OSPA(2) / card. error | {_fmt(m['targets']['ospa_mean_m'])} m / "
+             f"{_fmt(m['targets']['ospa2_mean_m'])} m / {_fmt(m['targets']['cardinality_error_mean'])} |",
+             f"| brain compute per scan (median / max) | {m['brain_s_per_scan_median'] * 1e3:.1f} ms / "
+             f"{m['brain_s_per_scan_max'] * 1e3:.1f} ms |",
+             f"| real-time factor (whole loop / brain only) | {_fmt(m['real_time_factor'])} / {_fmt(m['brain_real_time_factor'])} |",
+             f"| agents lost (brain) / killed (truth) | {m['lost_agents']} / {m['killed_agents']} |",
+             ""]
+    if seeds_summary:
+        s = seeds_summary["summary"]
+        lines += ["## Over seeds", "", f"{s['n_runs']} runs, completion rate {s['completion_rate']:.0%}.", "",
+                  "| metric | mean | median | 90 % interval |", "|---|---|---|---|"]
+        for key in ("t_complete_s", "replans", "obstacle_entries", "path_flown_m", "targets_ospa_m", "targets_ospa2_m",
+                    "targets_card_error", "agents_ospa_m", "agents_card_error", "brain_s_per_scan", "real_time_factor"):
+            v = s[key]
+            lines.append(f"| {key} | {_fmt(v['mean'])} | {_fmt(v['median'])} | "
+                         f"{_fmt(v['p05'])} - {_fmt(v['p95'])} |")
+        if "price_of_uncertainty" in seeds_summary:
+            lines += ["", f"Price of uncertainty (completion time, tracker-driven / truth-driven, mean over seeds "
+                          f"where both completed): {_fmt(seeds_summary['price_of_uncertainty'])}"]
+        lines.append("")
+    for name, file in figures.items():
+        lines += [f"![{name}]({file})", ""]
+    report = out_dir / "report.md"
+    report.write_text("\n".join(lines))
+    metrics = {k: v for k, v in m.items() if k != "ospa_series"}
+    payload = {"run": metrics}
+    if seeds_summary:
+        payload["seeds"] = seeds_summary
+    (out_dir / "metrics.json").write_text(json.dumps(payload, indent=1))
+    return report

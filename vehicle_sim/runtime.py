@@ -254,8 +254,9 @@ class SimRuntime:
                 self.vehicles[ev.agent].on_reached(ev.seq)
         for s in w.drain_scans():
             self.feed.write(s)
+        for rec in w.drain_truth():
             if self._truth is not None:
-                self._truth.write(json.dumps(w.truth_record(), separators=(",", ":")) + "\n")
+                self._truth.write(json.dumps(rec, separators=(",", ":")) + "\n")
 
     # -- main loop -----------------------------------------------------------------------
     def stop(self) -> None:

@@ -83,6 +83,7 @@ class World:
         self._scan_period_steps = 1.0 / (scenario.sensor.rate_hz * BASE_DT)
         self._next_scan = 0
         self._scans: list[Scan] = []
+        self._truths: list[dict] = []
         self._reached: list[Reached] = []
         self._kills = sorted(scenario.faults.kills, key=lambda k: k.t)
         self.killed_at: dict[int, float] = {}
@@ -151,6 +152,8 @@ class World:
             t = self.t
             objs = np.concatenate([self.fleet.xy[self.fleet.alive], self.targets.xy[self.targets.alive(t)]])
             self._scans.append(scan(objs, self.scenario.sensor, self.bounds, rng=self.rng_sensor, seq=k, t=t))
+            # The truth at the instant of the scan, for evaluation beside the feed.
+            self._truths.append(self.truth_record())
 
     # -- missions and modes (what the MAVLink layer or the offline runner calls) ---------
     def set_route(self, i: int, route: tuple[NavPoint, ...], *, index: int = 0) -> None:
@@ -194,6 +197,11 @@ class World:
     def drain_scans(self) -> list[Scan]:
         """Scans produced since the last call, oldest first."""
         out, self._scans = self._scans, []
+        return out
+
+    def drain_truth(self) -> list[dict]:
+        """:meth:`truth_record` taken at each scan since the last call (one per scan)."""
+        out, self._truths = self._truths, []
         return out
 
     def drain_reached(self) -> list[Reached]:

@@ -59,6 +59,7 @@ class Fleet:
         self.lat[:, 4] = np.pi - np.mod(np.pi - h, 2.0 * np.pi)
         self.alive = np.ones(n, dtype=bool)
         self.loop = loop
+        self._vel: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -78,17 +79,23 @@ class Fleet:
         lat = self.lat if lat is None else lat
         s, c = np.sin(lat[:, 4]), np.cos(lat[:, 4])
         v = lat[:, 0]
-        return np.stack([self.speed * s + v * c, self.speed * c - v * s], axis=1)
+        out = np.empty((lat.shape[0], 2))
+        out[:, 0] = self.speed * s + v * c
+        out[:, 1] = self.speed * c - v * s
+        return out
 
     def step(self, psi_des: np.ndarray) -> None:
         """Advance every live aircraft by ``dt`` toward its heading command (N,) (rad)."""
-        old_vel = self.ground_velocity()
+        old_vel = self._vel if self._vel is not None else self.ground_velocity()
         new = self.loop.step(self.lat, psi_des)
         new_vel = self.ground_velocity(new)
-        dead = ~self.alive
-        if dead.any():
+        if not self.alive.all():
+            dead = ~self.alive
             new[dead] = self.lat[dead]
             new_vel[dead] = 0.0
+            old_vel = old_vel.copy()
             old_vel[dead] = 0.0
         self.xy += (0.5 * self.dt) * (old_vel + new_vel)
         self.lat = new
+        # The end velocity of this step is the start velocity of the next one.
+        self._vel = new_vel

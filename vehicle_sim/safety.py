@@ -56,23 +56,31 @@ class SafetyMonitor:
                target_alive: np.ndarray) -> None:
         """Record one step at simulated time ``t``; positions are (N, 2) and (M, 2) ENU m."""
         if target_xy.shape[0]:
-            d = np.hypot(agent_xy[:, None, 0] - target_xy[None, :, 0], agent_xy[:, None, 1] - target_xy[None, :, 1])
-            d = np.where(agent_alive[:, None] & target_alive[None, :], d, np.inf)
-            closer = d < self.min_dist
+            dx = agent_xy[:, None, 0] - target_xy[None, :, 0]
+            dy = agent_xy[:, None, 1] - target_xy[None, :, 1]
+            d = np.sqrt(dx * dx + dy * dy)
+            live = agent_alive[:, None] & target_alive[None, :]
+            closer = (d < self.min_dist) & live
             if closer.any():
-                self.min_dist = np.where(closer, d, self.min_dist)
-                self.t_min_dist = np.where(closer, t, self.t_min_dist)
-            arrived = (d <= self.arrival_radius_m) & np.isnan(self.t_arrival)
-            if arrived.any():
-                self.t_arrival = np.where(arrived, t, self.t_arrival)
-        geom = self.grid.geometry
-        rc = geom.world_to_cell(agent_xy)
-        inside = geom.contains(agent_xy)
-        blocked = self.grid.blocked[rc[:, 0], rc[:, 1]] & inside & agent_alive
+                self.min_dist[closer] = d[closer]
+                self.t_min_dist[closer] = t
+                arrived = closer & (d <= self.arrival_radius_m) & np.isnan(self.t_arrival)
+                if arrived.any():
+                    self.t_arrival[arrived] = t
+        # Cell lookup inline (this runs at 100 Hz for every agent): same cells as
+        # GridGeometry.world_to_cell, points outside the grid never count as entries.
+        g = self.grid.geometry
+        col = np.floor((agent_xy[:, 0] - g.xmin) / g.cell_m).astype(np.int64)
+        row = np.floor((agent_xy[:, 1] - g.ymin) / g.cell_m).astype(np.int64)
+        inside = (col >= 0) & (col < g.n_cols) & (row >= 0) & (row < g.n_rows)
+        if not inside.all():
+            col = np.where(inside, col, 0)
+            row = np.where(inside, row, 0)
+        blocked = self.grid.blocked[row, col] & inside & agent_alive
         new = blocked & ~self._in_blocked
         if new.any():
             for i in np.flatnonzero(new):
-                self.entries.append(ObstacleEntry(agent=int(i), t=float(t), row=int(rc[i, 0]), col=int(rc[i, 1])))
+                self.entries.append(ObstacleEntry(agent=int(i), t=float(t), row=int(row[i]), col=int(col[i])))
         self._in_blocked = blocked
 
     def summary(self, route_ends: np.ndarray | None = None) -> dict:

@@ -150,3 +150,32 @@ def test_packet_loss_draws_are_seeded(write_scenario):
     c = World(sc, seed=99).rng_links.random(50)
     assert not np.array_equal(a, c)
     assert math.isclose(float((a < 0.5).mean()), 0.5, abs_tol=0.25)
+
+
+def test_without_mission_each_agent_circles_its_start_point(write_scenario):
+    sc = load_sim_scenario(write_scenario())
+    w = World(sc)
+    w.run_until(120.0)
+    d = []
+    for _ in range(200):
+        w.step(0.1)
+        d.append(np.hypot(*(w.agent_xy - w.start_xy).T))
+    d = np.array(d)
+    # default loiter radius 80 m for both agents (25 and 20 m/s), after settling
+    np.testing.assert_allclose(d.mean(axis=0), 80.0, atol=2.0)
+    assert d.max() < 84.0 and d.min() > 76.0
+
+
+def test_set_mission_then_loiter_at_last_point(write_scenario):
+    sc = load_sim_scenario(write_scenario())
+    w = World(sc)
+    w.set_mission(0, [[600.0, 400.0], [600.0, 1000.0]], acceptance_m=30.0)
+    events = w.run_until(200.0)
+    assert [(e.agent, e.seq) for e in events] == [(0, 1), (0, 2)]
+    assert events[0].t == pytest.approx((600.0 - 30.0 - 100.0) / 25.0, abs=0.05)  # straight east first
+    assert w.navigator.complete[0]
+    r = []
+    for _ in range(100):
+        w.step(0.2)
+        r.append(math.dist(w.agent_xy[0], (600.0, 1000.0)))
+    assert 75.0 < min(r) and max(r) < 85.0

@@ -28,6 +28,23 @@ def _parser() -> argparse.ArgumentParser:
                       help="write one QGC WPL 110 mission file per agent into DIR")
     plan.add_argument("--plot", type=Path, metavar="FILE.png", help="save a figure of the plan")
 
+    off = sub.add_parser("offline", help="lockstep evaluation in one process, no sockets; metrics over seeds")
+    off.add_argument("scenario", type=Path)
+    off.add_argument("--seeds", type=int, default=1, metavar="N", help="seeds run.seed .. run.seed + N - 1")
+    off.add_argument("--seed", type=int, default=None, help="first seed (default: the scenario's [run] seed)")
+    off.add_argument("--out", type=Path, metavar="DIR", help="run folder (default runs/<UTC time>)")
+    off.add_argument("--truth-planning", action="store_true",
+                     help="also plan on true positions and report the price of uncertainty")
+    off.add_argument("--no-intercept", action="store_true", help="plan to targets' current positions (the paper)")
+    off.add_argument("--position-source", choices=("both", "tracker", "telemetry"), default="both",
+                     help="where agent positions come from (default both)")
+    off.add_argument("--duration", type=float, default=None, help="override [run] duration_s")
+
+    track = sub.add_parser("track", help="run both trackers over a recorded feed")
+    track.add_argument("feed", type=Path, help="feed v1 .jsonl file")
+    track.add_argument("--scenario", type=Path, required=True)
+    track.add_argument("--out", type=Path, metavar="TRACKS.jsonl", help="default: stdout")
+
     bench = sub.add_parser("bench", help="benchmark tables, peers side by side")
     bench.add_argument("which", nargs="?", default="all", choices=("all", "planner", "tracker", "sim"))
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="options passed to the benchmark")
@@ -61,6 +78,100 @@ def _cmd_plan(args) -> int:
     return EXIT_OK
 
 
+def _run_dir(out: Path | None) -> Path:
+    if out is not None:
+        return out
+    from datetime import datetime, timezone
+
+    return Path("runs") / datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+
+
+def _cmd_offline(args) -> int:
+    from .brain import BrainConfig
+    from .offline import run_offline, summarise_runs, write_run_folder
+    from .report import write_report
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.seeds < 1:
+        print("swarm-gcs: --seeds must be >= 1", file=sys.stderr)
+        return EXIT_USAGE
+    first = scenario.run.seed if args.seed is None else args.seed
+    cfg = BrainConfig(intercept=not args.no_intercept, position_source=args.position_source)
+    out = _run_dir(args.out)
+    runs, truth_runs = [], []
+    shown = None
+    for k in range(args.seeds):
+        seed = first + k
+        r = run_offline(args.scenario, seed=seed, brain_config=cfg, duration_s=args.duration, keep_history=k == 0)
+        if k == 0:
+            shown = r
+        m = {key: v for key, v in r.metrics.items() if key != "ospa_series"}
+        runs.append(m)
+        line = (f"seed {seed}: {'completed in ' + format(m['t_complete_s'], '.0f') + ' s' if m['completed'] else 'NOT completed'}, "
+                f"{m['replans']} replans, target OSPA {m['targets']['ospa_mean_m']:.1f} m, "
+                f"brain {m['brain_s_per_scan_median'] * 1e3:.1f} ms/scan, RTF {m['real_time_factor']}")
+        if args.truth_planning:
+            tr = run_offline(args.scenario, seed=seed, brain_config=cfg, duration_s=args.duration,
+                             truth_planning=True, keep_history=False)
+            tm = {key: v for key, v in tr.metrics.items() if key != "ospa_series"}
+            truth_runs.append(tm)
+            line += f"; truth-planned: {format(tm['t_complete_s'], '.0f') + ' s' if tm['completed'] else 'NOT completed'}"
+        print(line, flush=True)
+    seeds = {"runs": runs, "summary": summarise_runs(runs)}
+    if truth_runs:
+        seeds["truth_runs"] = truth_runs
+        seeds["truth_summary"] = summarise_runs(truth_runs)
+        ratios = [a["t_complete_s"] / b["t_complete_s"] for a, b in zip(runs, truth_runs)
+                  if a["completed"] and b["completed"] and b["t_complete_s"]]
+        seeds["price_of_uncertainty"] = float(sum(ratios) / len(ratios)) if ratios else None
+    write_run_folder(shown, out, args.scenario)
+    report = write_report(shown, out, seeds_summary=seeds, title=f"Offline run: {args.scenario.stem}")
+    s = seeds["summary"]
+    print(f"completion {s['completion_rate']:.0%} over {s['n_runs']} seeds; "
+          f"median time to complete {s['t_complete_s']['median']} s")
+    if truth_runs:
+        print(f"truth-planned completion {seeds['truth_summary']['completion_rate']:.0%}; "
+              f"price of uncertainty {seeds['price_of_uncertainty']}")
+    print(f"report: {report}")
+    return EXIT_OK
+
+
+def _cmd_track(args) -> int:
+    import numpy as np
+
+    from .brain.trackers import TrackerPair
+    from .feed import FeedValidator
+    from .offline import estimates_line
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    try:
+        lines = args.feed.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as exc:
+        print(f"swarm-gcs: cannot read {args.feed}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
+    validator = FeedValidator(frame=scenario.mission.area.origin)
+    pair = TrackerPair(scenario.tracker_agents, scenario.tracker_targets, bounds=scenario.mission.area.bounds_m,
+                       rng=np.random.default_rng(scenario.run.seed))
+    out = open(args.out, "w", encoding="utf-8") if args.out else sys.stdout
+    try:
+        for text in lines:
+            if not text.strip():
+                continue
+            scan = validator.accept(text)
+            if scan is None:
+                continue
+            agents, targets = pair.step(scan.t, scan.detections)
+            out.write(json.dumps(estimates_line(scan.t, agents, targets)) + "\n")
+    finally:
+        if out is not sys.stdout:
+            out.close()
+    rejected = ", ".join(f"{k} {v}" for k, v in sorted(validator.rejected.items())) or "none"
+    print(f"{validator.accepted} scans tracked; rejected: {rejected}", file=sys.stderr)
+    return EXIT_OK
+
+
 def _cmd_bench(args) -> int:
     import importlib
 
@@ -74,7 +185,7 @@ def _cmd_bench(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handlers = {"plan": _cmd_plan, "bench": _cmd_bench}
+    handlers = {"plan": _cmd_plan, "offline": _cmd_offline, "track": _cmd_track, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except ScenarioError as exc:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vehicle_sim.feed import encode_scan
 from vehicle_sim.scenario import load_sim_scenario
 from vehicle_sim.world import World
 
@@ -56,6 +57,8 @@ class OfflineRun:
     orders: list = field(default_factory=list)
     replans: list = field(default_factory=list)
     events: list = field(default_factory=list)
+    feed_lines: list = field(default_factory=list)
+    truth_lines: list = field(default_factory=list)
     grid: object = None
     scenario: Scenario | None = None
 
@@ -154,6 +157,8 @@ def run_offline(scenario_path, *, seed: int | None = None, truth_planning: bool 
             line = estimates_line(s.t, brain.agent_estimates, brain.target_estimates)
             run.events.append({"kind": "estimates", **line})
             if keep_history:
+                run.feed_lines.append(encode_scan(s, sensor=sim_sc.sensor.name).decode())
+                run.truth_lines.append(world.truth_record())
                 run.estimates.append(line)
                 run.scans.append((s.t, s.detections.copy(), s.source < 0))
                 run.truth.append({"t": s.t, "agents": world.agent_xy.copy(), "agent_alive": world.agent_alive.copy(),
@@ -243,5 +248,15 @@ def summarise_runs(runs: list[dict]) -> dict:
     }
 
 
-def write_json(path: Path, obj) -> None:
-    path.write_text(json.dumps(obj, indent=1, default=float))
+def write_run_folder(run: OfflineRun, out_dir: Path, scenario_path) -> None:
+    """The run folder of DESIGN.md, less the tlogs (no MAVLink offline): the scenario,
+    ``feed.jsonl``, ``truth.jsonl``, ``events.jsonl`` (report and metrics come from
+    :func:`gcs.report.write_report`)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "scenario.toml").write_text(Path(scenario_path).read_text())
+    (out_dir / "feed.jsonl").write_text("".join(line + "\n" for line in run.feed_lines))
+    (out_dir / "truth.jsonl").write_text("".join(json.dumps(t) + "\n" for t in run.truth_lines))
+    with open(out_dir / "events.jsonl", "w") as f:
+        for e in run.events:
+            f.write(json.dumps(e) + "\n")

@@ -26,6 +26,7 @@ from planner.frames import heading_vector
 from planner.grid import OccupancyGrid, build_occupancy
 from planner.replan import PlanBasis, replan_decision
 from planner.stat import StatPlanner
+from planner.waypoints import segment_clear
 
 from ..scenario import Scenario
 from .config import BrainConfig
@@ -204,10 +205,20 @@ class Brain:
         return decision if decision.replan else None
 
     def _lead_point(self, xy: np.ndarray, heading: float, speed: float) -> np.ndarray:
+        """Where the vehicle will be after ``lead_time_s`` on its heading, kept in the area
+        and short of any obstacle in the way (halved until the straight leg is clear)."""
         xmin, ymin, xmax, ymax = self.bounds
-        lead = xy + heading_vector(heading) * speed * self.config.lead_time_s
         eps = 1e-6
-        return np.clip(lead, [xmin + eps, ymin + eps], [xmax - eps, ymax - eps])
+        xy = np.clip(xy, [xmin + eps, ymin + eps], [xmax - eps, ymax - eps])
+        step = heading_vector(heading) * speed * self.config.lead_time_s
+        geom = self.grid.geometry
+        own = tuple(int(v) for v in geom.world_to_cell(xy))
+        for _ in range(6):
+            lead = np.clip(xy + step, [xmin + eps, ymin + eps], [xmax - eps, ymax - eps])
+            if segment_clear(self.grid, xy, lead, allow_cells=[own]):
+                return lead
+            step = step / 2.0
+        return xy
 
     def _replan(self, t: float, reasons, *, initial: bool = False, decision=None) -> list[MissionOrder]:
         t_start = time.perf_counter()  # compute time of the decision, for the log; decisions never read it

@@ -1,0 +1,130 @@
+"""Feed v1 ingest: validate scans (datagrams or ``.jsonl`` lines), count what is refused.
+
+The schema is in ``docs/feed.md``. :class:`FeedValidator` is the one gate every scan goes
+through, live or replayed: a bad scan raises nothing, it is refused with a short reason
+(``"json"``, ``"version"``, ``"seq-order"``, ...), counted, and the caller keeps running.
+Nothing here executes or evaluates input: ``json.loads`` parses it, then each field is
+checked by type and range before any number reaches a filter.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.geodesy import LocalFrame
+
+from .brain.events import ScanInput
+
+__all__ = ["FeedRejected", "FeedValidator", "MAX_DATAGRAM", "decode_scan"]
+
+MAX_DATAGRAM = 65536
+MAX_DETECTIONS = 5000
+
+
+class FeedRejected(ValueError):
+    """A scan was refused; ``reason`` is a short, countable code."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        self.reason = reason
+        super().__init__(f"{reason}: {detail}")
+
+
+@dataclass(frozen=True, eq=False)
+class DecodedScan:
+    sensor: str
+    scan: ScanInput
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def decode_scan(data: bytes | str, *, frame: LocalFrame) -> DecodedScan:
+    """Validate one feed v1 object and convert its detections to ENU.
+
+    Raises
+    ------
+    FeedRejected
+    """
+    if isinstance(data, str):
+        data = data.encode("utf-8", errors="surrogatepass")
+    if len(data) > MAX_DATAGRAM:
+        raise FeedRejected("oversize", f"{len(data)} bytes > {MAX_DATAGRAM}")
+    try:
+        obj = json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise FeedRejected("utf8", str(exc)) from None
+    except (ValueError, RecursionError) as exc:
+        raise FeedRejected("json", str(exc)[:120]) from None
+    if not isinstance(obj, dict):
+        raise FeedRejected("not-object", f"top level is {type(obj).__name__}")
+    if obj.get("type") != "scan":
+        raise FeedRejected("type", f"type is {obj.get('type')!r}, not 'scan'")
+    if obj.get("v") != 1 or isinstance(obj.get("v"), bool):
+        raise FeedRejected("version", f"v is {obj.get('v')!r}; this ground station reads feed v1")
+    sensor = obj.get("sensor")
+    if not isinstance(sensor, str) or not 0 < len(sensor) <= 64:
+        raise FeedRejected("field-sensor", "sensor must be a string of 1-64 characters")
+    seq = obj.get("seq")
+    if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq < 2**63:
+        raise FeedRejected("field-seq", f"seq must be a non-negative integer, got {seq!r}")
+    t = obj.get("t")
+    if not _finite(t):
+        raise FeedRejected("field-t", f"t must be a finite number, got {t!r}")
+    fr = obj.get("frame")
+    if fr not in ("enu", "wgs84"):
+        raise FeedRejected("field-frame", f"frame must be 'enu' or 'wgs84', got {fr!r}")
+    dets = obj.get("detections")
+    if not isinstance(dets, list):
+        raise FeedRejected("field-detections", "detections must be an array")
+    if len(dets) > MAX_DETECTIONS:
+        raise FeedRejected("too-many-detections", f"{len(dets)} > {MAX_DETECTIONS}")
+    for d in dets:
+        if not (isinstance(d, list) and len(d) == 2 and _finite(d[0]) and _finite(d[1])):
+            raise FeedRejected("detection", f"each detection must be [a, b] with finite numbers, got {str(d)[:40]}")
+    arr = np.array(dets, dtype=float).reshape(-1, 2)
+    if fr == "wgs84":
+        if len(arr) and (np.any(np.abs(arr[:, 0]) > 90) or np.any(np.abs(arr[:, 1]) > 180)):
+            raise FeedRejected("detection", "wgs84 detections must be [lat_deg, lon_deg]")
+        arr = frame.latlon_to_xy(arr) if len(arr) else arr
+    return DecodedScan(sensor, ScanInput(float(t), int(seq), arr))
+
+
+class FeedValidator:
+    """The gate of the feed: decodes, checks order per sensor, counts refusals by reason.
+
+    Parameters
+    ----------
+    frame : LocalFrame
+        The mission's origin, for ``wgs84`` scans.
+    """
+
+    def __init__(self, *, frame: LocalFrame) -> None:
+        self.frame = frame
+        self.accepted = 0
+        self.rejected: Counter[str] = Counter()
+        self._last: dict[str, tuple[int, float]] = {}
+        self.last_error: str | None = None
+
+    def accept(self, data: bytes | str) -> ScanInput | None:
+        """The scan if it is well-formed and newer than the last one of its sensor; else None."""
+        try:
+            dec = decode_scan(data, frame=self.frame)
+            last = self._last.get(dec.sensor)
+            if last is not None:
+                if dec.scan.seq <= last[0]:
+                    raise FeedRejected("seq-order", f"seq {dec.scan.seq} after {last[0]} (duplicate or out of order)")
+                if dec.scan.t < last[1]:
+                    raise FeedRejected("time-order", f"t {dec.scan.t} before {last[1]}")
+        except FeedRejected as exc:
+            self.rejected[exc.reason] += 1
+            self.last_error = str(exc)
+            return None
+        self._last[dec.sensor] = (dec.scan.seq, dec.scan.t)
+        self.accepted += 1
+        return dec.scan

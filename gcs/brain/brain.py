@@ -272,7 +272,7 @@ class Brain:
             why = ("initial plan" if initial else
                    f"assigned target {tid}" + (f" (was {old})" if old is not None and old != tid else "")
                    + "; " + "; ".join(reasons))
-            order = self._order(agent, tid, aims[agent], states[agent], t, why, lead=not initial and agent not in locked)
+            order = self._order(agent, tid, aims[agent], states[agent], t, why, lead=not initial)
             if order is not None:
                 orders.append(order)
         self.assignment = new_assignment

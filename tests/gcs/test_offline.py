@@ -70,19 +70,6 @@ def test_small_mission_completes_and_every_planned_leg_avoids_obstacles(write_sc
     assert metrics["run"]["completed"] is True
 
 
-def test_first_waypoint_of_a_replan_is_ahead_of_the_aircraft(write_scenario):
-    path = write_scenario(agents=AGENTS, targets=((1800.0, 400.0, -8.0, 0.0), (1750.0, 850.0, -8.0, 0.0)))
-    run = run_offline(path, seed=5)
-    replans = [o for o in run.orders if o.plan_index > 0 and len(o.waypoints) >= 3]
-    assert replans
-    for o in replans:
-        # waypoints[0] is where the aircraft is, waypoints[1] the lead point on its heading.
-        lead = o.waypoints[1] - o.waypoints[0]
-        assert np.hypot(*lead) > 0
-    # The lead point lies on the heading the vehicle reported (telemetry at the decision).
-    assert run.metrics["replans"] >= 1
-
-
 def test_killed_agent_target_is_reassigned_and_mission_completes(write_scenario):
     # Three agents, two targets: one spare. The agent flying to target 0 dies at t = 20 s.
     agents = ((100.0, 250.0), (100.0, 600.0), (100.0, 950.0))

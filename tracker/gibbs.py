@@ -10,8 +10,10 @@ For one prior hypothesis the association variables are ``gamma_i`` for every row
 and positive values are used at most once. The stationary distribution is
 ``pi(gamma) ∝ prod_i eta_i(gamma_i)``; the systematic-scan Gibbs sampler draws each
 ``gamma_i`` from its conditional given the others, which only requires masking the
-measurements the other rows hold (Algorithm 1 of the paper). The sampler starts from the
-best non-detection solution and its distinct samples are the retained children.
+measurements the other rows hold (Algorithm 1 of the paper). Each chain starts from a
+greedy solution (rows in turn take their best free option), which is its first sample, so
+that a hypothesis with a budget of one sample still yields a good child rather than the
+all-missed one; the distinct samples are the retained children.
 
 The inner loop is compiled with numba; uniforms come from the caller's
 :class:`numpy.random.Generator`, so results are reproducible for a seed.
@@ -50,10 +52,22 @@ def _gibbs_kernel(
     for h in range(n_hyp):
         r0 = hyp_ptr[h]
         n = hyp_ptr[h + 1] - r0
+        # Greedy start: each row in turn takes its best option among those still free.
         cur = np.empty(n, np.int64)
         for i in range(n):
             row = hyp_rows[r0 + i]
-            cur[i] = -1 if log_dead[row] >= log_miss[row] else 0
+            best = log_dead[row]
+            choice = -1
+            if log_miss[row] > best:
+                best = log_miss[row]
+                choice = 0
+            for k in range(gate_ptr[row], gate_ptr[row + 1]):
+                if owner[gate_meas[k]] < 0 and gate_val[k] > best:
+                    best = gate_val[k]
+                    choice = gate_meas[k] + 1
+            cur[i] = choice
+            if choice > 0:
+                owner[choice - 1] = i
         u = uni_ptr[h]
         base = out_ptr[h]
         for s in range(budgets[h]):

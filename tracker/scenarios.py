@@ -145,14 +145,17 @@ def many_targets_truth(
     n_sites: int = 10,
     n_scans: int = 100,
     wave_every: int = 10,
-    speed_range: tuple[float, float] = (2.0, 6.0),
+    speed_range: tuple[float, float] = (8.0, 12.0),
+    spread_deg: float = 45.0,
     bounds: tuple[float, float, float, float] = VO_BOUNDS,
 ) -> tuple[Truth, tuple[BirthComponent, ...]]:
     """A scale case: ``n_targets`` born in waves at ``n_sites`` sites, all alive to the end.
 
     Sites are on a ring of radius 60 % of the region's half-width; wave ``w`` (at scan
-    ``w * wave_every``) gives birth to one target per site, with a random heading and a
-    speed in ``speed_range`` m/s, so the number present grows to ``n_targets``.
+    ``w * wave_every``) gives birth to one target per site, heading towards the centre
+    within ``spread_deg`` degrees, at a speed in ``speed_range`` m/s (so a wave has left
+    its site before the next one, and the default 100 scans keep every target inside the
+    region); the number present grows to ``n_targets``.
 
     Returns
     -------
@@ -169,7 +172,7 @@ def many_targets_truth(
     births = np.zeros(n_targets, dtype=np.int64)
     for n in range(n_targets):
         site = sites[n % n_sites]
-        heading = rng.uniform(0.0, 2.0 * np.pi)
+        heading = ang[n % n_sites] + np.pi + np.deg2rad(rng.uniform(-spread_deg, spread_deg))
         speed = rng.uniform(*speed_range)
         starts[n] = [site[0], speed * np.cos(heading), site[1], speed * np.sin(heading)]
         births[n] = (n // n_sites) * wave_every

@@ -7,7 +7,12 @@ Cases
   [-1000, 1000]^2, four LMB birth terms r = 0.03 with std 10 at (0, 0), (400, -600),
   (-800, -200), (-200, 800); 12 targets born and dying over 100 scans, up to 10 present).
 * ``50-targets``: 50 targets born in five waves at ten sites (std 10, r = 0.03), all alive
-  from scan 20 on, lambda = 60; statistics over the scans where all 50 are present.
+  from scan 40 on, lambda = 60; statistics over the scans where all 50 are present.
+
+Our filter runs twice: with the configured birth terms only (``GLMB (ours)``, the
+standard benchmark set-up) and with the measurement-driven birth of Reuter et al. added
+(``GLMB + adaptive birth``), which re-acquires a target whose track was lost (with
+configured births only, a lost target is found again only if it passes a birth site).
 
 For each case and seed both filters get the same detections. Columns: median and max
 wall-clock seconds per scan, mean OSPA (c = 100 m, p = 1) on positions, mean absolute
@@ -25,6 +30,7 @@ by the issue's author on the same scenario, are printed as a reference line only
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import statistics
 import sys
@@ -169,7 +175,7 @@ def _case_data(case, seed, quick):
         clutter = 30.0
         mask = np.ones(truth.times.shape[0], dtype=bool)
     else:
-        truth, births = many_targets_truth(50, rng=rng, n_sites=10, n_scans=60 if quick else 100, wave_every=5)
+        truth, births = many_targets_truth(50, rng=rng, n_scans=70 if quick else 100)
         cfg = vo_benchmark_config(clutter_rate=60.0, births=births)
         clutter = 60.0
         mask = truth.cardinality == 50
@@ -213,21 +219,24 @@ def main(argv: list[str] | None = None) -> int:
     print(header)
     print("-" * len(header))
     for case, n_seeds in (("vo-benchmark", seeds), ("50-targets", scale_seeds)):
-        ours, theirs = [], []
+        ours, adaptive, theirs = [], [], []
         for seed in range(n_seeds):
             truth, cfg, scans, mask = _case_data(case, seed, args.quick)
             t, d, c = _run_glmb(cfg, truth, scans, seed, VO_BOUNDS)
             ours.append((t[mask], d[mask], c[mask]))
+            cfg_ad = dataclasses.replace(cfg, adaptive_birth=True)
+            t, d, c = _run_glmb(cfg_ad, truth, scans, seed, VO_BOUNDS)
+            adaptive.append((t[mask], d[mask], c[mask]))
             if peer:
                 t, d, c = _run_phd(cfg, truth, scans, VO_BOUNDS)
                 theirs.append((t[mask], d[mask], c[mask]))
-        for name, rows in (("GLMB (tracker, ours)", ours), ("GM-PHD (Stone Soup)", theirs)):
+        for name, rows in (("GLMB (ours)", ours), ("GLMB + adaptive birth", adaptive), ("GM-PHD (Stone Soup)", theirs)):
             if rows:
                 med, mx, o, ce = _summarise(rows)
                 print(f"{case:<14} {name:<24} {n_seeds:>5} {med:>14.4f} {mx:>11.4f} {o:>7.2f} {ce:>10.3f}")
         if peer and ours and theirs:
             ratio = _summarise(theirs)[0] / _summarise(ours)[0]
-            print(f"{case:<14} {'speed-up vs Stone Soup':<24} {'':>5} {ratio:>13.1f}x")
+            print(f"{case:<14} {'GM-PHD / GLMB time':<24} {'':>5} {ratio:>13.1f}x")
     print("-" * len(header))
     print("reference, measured by the issue's author on vo-benchmark (not run here): carbs 1.0.4 joint GLMB"
           " median 1.45 s/scan, OSPA 11.5 m, |card err| 0.14")

@@ -63,10 +63,16 @@ def test_gibbs_is_reproducible_and_rng_driven():
     assert not np.array_equal(a, c)
 
 
-def test_gibbs_starts_from_best_non_detection_solution():
-    log_eta = np.array([[np.log(0.9), np.log(0.1), 0.0], [np.log(0.2), np.log(0.8), 0.0]])
-    samples, _ = sample_dense(log_eta, 1, rng=np.random.default_rng(0))
-    np.testing.assert_array_equal(samples[0], [-1, 0])
+def test_gibbs_starts_from_greedy_solution():
+    with np.errstate(divide="ignore"):  # eta = 0: measurement 1 outside row 0's gate
+        log_eta = np.log(np.array([
+            [0.9, 0.1, 5.0, 0.0],   # takes measurement 0
+            [0.2, 0.8, 9.0, 3.0],   # would prefer 0 but it is held: takes 1 (3 > 0.8)
+            [0.5, 0.3, 2.0, 2.0],   # both held: dead (0.5 > 0.3)
+        ]))
+    samples, cost = sample_dense(log_eta, 1, rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(samples[0], [1, 2, -1])
+    assert cost[0] == pytest.approx(np.log(5.0 * 3.0 * 0.5))
 
 
 def test_several_hypotheses_use_only_their_rows():

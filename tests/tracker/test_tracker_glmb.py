@@ -81,7 +81,9 @@ def test_one_scan_posterior_equals_enumeration():
 
 
 def test_existence_after_empty_scan_matches_formula():
-    cfg = dict(p_survival=0.99, p_detect=0.9, clutter_rate=1e-3, births=(BirthComponent(0.0, 0.0, r=0.03),))
+    # A large sample budget, so that even low-weight hypotheses get both of their children.
+    cfg = dict(p_survival=0.99, p_detect=0.9, clutter_rate=1e-3, births=(BirthComponent(0.0, 0.0, r=0.03),),
+               gibbs_samples=20_000)
     f = _filter(2, **cfg)
     rng = np.random.default_rng(3)
     truth = _cv_truth([0, 3, 0, 2], 8)

@@ -197,14 +197,14 @@ def _summarise(rows):
 def main(argv: list[str] | None = None) -> int:
     """Run the tracker benchmark and print the table. Returns the exit code."""
     parser = argparse.ArgumentParser(prog="swarm-gcs bench tracker", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=10, help="seeds per case (default 10)")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per case (default 10; 3 with --quick)")
     parser.add_argument("--scale-seeds", type=int, default=None, help="seeds of the 50-target case (default: min(seeds, 3))")
-    parser.add_argument("--quick", action="store_true", help="3 seeds, 1 scale seed of 60 scans")
+    parser.add_argument("--quick", action="store_true", help="3 seeds, one 50-target seed of 70 scans")
     parser.add_argument("--no-peer", action="store_true", help="skip Stone Soup")
     args = parser.parse_args(argv)
-    if args.seeds < 1:
+    if args.seeds is not None and args.seeds < 1:
         parser.error("--seeds must be >= 1")
-    seeds = 3 if args.quick else args.seeds
+    seeds = args.seeds if args.seeds is not None else (3 if args.quick else 10)
     scale_seeds = 1 if args.quick else (args.scale_seeds if args.scale_seeds is not None else min(seeds, 3))
     peer = not args.no_peer
     if peer:

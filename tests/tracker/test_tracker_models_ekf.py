@@ -36,21 +36,23 @@ class RangeBearing(MeasurementModel):
         return d
 
 
-def test_ekf_range_bearing_track_across_the_bearing_cut():
+def test_ekf_range_bearing_track_along_the_bearing_cut():
     model = RangeBearing()
-    cfg = GLMBConfig(p_detect=0.95, clutter_rate=0.5, births=(BirthComponent(-800.0, 40.0, vx=0.0, vy=-8.0, sigma_pos_m=30.0),))
+    cfg = GLMBConfig(p_detect=0.95, clutter_rate=0.5, births=(BirthComponent(-800.0, 0.0, vx=5.0, vy=0.0, sigma_pos_m=30.0),))
     # Clutter "bounds" in measurement space: range 0-2000 m, bearing -pi..pi.
     f = GLMBFilter(cfg, bounds=(0.0, -np.pi, 2000.0, np.pi), rng=np.random.default_rng(0), measurement=model)
     rng = np.random.default_rng(1)
-    state = np.array([-800.0, 0.0, 40.0, -8.0])  # crosses the +-pi bearing cut at y = 0
+    state = np.array([-800.0, 5.0, 0.0, 0.0])  # along the +-pi bearing cut: noise flips the sign
     errors = []
     for k in range(15):
         z_true = model.predict_measurement(state[None])[0][0]
         z = z_true + rng.normal(0, [5.0, 0.01])
         z[1] = (z[1] + np.pi) % (2 * np.pi) - np.pi
-        est = f.step(float(k), z[None] if rng.random() < 0.95 else np.zeros((0, 2)))
+        est = f.step(float(k), z[None])
         if k >= 2:
             assert [e.label for e in est] == [(0, 0)], (k, est)
+            # Every detection is used, the one across the cut included (needs the wrapped residual).
+            assert est[0].existence > 0.97, (k, est[0].existence)
             errors.append(np.hypot(*(est[0].position - state[[0, 2]])))
         state = np.array([state[0] + state[1], state[1], state[2] + state[3], state[3]])
     assert np.max(errors) < 30.0

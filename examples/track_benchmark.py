@@ -1,6 +1,6 @@
 """Track Vo's linear-Gaussian benchmark with the GLMB filter and save a figure.
 
-Usage::
+Usage (with the project installed, e.g. ``make install`` or ``pip install -e .``)::
 
     python examples/track_benchmark.py [--seed 0] [--out track_benchmark.png] [--adaptive-birth]
 

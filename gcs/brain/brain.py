@@ -276,8 +276,14 @@ class Brain:
             if order is not None:
                 orders.append(order)
         self.assignment = new_assignment
-        live_agents = tuple(alive)
-        self._basis = PlanBasis(target_ids=ids, target_xy=txy, agent_ids=live_agents)
+        # The basis of a target is where it was when its agents' missions were planned: a
+        # target whose missions were not re-issued keeps its old basis, so slow drift
+        # accumulates until it crosses the threshold instead of being forgotten at every
+        # replan another target triggers.
+        ordered = {o.target_id for o in orders}
+        old = dict(zip(self._basis.target_ids, self._basis.target_xy)) if self._basis is not None else {}
+        basis_xy = np.array([old[tid] if tid in old and tid not in ordered else txy[k] for k, tid in enumerate(ids)])
+        self._basis = PlanBasis(target_ids=ids, target_xy=basis_xy.reshape(-1, 2), agent_ids=tuple(alive))
         self.orders.extend(orders)
         self.replans.append(ReplanRecord(t=t, plan_index=self._plan_index, reasons=tuple(reasons),
                                          assignments=tuple(sorted(new_assignment.items())), kept_previous=kept,

@@ -41,6 +41,7 @@ def test_json_output_on_every_bundled_scenario():
         assert sorted(a["agent"] for a in out["assignments"]) == list(range(len(agents)))
         assert set(out["unassigned_targets"]) == set(range(len(targets))) - seen_targets
         assert len(out["unassigned_targets"]) == max(0, len(targets) - len(agents))
+        assert out["idle_agents"] == []
 
 
 def test_export_is_read_back_by_mavwp_and_matches_the_plan(tmp_path):

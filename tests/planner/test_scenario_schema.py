@@ -18,7 +18,8 @@ def test_bundled_scenarios_exist_and_load():
             "paper-fig1-one-agent", "paper-fig2-four-agents"} <= names
     for p in SCENARIOS:
         sc = load_scenario(p)
-        assert sc.mission.area.grid.shape == (40, 60)
+        expected = (200, 200) if p.stem.startswith("scale") else (40, 60)
+        assert sc.mission.area.grid.shape == expected
         assert sc.planner.move_threshold_m == 50.0
 
 

@@ -137,6 +137,8 @@ class PositionMeasurement(MeasurementModel):
     def __post_init__(self) -> None:
         if not math.isfinite(self.sigma_m) or self.sigma_m <= 0:
             raise ValueError(f"sigma_m must be finite and > 0, got {self.sigma_m!r}")
+        if self.ndim_meas != 2:
+            raise ValueError("PositionMeasurement has a 2-dimensional measurement")
 
     #: Measurement matrix, shape (2, 4).
     @property

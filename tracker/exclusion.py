@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 from scipy.stats import chi2
 
 from .estimate import TrackEstimate
@@ -33,6 +34,7 @@ def unexplained_mask(
     sigma_meas_m: float,
     covariances: np.ndarray | None = None,
     gate_probability: float = 0.99,
+    one_to_one: bool = False,
 ) -> np.ndarray:
     """Mask of the detections that none of the given positions explains.
 
@@ -48,6 +50,11 @@ def unexplained_mask(
         Position covariances of the agents, m^2 (default 0).
     gate_probability : float
         Gate mass in (0, 1).
+    one_to_one : bool
+        If False, every detection inside some agent's gate is explained. If True, each agent
+        explains at most one detection (an agent produces at most one per scan): the
+        assignment of agents to gated detections that minimises the total squared
+        Mahalanobis distance, so a target detected next to an agent is kept.
 
     Returns
     -------
@@ -71,9 +78,17 @@ def unexplained_mask(
     chol = np.linalg.cholesky(s)
     nu = z[None, :, :] - p[:, None, :]  # (K, N, 2)
     white = np.linalg.solve(chol[:, None, :, :], nu[..., None])[..., 0]
-    d2 = np.sum(white**2, axis=-1)
-    explained = np.any(d2 < chi2.ppf(gate_probability, 2), axis=0)
-    return ~explained
+    d2 = np.sum(white**2, axis=-1)  # (K, N)
+    gate = chi2.ppf(gate_probability, 2)
+    if not one_to_one:
+        return ~np.any(d2 < gate, axis=0)
+    # Outside the gate costs more than any gated pair, so gated pairs are preferred.
+    big = gate * (1.0 + min(d2.shape))
+    cost = np.where(d2 < gate, d2, big)
+    rows, cols = linear_sum_assignment(cost)
+    keep = np.ones(z.shape[0], dtype=bool)
+    keep[cols[d2[rows, cols] < gate]] = False
+    return keep
 
 
 def unexplained_by_estimates(
@@ -82,6 +97,7 @@ def unexplained_by_estimates(
     *,
     sigma_meas_m: float,
     gate_probability: float = 0.99,
+    one_to_one: bool = False,
 ) -> np.ndarray:
     """:func:`unexplained_mask` with the agent filter's estimates (their means and position covariances).
 
@@ -92,6 +108,8 @@ def unexplained_by_estimates(
         E.g. the agent filter's output at the previous scan, predicted or not.
     sigma_meas_m : float
     gate_probability : float
+    one_to_one : bool
+        See :func:`unexplained_mask`.
 
     Returns
     -------
@@ -101,4 +119,6 @@ def unexplained_by_estimates(
         return np.ones(np.asarray(detections).reshape(-1, 2).shape[0], dtype=bool)
     pos = np.stack([e.position for e in estimates])
     cov = np.stack([e.cov[np.ix_([0, 2], [0, 2])] for e in estimates])
-    return unexplained_mask(detections, pos, sigma_meas_m=sigma_meas_m, covariances=cov, gate_probability=gate_probability)
+    return unexplained_mask(
+        detections, pos, sigma_meas_m=sigma_meas_m, covariances=cov, gate_probability=gate_probability, one_to_one=one_to_one
+    )

@@ -43,6 +43,9 @@ def test_unexplained_mask_hand_cases():
     assert keep_wide.tolist() == [False, False, False, True]
     assert unexplained_mask(z, np.zeros((0, 2)), sigma_meas_m=10.0).all()
     assert unexplained_mask(np.zeros((0, 2)), agents, sigma_meas_m=10.0).shape == (0,)
+    # One-to-one: each agent explains only its best gated detection; a target next to an agent stays.
+    keep_11 = unexplained_mask(z, agents, sigma_meas_m=10.0, one_to_one=True)
+    assert keep_11.tolist() == [True, False, True, False]
     est = [TrackEstimate((0, 0), [3.0, 0.0, 3.0, 0.0], np.eye(4), 1.0)]
     assert unexplained_by_estimates(z, est, sigma_meas_m=10.0).tolist() == [False, False, True, True]
 

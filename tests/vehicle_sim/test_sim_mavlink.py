@@ -227,16 +227,20 @@ def test_auto_flies_uploaded_mission_and_reports_items_in_order(scenario):
             ack = command(g, 1, mavlink.MAV_CMD_MISSION_START, 0, 0)
             assert ack.result == mavlink.MAV_RESULT_ACCEPTED
             reached, currents = [], []
+            last_pos = None
             deadline = time.monotonic() + 20.0
             while len(reached) < 3 and time.monotonic() < deadline:
-                m = wait_msg(g, ["MISSION_ITEM_REACHED", "MISSION_CURRENT"], sysid=1, timeout=1.0)
+                m = wait_msg(g, ["MISSION_ITEM_REACHED", "MISSION_CURRENT", "GLOBAL_POSITION_INT"], sysid=1,
+                             timeout=1.0)
                 if m is None:
                     continue
-                if m.get_type() == "MISSION_ITEM_REACHED":
+                if m.get_type() == "GLOBAL_POSITION_INT":
+                    last_pos = frame.latlon_to_xy(np.array([m.lat * 1e-7, m.lon * 1e-7]))
+                elif m.get_type() == "MISSION_ITEM_REACHED":
                     reached.append(m.seq)
-                    xy = sim.world.agent_xy[0]
-                    # reported when it was within the acceptance radius (reported late by < 1/4 s sim)
-                    assert math.dist(xy, pts[m.seq - 1]) < 50.0 + 25.0 * 0.3
+                    # The position report just before it (<= 1/4 s earlier in simulated time, same
+                    # socket, so in order) is within the acceptance radius plus 1/4 s of flight.
+                    assert math.dist(last_pos, pts[m.seq - 1]) < 50.0 + 25.0 * 0.26
                 else:
                     currents.append(m.seq)
             assert reached == [1, 2, 3]

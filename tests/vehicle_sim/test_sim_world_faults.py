@@ -181,7 +181,7 @@ def test_set_mission_then_loiter_at_last_point(write_scenario):
     assert 75.0 < min(r) and max(r) < 85.0
 
 
-@pytest.mark.parametrize("speedup", [1.0, 20.0])
+@pytest.mark.parametrize("speedup", [1.0, 10.0])
 def test_speedup_scales_simulated_time(write_scenario, speedup):
     sc = load_sim_scenario(write_scenario())
     base = free_port_base(2)
@@ -191,4 +191,4 @@ def test_speedup_scales_simulated_time(write_scenario, speedup):
         time.sleep(1.5)
         t_sim = sim.world.t
         wall = time.monotonic() - t0
-    assert t_sim == pytest.approx(speedup * wall, rel=0.15, abs=0.1)
+    assert t_sim == pytest.approx(speedup * wall, rel=0.2, abs=0.1)

@@ -40,6 +40,7 @@ from . import kalman
 from .birth import AdaptiveBirth, BirthTerms, configured_births
 from .config import GLMBConfig
 from .estimate import TrackEstimate, cardinality_distribution, extract_estimates
+from ._rows import group_rows
 from .gibbs import GibbsProblem, sample
 from .models import ConstantVelocity, MeasurementModel, MotionModel, PositionMeasurement
 
@@ -274,7 +275,7 @@ class GLMBFilter:
 
         # Distinct samples per parent, then merge children with equal component sets.
         parent_keys = np.concatenate([sample_hyp[:, None], keys], axis=1)
-        _, first = np.unique(parent_keys, axis=0, return_index=True)
+        _, first = group_rows(parent_keys)
         child_log_w = self._log_w[sample_hyp[first]] + cost[first]
         child_keys = keys[first]
         finite = np.isfinite(child_log_w)
@@ -282,8 +283,8 @@ class GLMBFilter:
         if child_log_w.shape[0] == 0:
             self._reset_empty(t)
             return []
-        groups, group_of = np.unique(child_keys, axis=0, return_inverse=True)
-        group_of = group_of.reshape(-1)
+        group_of, group_first = group_rows(child_keys)
+        groups = child_keys[group_first]
         order = np.argsort(group_of, kind="stable")
         starts = np.flatnonzero(np.r_[True, np.diff(group_of[order]) != 0])
         log_w = np.logaddexp.reduceat(child_log_w[order], starts)

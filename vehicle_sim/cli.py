@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed is not None and args.seed < 0:
         print("swarm-sim: --seed must be >= 0", file=sys.stderr)
         return 2
-    if not 1 <= args.port_base <= 65535 - 10 * 0:
+    if not 1 <= args.port_base <= 65535:
         print("swarm-sim: --port-base out of range", file=sys.stderr)
         return 2
     from .runtime import RuntimeOptions, SimRuntime

@@ -39,6 +39,12 @@ __all__ = ["RuntimeOptions", "SimRuntime"]
 
 MAX_CATCHUP_STEPS = 200
 _PARSER_RESET_LEN = mavlink.HEADER_LEN_V1 + 2
+HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+GLOBAL_POSITION_INT = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
+SYS_STATUS = mavlink.MAVLINK_MSG_ID_SYS_STATUS
+MISSION_CURRENT = mavlink.MAVLINK_MSG_ID_MISSION_CURRENT
+HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION
 
 
 @dataclass(frozen=True)
@@ -148,10 +154,12 @@ class SimRuntime:
         self.feed = FeedWriter(sensor=world.scenario.sensor.name, udp=options.feed,
                                jsonl=(out / "feed.jsonl") if out is not None else None)
         self._truth = open(out / "truth.jsonl", "a", encoding="utf-8") if out is not None else None
-        self._pos_period = max(1, int(round(1.0 / (options.position_hz * BASE_DT))))
-        self._slow_period = int(round(1.0 / BASE_DT))  # 1 Hz
-        self._home_period = int(round(10.0 / BASE_DT))
-        self._last_pos = self._last_slow = self._last_home = -10**9
+        if options.position_hz != 4.0:
+            for v in self.vehicles:
+                us = 1e6 / options.position_hz
+                v.set_interval(GLOBAL_POSITION_INT, us)
+                v.set_interval(ATTITUDE, us)
+        self._next_due = 0
         self._last_wall_hb = -math.inf
         self._stop = False
         self._wall0 = None
@@ -217,34 +225,43 @@ class SimRuntime:
 
     # -- telemetry -----------------------------------------------------------------------
     def send_telemetry(self, *, force_heartbeat: bool = False) -> None:
+        """Send every stream that is due at the current step (simulated-time rates,
+        :data:`vehicle_sim.mav.vehicle.DEFAULT_INTERVALS_S`, per vehicle), plus a
+        HEARTBEAT from every vehicle at least once per wall second."""
         if not self.vehicles:
             return
         w = self.world
         steps = w.n_steps
-        if steps - self._last_pos >= self._pos_period:
-            self._last_pos = steps
-            xy = w.fleet.xy
-            lat, lon, _ = self.frame.enu_to_geodetic(xy[:, 0], xy[:, 1], 0.0)
-            lat = np.atleast_1d(lat)
-            lon = np.atleast_1d(lon)
-            for v in self.vehicles:
-                v.send_position(float(lat[v.index]), float(lon[v.index]))
-        slow = steps - self._last_slow >= self._slow_period
         now = self._clock()
-        if slow or force_heartbeat or now - self._last_wall_hb >= 1.0:
+        wall_hb = force_heartbeat or now - self._last_wall_hb >= 1.0
+        if wall_hb:
             self._last_wall_hb = now
-            for v in self.vehicles:
+        if steps < self._next_due and not wall_hb:
+            return
+        latlon = None
+        for v in self.vehicles:
+            due = v.due(steps) if steps >= self._next_due else []
+            if wall_hb and HEARTBEAT not in due:
                 v.send_heartbeat()
-        if slow:
-            self._last_slow = steps
-            for v in self.vehicles:
-                tot = self.sent[v.index] + self.dropped[v.index]
-                v.send_sys_status(drop_rate_pct=100.0 * self.dropped[v.index] / tot if tot else 0.0)
-                v.send_mission_current()
-        if steps - self._last_home >= self._home_period:
-            self._last_home = steps
-            for v in self.vehicles:
-                v.send_home_position()
+            for msgid in due:
+                if msgid == GLOBAL_POSITION_INT:
+                    if latlon is None:
+                        xy = w.fleet.xy
+                        lat, lon, _ = self.frame.enu_to_geodetic(xy[:, 0], xy[:, 1], 0.0)
+                        latlon = (np.atleast_1d(lat), np.atleast_1d(lon))
+                    v.send_position(float(latlon[0][v.index]), float(latlon[1][v.index]))
+                elif msgid == HEARTBEAT:
+                    v.send_heartbeat()
+                elif msgid == ATTITUDE:
+                    v.send_attitude()
+                elif msgid == SYS_STATUS:
+                    tot = self.sent[v.index] + self.dropped[v.index]
+                    v.send_sys_status(drop_rate_pct=100.0 * self.dropped[v.index] / tot if tot else 0.0)
+                elif msgid == MISSION_CURRENT:
+                    v.send_mission_current()
+                elif msgid == HOME_POSITION:
+                    v.send_home_position()
+        self._next_due = min(v.next_due_step() for v in self.vehicles)
 
     # -- outputs -------------------------------------------------------------------------
     def _emit(self) -> None:
@@ -291,14 +308,13 @@ class SimRuntime:
                 wait = (w.t + BASE_DT - sim0) / self.opt.speedup - (now - wall0)
                 self.poll_links(timeout=min(max(wait, 0.0), 0.05))
                 continue
-            pos_left = self._pos_period - (w.n_steps - self._last_pos)
             while todo > 0:
-                k = min(todo, max(1, pos_left))
+                # Step up to the next telemetry instant so every stream goes out on time.
+                k = min(todo, max(1, self._next_due - w.n_steps)) if self.vehicles else todo
                 w.step(k * BASE_DT)
                 todo -= k
                 self._emit()
                 self.send_telemetry()
-                pos_left = self._pos_period
             self.poll_links(0.0)
         self._emit()
         return self._clock() - wall0

@@ -305,3 +305,38 @@ def test_single_port_mode_routes_by_sysid(scenario):
             assert got == {1, 2}
     finally:
         g.close()
+
+
+def test_set_message_interval_changes_stream_rates(scenario):
+    base = free_port_base(2)
+    g = gcs(base)
+    try:
+        with SimThread(scenario, speedup=4.0, port_base=base):
+            wait_vehicle(g, 1)
+            ack = command(g, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 100000)
+            assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+            ack = command(g, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, -1)
+            assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+            ack = command(g, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 100000)
+            assert ack.result == mavlink.MAV_RESULT_UNSUPPORTED
+            assert command(g, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
+                           mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT).result == mavlink.MAV_RESULT_ACCEPTED
+            mi = wait_msg(g, "MESSAGE_INTERVAL", sysid=1)
+            assert (mi.message_id, mi.interval_us) == (33, 100000)
+            time.sleep(0.3)
+            while g.recv_match(blocking=False) is not None:
+                pass
+            stamps, attitudes = [], 0
+            deadline = time.monotonic() + 1.5
+            while time.monotonic() < deadline:
+                m = wait_msg(g, ["GLOBAL_POSITION_INT", "ATTITUDE"], sysid=1, timeout=0.3)
+                if m is None:
+                    continue
+                if m.get_type() == "ATTITUDE":
+                    attitudes += 1
+                else:
+                    stamps.append(m.time_boot_ms)
+            assert attitudes == 0
+            assert len(stamps) > 10 and np.allclose(np.diff(stamps), 100, atol=1)
+    finally:
+        g.close()

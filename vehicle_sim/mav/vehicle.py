@@ -57,6 +57,19 @@ CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOC
 FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255
 
 
+#: Telemetry streams: message id -> default interval (s of simulated time). A GCS may
+#: change each with MAV_CMD_SET_MESSAGE_INTERVAL (-1 off, 0 default, else microseconds).
+DEFAULT_INTERVALS_S = {
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.25,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: 0.25,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    mavlink.MAVLINK_MSG_ID_HOME_POSITION: 10.0,
+}
+STEP_S = 0.01  # the world's step; intervals are kept in whole steps
+
+
 class _Writer:
     """The file object a pymavlink ``MAVLink`` encoder writes packed bytes to."""
 
@@ -106,6 +119,9 @@ class Vehicle:
                                       on_change=self._mission_changed, capacity=capacity, clock=clock)
         self._nav_seqs: list[int] = []
         self._after_ack: list = []
+        #: message id -> interval in world steps (0: off); and the step each is next due.
+        self.interval_steps = {k: max(1, int(round(v / STEP_S))) for k, v in DEFAULT_INTERVALS_S.items()}
+        self.next_due = {k: 0 for k in DEFAULT_INTERVALS_S}
 
     # -- transmit ------------------------------------------------------------------------
     def _write(self, buf) -> None:
@@ -283,6 +299,16 @@ class Vehicle:
             return ok if self._set_mode(RTL) else no
         if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM:
             return ok if self._set_mode(LOITER) else no
+        if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return ok if self.set_interval(int(p[0]), float(p[1])) else unsup
+        if cmd == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
+            msgid = int(p[0])
+            if msgid not in self.interval_steps:
+                return unsup
+            steps = self.interval_steps[msgid]
+            self._after_ack.append(lambda: self._send_msg(self.mav.message_interval_encode(
+                msgid, int(round(steps * STEP_S * 1e6)) if steps else -1)))
+            return ok
         if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self._after_ack.append(self.send_autopilot_version)
             return ok
@@ -303,6 +329,34 @@ class Vehicle:
             self._after_ack.append(fn)
             return ok
         return unsup
+
+    def set_interval(self, msgid: int, interval_us: float) -> bool:
+        """SET_MESSAGE_INTERVAL: -1 disables, 0 restores the default, > 0 microseconds."""
+        if msgid not in self.interval_steps or not math.isfinite(interval_us):
+            return False
+        if interval_us < 0:
+            self.interval_steps[msgid] = 0
+        elif interval_us == 0:
+            self.interval_steps[msgid] = max(1, int(round(DEFAULT_INTERVALS_S[msgid] / STEP_S)))
+        else:
+            self.interval_steps[msgid] = max(1, int(round(interval_us * 1e-6 / STEP_S)))
+        self.next_due[msgid] = 0
+        return True
+
+    def due(self, step: int) -> list[int]:
+        """Stream message ids due at world step ``step`` (and schedules their next time)."""
+        out = []
+        for msgid, n in self.interval_steps.items():
+            if n and step >= self.next_due[msgid]:
+                out.append(msgid)
+                # Keep a fixed phase (no drift) unless we fell more than a period behind.
+                nxt = self.next_due[msgid] + n
+                self.next_due[msgid] = nxt if nxt > step else step + n
+        return out
+
+    def next_due_step(self) -> int:
+        """The earliest step at which a stream is due (a large number when all are off)."""
+        return min((self.next_due[k] for k, n in self.interval_steps.items() if n), default=1 << 62)
 
     # -- events from the world -----------------------------------------------------------
     def on_reached(self, seq: int) -> None:
@@ -332,7 +386,7 @@ class Vehicle:
                                                  base, self.mode, status, 3))
 
     def send_position(self, lat: float, lon: float) -> None:
-        """GLOBAL_POSITION_INT and ATTITUDE; ``lat``/``lon`` (deg) precomputed in batch."""
+        """GLOBAL_POSITION_INT; ``lat``/``lon`` (deg) precomputed in batch for all vehicles."""
         w, i = self.world, self.index
         alt = float(w.fleet.alt[i])
         vel = w.fleet.ground_velocity()[i] if w.fleet.alive[i] else np.zeros(2)
@@ -342,6 +396,11 @@ class Vehicle:
             self.t_boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
             int(round((self.frame.alt0 + alt) * 1000.0)), int(round(alt * 1000.0)),
             int(round(vel[1] * 100.0)), int(round(vel[0] * 100.0)), 0, hdg))
+
+    def send_attitude(self) -> None:
+        """ATTITUDE: bank, heading and body rates from the lateral state (pitch 0)."""
+        w, i = self.world, self.index
+        psi = float(w.fleet.heading[i])
         lat_state = w.fleet.lat[i]
         self._send_msg(self.mav.attitude_encode(self.t_boot_ms, float(lat_state[3]), 0.0, psi,
                                                 float(lat_state[1]), 0.0, float(lat_state[2])))

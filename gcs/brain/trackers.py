@@ -13,10 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scipy.optimize import linear_sum_assignment
-from scipy.stats import chi2
-
-from tracker import GLMBConfig, GLMBFilter
+from tracker import GLMBConfig, GLMBFilter, unexplained_by_estimates, unexplained_mask
 
 __all__ = ["TrackerPair"]
 
@@ -66,45 +63,12 @@ class TrackerPair:
         if self.drop_agent_detections and len(det):
             sigma = self.target_filter.config.sigma_meas_m
             if agent_positions is not None and len(agent_positions):
-                pos = np.asarray(agent_positions, float).reshape(-1, 2)
-                var = np.full(len(pos), sigma**2)
+                keep = unexplained_mask(det, np.asarray(agent_positions, float).reshape(-1, 2), sigma_meas_m=sigma,
+                                        one_to_one=True)
             else:
-                pos = np.array([e.position for e in self.agent_estimates]).reshape(-1, 2)
-                var = np.array([sigma**2 + 0.5 * (e.cov[0, 0] + e.cov[2, 2]) for e in self.agent_estimates])
-            keep = one_to_one_unexplained(det, pos, var)
+                keep = unexplained_by_estimates(det, self.agent_estimates, sigma_meas_m=sigma, one_to_one=True)
             self.dropped += int(np.sum(~keep))
             target_det = det[keep]
         self.target_estimates = self.target_filter.step(t, target_det)
         return self.agent_estimates, self.target_estimates
 
-
-_GATE = float(chi2.ppf(0.99, 2))
-
-
-def one_to_one_unexplained(detections: np.ndarray, positions: np.ndarray, variances: np.ndarray) -> np.ndarray:
-    """Mask of detections left after each position explains at most one of them.
-
-    Parameters
-    ----------
-    detections : ndarray of shape (K, 2)
-    positions : ndarray of shape (N, 2)
-    variances : ndarray of shape (N,)
-        Per-axis variance (m^2) of a detection around each position.
-
-    Returns
-    -------
-    ndarray of bool, shape (K,)
-        True for detections to keep.
-    """
-    keep = np.ones(len(detections), dtype=bool)
-    if len(positions) == 0 or len(detections) == 0:
-        return keep
-    d2 = np.sum((detections[None, :, :] - positions[:, None, :]) ** 2, axis=2) / variances[:, None]
-    inside = d2 <= _GATE
-    if not inside.any():
-        return keep
-    rows, cols = linear_sum_assignment(np.where(inside, d2, _GATE * 1e3))
-    for r, c in zip(rows, cols):
-        if inside[r, c]:
-            keep[c] = False
-    return keep

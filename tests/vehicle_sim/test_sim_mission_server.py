@@ -192,3 +192,22 @@ def test_junk_and_foreign_target_are_ignored(world):
     errors = v.errors
     v.handle(object())  # not a message at all
     assert v.errors == errors + 1
+
+
+def test_mission_current_total_and_state(world):
+    clock = Clock()
+    v, out = make_vehicle(world, clock)
+    peer = Peer()
+    frame = world.scenario.mission.area.origin
+    v.send_mission_current()
+    m = last(out, "MISSION_CURRENT")
+    assert (m.seq, m.total, m.mission_state, m.mission_mode) == (0, 65535, ml.MISSION_STATE_NO_MISSION, 1)
+    upload(v, out, peer, frame, [(600.0, 400.0), (700.0, 400.0)])
+    m = last(out, "MISSION_CURRENT")
+    assert (m.seq, m.total, m.mission_state) == (1, 2, ml.MISSION_STATE_ACTIVE)
+    events = world.run_until(60.0)
+    for e in events:
+        v.on_reached(e.seq)
+    assert [e.seq for e in events] == [1, 2]
+    m = last(out, "MISSION_CURRENT")
+    assert (m.seq, m.total, m.mission_state) == (2, 2, ml.MISSION_STATE_COMPLETE)

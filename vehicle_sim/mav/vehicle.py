@@ -410,7 +410,20 @@ class Vehicle:
                                                   int(min(10000, drop_rate_pct * 100)), 0, 0, 0, 0, 0))
 
     def send_mission_current(self) -> None:
-        self._send_msg(self.mav.mission_current_encode(self.current, self.missions.count(MISSION)))
+        """MISSION_CURRENT with MAVLink 2's total (home excluded: on the last item seq == total),
+        mission state and mode."""
+        n = self.missions.count(MISSION)
+        if n <= 1:
+            total, state = 65535, mavlink.MISSION_STATE_NO_MISSION
+        else:
+            total = n - 1
+            if self.current == 0:
+                state = mavlink.MISSION_STATE_NOT_STARTED
+            elif self.mode == AUTO and self.current == total and self.world.navigator.complete[self.index]:
+                state = mavlink.MISSION_STATE_COMPLETE
+            else:
+                state = mavlink.MISSION_STATE_ACTIVE
+        self._send_msg(self.mav.mission_current_encode(self.current, total, state, 1 if self.mode == AUTO else 2))
 
     def send_home_position(self) -> None:
         lat, lon = self.home_latlon

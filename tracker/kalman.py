@@ -7,8 +7,10 @@ Mahalanobis distance, log-likelihood, posterior mean) are computed for all pairs
 (:func:`pair_statistics`, :func:`updated_means`). Every hypothesis of the GLMB that holds
 a track shares these results.
 
-No explicit inverse is formed: gains come from linear solves against the innovation
-covariance, distances from triangular solves against its Cholesky factor. The covariance
+No inverse of ``S`` is formed: gains come from linear solves against ``S``; distances use
+the whitening factor ``L^{-1}`` of its Cholesky factor ``L`` (obtained by a solve, once per
+track, and applied to every innovation of that track), and the log-determinant comes from
+the diagonal of ``L``. The covariance
 update is Joseph's form (as in :class:`filterpy.kalman.KalmanFilter`), which keeps the
 posterior symmetric positive definite.
 """

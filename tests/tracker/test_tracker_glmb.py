@@ -311,3 +311,20 @@ def test_config_validation():
         BirthComponent(0.0, 0.0, r=1.0)
     with pytest.raises(ValueError):
         BirthComponent(0.0, 0.0, sigma_pos_m=0.0)
+
+
+def test_hypothesis_cap_and_pruning_threshold():
+    truth = vo_benchmark_truth()
+    scans = simulate_scans(truth, p_detect=0.98, sigma_m=10.0, clutter_rate=30.0, bounds=VO_BOUNDS, rng=np.random.default_rng(8))
+    capped = GLMBFilter(vo_benchmark_config(max_hypotheses=5, gibbs_samples=50), bounds=VO_BOUNDS, rng=np.random.default_rng(0))
+    pruned = GLMBFilter(vo_benchmark_config(hypothesis_threshold=0.01), bounds=VO_BOUNDS, rng=np.random.default_rng(0))
+    d = []
+    for k in range(30):
+        est = capped.step(truth.times[k], scans[k])
+        assert capped.num_hypotheses <= 5
+        pruned.step(truth.times[k], scans[k])
+        assert pruned.weights.min() >= 0.01 and pruned.weights.sum() == pytest.approx(1.0)
+        x = np.array([e.position for e in est]).reshape(-1, 2)
+        d.append(ospa(x, truth.positions(k), c=100.0, p=1))
+    # Even five hypotheses track the benchmark's first 30 scans.
+    assert np.mean(d) < 16.0

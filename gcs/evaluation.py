@@ -38,16 +38,19 @@ class MissionJudge:
         self._assigned = np.full(n_agents, -1)
         self.t_complete = math.nan
 
-    def true_target_of(self, target_id: int, est_xy, truth_xy, truth_alive) -> int:
-        """The true target a brain target id stands for: the mission's ids are the scenario
-        indices; a target found later is the live true target nearest its estimate."""
-        if 0 <= target_id < self.n_targets:
-            return int(target_id)
+    def true_target_of(self, target_id: int, est_xy, truth_xy, truth_alive, *, gate_m: float = 150.0) -> int:
+        """The true target a brain target id stands for now: the live true target nearest
+        the brain's estimate of it, within ``gate_m`` (else -1: the brain chases nothing real).
+
+        Not the id itself: when targets cross, a track (and so an id) can move from one
+        true target to another, and the agent chases what the track follows.
+        """
         if est_xy is None or not np.any(truth_alive):
             return -1
         d = np.hypot(*(np.asarray(truth_xy) - np.asarray(est_xy)).T)
         d[~np.asarray(truth_alive)] = np.inf
-        return int(np.argmin(d))
+        j = int(np.argmin(d))
+        return j if d[j] <= gate_m else -1
 
     def update(self, t: float, assigned_true: np.ndarray, agent_xy, agent_alive, target_xy, target_alive) -> None:
         """One look at the truth; ``assigned_true[i]`` is agent i's true target or -1."""

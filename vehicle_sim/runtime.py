@@ -248,8 +248,9 @@ class SimRuntime:
                     if latlon is None:
                         xy = w.fleet.xy
                         lat, lon, _ = self.frame.enu_to_geodetic(xy[:, 0], xy[:, 1], 0.0)
-                        latlon = (np.atleast_1d(lat), np.atleast_1d(lon))
-                    v.send_position(float(latlon[0][v.index]), float(latlon[1][v.index]))
+                        # MAVLink vx is north, vy east: the vehicle swaps; dead ones report 0.
+                        latlon = (np.atleast_1d(lat), np.atleast_1d(lon), w.agent_velocity)
+                    v.send_position(float(latlon[0][v.index]), float(latlon[1][v.index]), latlon[2][v.index])
                 elif msgid == HEARTBEAT:
                     v.send_heartbeat()
                 elif msgid == ATTITUDE:
@@ -261,7 +262,8 @@ class SimRuntime:
                     v.send_mission_current()
                 elif msgid == HOME_POSITION:
                     v.send_home_position()
-        self._next_due = min(v.next_due_step() for v in self.vehicles)
+        if steps >= self._next_due:
+            self._next_due = min(v.next_due_step() for v in self.vehicles)
 
     # -- outputs -------------------------------------------------------------------------
     def _emit(self) -> None:

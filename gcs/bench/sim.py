@@ -55,8 +55,12 @@ def _free_base(n: int) -> tuple[int, list[socket.socket]]:
     raise RuntimeError("no free port range")
 
 
-def measure(n_agents: int, *, telemetry: bool, sim_seconds: float = 60.0) -> float:
-    """Simulated seconds per wall second for ``n_agents``."""
+def measure(n_agents: int, *, telemetry: bool, sim_seconds: float = 60.0) -> tuple[float, float]:
+    """Simulated seconds per wall second and per CPU second (this process) for ``n_agents``.
+
+    The CPU figure is what the machine would give with no other load; on a shared 2-core
+    machine the wall figure moves with whatever else runs.
+    """
     from vehicle_sim.runtime import RuntimeOptions, SimRuntime
     from vehicle_sim.world import World
 
@@ -66,19 +70,21 @@ def measure(n_agents: int, *, telemetry: bool, sim_seconds: float = 60.0) -> flo
         x0, y0 = world.start_xy[i]
         world.set_mission(i, [[x0 + 600, y0], [x0 + 900, 1000.0], [2000.0, 1000.0], [2700.0, y0]])
     if not telemetry:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         world.run_until(sim_seconds)
         world.drain_scans()
-        return sim_seconds / (time.perf_counter() - t0)
+        return sim_seconds / (time.perf_counter() - t0), sim_seconds / (time.process_time() - c0)
     base, sinks = _free_base(n_agents)
     rt = SimRuntime(world, RuntimeOptions(speedup=float("inf"), port_base=base, telemetry=True))
     try:
+        c0 = time.process_time()
         wall = rt.run(sim_seconds)
+        cpu = time.process_time() - c0
     finally:
         rt.close()
         for s in sinks:
             s.close()
-    return world.t / wall
+    return world.t / wall, world.t / cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -87,14 +93,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--agents", type=int, nargs="+", default=[4, 50, 200])
     p.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per measurement")
     args = p.parse_args(argv)
-    print("vehicle_sim throughput (simulated s per wall s, 100 Hz dynamics, sensor 1 Hz)")
-    print(f"{'agents':>7} {'world only':>12} {'+ MAVLink':>12} {'MAVLink msgs/wall s':>20}")
+    print("vehicle_sim throughput: simulated s per wall s (per CPU s of this process), 100 Hz dynamics, sensor 1 Hz")
+    print(f"{'agents':>7} {'world only':>20} {'+ MAVLink telemetry':>22} {'MAVLink msgs/wall s':>20}")
     for n in args.agents:
-        a = measure(n, telemetry=False, sim_seconds=args.seconds)
-        b = measure(n, telemetry=True, sim_seconds=args.seconds)
-        # 4 Hz x (GLOBAL_POSITION_INT + ATTITUDE) + 1 Hz x (HEARTBEAT, SYS_STATUS, MISSION_CURRENT) per agent
-        msgs = n * (8 + 3) * b
-        print(f"{n:>7} {a:>11.1f}x {b:>11.1f}x {msgs:>20.0f}")
+        a, a_cpu = measure(n, telemetry=False, sim_seconds=args.seconds)
+        b, b_cpu = measure(n, telemetry=True, sim_seconds=args.seconds)
+        # 4 Hz x (GLOBAL_POSITION_INT + ATTITUDE) + 1 Hz x (HEARTBEAT, SYS_STATUS, MISSION_CURRENT)
+        # + 0.1 Hz HOME_POSITION per agent
+        msgs = n * 11.1 * b
+        print(f"{n:>7} {a:>8.1f}x ({a_cpu:>6.1f}x) {b:>10.1f}x ({b_cpu:>6.1f}x) {msgs:>20.0f}")
     print("target: 50 agents with MAVLink >= 20x")
     return 0
 

@@ -385,17 +385,17 @@ class Vehicle:
         self._send_msg(self.mav.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                                  base, self.mode, status, 3))
 
-    def send_position(self, lat: float, lon: float) -> None:
-        """GLOBAL_POSITION_INT; ``lat``/``lon`` (deg) precomputed in batch for all vehicles."""
+    def send_position(self, lat: float, lon: float, vel) -> None:
+        """GLOBAL_POSITION_INT; ``lat``/``lon`` (deg) and ENU ``vel`` (2,) (m/s) are computed
+        in one batch for all vehicles by the caller."""
         w, i = self.world, self.index
         alt = float(w.fleet.alt[i])
-        vel = w.fleet.ground_velocity()[i] if w.fleet.alive[i] else np.zeros(2)
         psi = float(w.fleet.heading[i])
         hdg = int(round(math.degrees(psi) * 100.0)) % 36000
         self._send_msg(self.mav.global_position_int_encode(
             self.t_boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)),
             int(round((self.frame.alt0 + alt) * 1000.0)), int(round(alt * 1000.0)),
-            int(round(vel[1] * 100.0)), int(round(vel[0] * 100.0)), 0, hdg))
+            int(round(float(vel[1]) * 100.0)), int(round(float(vel[0]) * 100.0)), 0, hdg))
 
     def send_attitude(self) -> None:
         """ATTITUDE: bank, heading and body rates from the lateral state (pitch 0)."""

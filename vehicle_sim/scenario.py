@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from planner.mission import Mission, PlannerConfig, RunConfig, parse_mission, parse_planner_config, parse_run_config
+from planner.mission import Mission, PlannerConfig, RunConfig, parse_mission, parse_run_config
 from planner.schema import SECTIONS, ScenarioError, Table, load_toml
 
 __all__ = [
@@ -233,9 +233,12 @@ def parse_sim_scenario(data: dict) -> SimScenario:
     run = parse_run_config(root)
     sensor = parse_sensor(root)
     faults = parse_faults(root, n_agents=len(mission.agents))
-    # [planner] is the GCS's; its acceptance radius is the default of mission items, so
-    # read it through the planner's own validator (one definition of the range).
-    planner_cfg = parse_planner_config(root)
+    # [planner] belongs to the ground station, which validates it (and may add keys the
+    # simulator knows nothing of); only its acceptance radius, the default of mission
+    # items that carry none, is read here.
+    pt = root.table("planner")
+    planner_cfg = PlannerConfig(acceptance_radius_m=pt.number(
+        "acceptance_radius_m", PlannerConfig().acceptance_radius_m, gt=0.0, max=10000.0))
     tracker = root.table("tracker")  # the GCS validates its contents
     del tracker
     root.done()

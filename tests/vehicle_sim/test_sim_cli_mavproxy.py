@@ -129,3 +129,11 @@ def test_mavproxy_loads_qgc_wpl_and_reads_back_identical_list(write_scenario, tm
         _end(sim)
     assert "Got MISSION_ACK: TYPE_MISSION: ACCEPTED" in log, log
     assert wp_out.read_text() == WPL
+
+
+def test_unwritable_run_folder_exits_1(write_scenario, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    r = subprocess.run(SIM + [str(write_scenario()), "--out", str(blocker / "run"), "--no-telemetry",
+                              "--duration", "1"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and r.stderr.startswith("swarm-sim: ")

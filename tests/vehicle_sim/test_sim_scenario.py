@@ -31,6 +31,7 @@ def test_full_sections(write_scenario):
                    { t = 30.0, kind = "link_loss", t_end = 35.0, agent = 0 } ]
         [planner]
         acceptance_radius_m = 30.0
+        some_gcs_setting = "the GCS validates its own section"
         [tracker.targets]
         anything = 1
     """))

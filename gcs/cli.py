@@ -15,6 +15,9 @@ from planner.assignment import InfeasibleAssignmentError
 from planner.schema import ScenarioError
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
+#: Default UDP port of the feed; below the vehicles' 14550 + 10 i so the two never meet.
+DEFAULT_FEED_PORT = 14500
+BUNDLED = Path(__file__).resolve().parents[1] / "scenarios"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -45,8 +48,31 @@ def _parser() -> argparse.ArgumentParser:
     track.add_argument("--scenario", type=Path, required=True)
     track.add_argument("--out", type=Path, metavar="TRACKS.jsonl", help="default: stdout")
 
+    run = sub.add_parser("run", help="fly the mission with whatever MAVLink vehicles answer (simulated or real)")
+    run.add_argument("scenario", type=Path)
+    run.add_argument("--connect", action="append", metavar="URL",
+                     help="MAVLink connection (repeatable), as pymavlink takes them: udpin:HOST:PORT, "
+                          "udpout:HOST:PORT, tcp:HOST:PORT; default udpin:127.0.0.1:14550+10i per vehicle")
+    run.add_argument("--feed-listen", default=f"127.0.0.1:{DEFAULT_FEED_PORT}", metavar="HOST:PORT",
+                     help=f"UDP address of the feed (default 127.0.0.1:{DEFAULT_FEED_PORT}, loopback only)")
+    run.add_argument("--feed-replay", type=Path, metavar="FEED.jsonl", help="replay a recorded feed instead")
+    run.add_argument("--out", type=Path, metavar="DIR", help="run folder (default runs/<UTC time>)")
+    run.add_argument("--duration", type=float, help="stop after this much feed time (s)")
+    run.add_argument("--wall-timeout", type=float, help="stop after this much wall time (s)")
+    run.add_argument("--verify", action="store_true", help="verify every mission upload by downloading it")
+    run.add_argument("--no-start", action="store_true", help="upload missions but do not arm / AUTO / start")
+    run.add_argument("--discover", type=float, default=15.0, help="seconds to wait for the vehicles (default 15)")
+    run.add_argument("--position-source", choices=("both", "tracker", "telemetry"), default="both")
+
+    demo = sub.add_parser("demo", help="swarm-sim + swarm-gcs run on loopback, live status, then the report")
+    demo.add_argument("scenario", type=Path, nargs="?", default=None,
+                      help="default: the bundled paper-horizontal scenario")
+    demo.add_argument("--speedup", type=float, default=5.0, help="simulated seconds per wall second (default 5)")
+    demo.add_argument("--out", type=Path, metavar="DIR")
+    demo.add_argument("--duration", type=float, help="feed seconds (default [run] duration_s)")
+
     bench = sub.add_parser("bench", help="benchmark tables, peers side by side")
-    bench.add_argument("which", nargs="?", default="all", choices=("all", "planner", "tracker", "sim"))
+    bench.add_argument("which", nargs="?", default="all", choices=("all", "planner", "tracker", "sim", "mission"))
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="options passed to the benchmark")
     return p
 
@@ -172,10 +198,58 @@ def _cmd_track(args) -> int:
     return EXIT_OK
 
 
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ValueError(f"expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def _cmd_run(args) -> int:
+    from .brain import BrainConfig
+    from .feed_sources import JsonlReplay, UdpFeed
+    from .live import LiveOptions, run_live
+    from .mavlink import MavlinkHub
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    n = len(scenario.mission.agents)
+    urls = args.connect or [f"udpin:127.0.0.1:{14550 + 10 * i}" for i in range(n)]
+    try:
+        feed = JsonlReplay(args.feed_replay) if args.feed_replay else UdpFeed(*_host_port(args.feed_listen))
+    except (ValueError, OSError) as exc:
+        print(f"swarm-gcs: feed: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = _run_dir(args.out)
+    opts = LiveOptions(connect=tuple(urls), out=out, duration_s=args.duration, wall_timeout_s=args.wall_timeout,
+                       discover_s=args.discover, verify=args.verify, start_vehicles=not args.no_start,
+                       brain=BrainConfig(position_source=args.position_source))
+    try:
+        hub = MavlinkHub(urls, tlog_dir=out)
+    except OSError as exc:
+        feed.close()
+        print(f"swarm-gcs: cannot open MAVLink links: {exc}", file=sys.stderr)
+        return EXIT_FAIL
+    try:
+        hub.start()
+        run = run_live(scenario, args.scenario, feed, hub, opts)
+    finally:
+        hub.close()
+        feed.close()
+    return EXIT_OK if run.ended_by != "interrupted" else 130
+
+
+def _cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    scenario = args.scenario or BUNDLED / "paper-horizontal.toml"
+    return run_demo(scenario, speedup=args.speedup, out=_run_dir(args.out), duration_s=args.duration)
+
+
 def _cmd_bench(args) -> int:
     import importlib
 
-    names = ("planner", "tracker", "sim") if args.which == "all" else (args.which,)
+    names = ("planner", "tracker", "sim", "mission") if args.which == "all" else (args.which,)
     rc = EXIT_OK
     for name in names:
         module = importlib.import_module(f"gcs.bench.{name}")
@@ -185,7 +259,8 @@ def _cmd_bench(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handlers = {"plan": _cmd_plan, "offline": _cmd_offline, "track": _cmd_track, "bench": _cmd_bench}
+    handlers = {"plan": _cmd_plan, "offline": _cmd_offline, "track": _cmd_track, "run": _cmd_run,
+                "demo": _cmd_demo, "bench": _cmd_bench}
     try:
         return handlers[args.command](args)
     except ScenarioError as exc:

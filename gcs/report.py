@@ -196,3 +196,44 @@ def write_report(run, out_dir: Path, *, seeds_summary: dict | None = None, title
         payload["seeds"] = seeds_summary
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=1))
     return report
+
+
+def write_live_report(run, brain, scenario, out_dir: Path) -> Path:
+    """Report of a live run: what the ground station saw and did (there is no truth).
+
+    Writes ``estimates.png`` (all detections as grey triangles: a live feed does not say
+    which are clutter), ``plans.png``, ``metrics.json`` and ``report.md``.
+    """
+    from types import SimpleNamespace
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    view = SimpleNamespace(scans=run.scans, estimates=run.estimates, orders=run.orders, grid=brain.grid,
+                           scenario=scenario)
+    figures = []
+    if run.scans:
+        _estimates_figure(view, out_dir / "estimates.png")
+        figures.append("estimates")
+    if run.orders:
+        _plans_figure(view, out_dir / "plans.png")
+        figures.append("plans")
+    m = run.metrics
+    lines = ["# Live run report", "",
+             "| metric | value |", "|---|---|",
+             f"| ended by | {m['ended_by']} |",
+             f"| mission complete (ground station's estimate) | {m['completed']} |",
+             f"| feed time at the end / at completion | {_fmt(m['feed_time_s'], ' s')} / {_fmt(m['t_complete_s'], ' s')} |",
+             f"| wall time | {_fmt(m['wall_s'], ' s')} |",
+             f"| scans accepted / refused by reason | {m['scans_accepted']} / {m['scans_rejected'] or 'none'} |",
+             f"| replans | {m['replans']} |",
+             f"| uploads (failed) / retries / slowest | {m['uploads']} ({m['uploads_failed']}) / {m['upload_retries']} / "
+             f"{_fmt(m['upload_s_max'], ' s')} |",
+             f"| assignment (sysid: target) | {m['assignment']} |",
+             f"| reached (sysid: feed time) | {m['captured']} |",
+             f"| agents lost | {m['lost_agents']} |", ""]
+    for name in figures:
+        lines += [f"![{name}]({name}.png)", ""]
+    report = out_dir / "report.md"
+    report.write_text("\n".join(lines))
+    (out_dir / "metrics.json").write_text(json.dumps({"live": m}, indent=1))
+    return report

@@ -1,0 +1,105 @@
+"""``swarm-gcs demo``: the simulator as a child process, the ground station against it.
+
+Everything stays on loopback: free ports are picked for the vehicles and the feed, the
+simulator (``swarm-sim``) is started with a speedup, ``swarm-gcs run`` flies the mission
+against it with a live status line, and the child is always stopped at the end (SIGINT,
+then SIGKILL after a grace period), whatever happened.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from .scenario import load_scenario
+
+__all__ = ["free_port_base", "free_udp_port", "run_demo"]
+
+
+def _udp_free(port: int) -> bool:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that nothing holds now (the OS picks it)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+    finally:
+        s.close()
+
+
+def free_port_base(n: int, *, start: int = 24550, stop: int = 60000, step: int = 10) -> int:
+    """A base port ``p`` with ``p + 10 i`` free for every vehicle ``i < n``."""
+    for base in range(start, stop - step * n, step * max(n, 1)):
+        if all(_udp_free(base + step * i) for i in range(n)):
+            return base
+    raise RuntimeError("no free block of UDP ports on 127.0.0.1")
+
+
+def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s: float | None = None,
+             out_stream=sys.stdout) -> int:
+    """Run the demo; returns the exit code of ``swarm-gcs run``'s part (0 on success)."""
+    from .brain import BrainConfig
+    from .feed_sources import UdpFeed
+    from .live import LiveOptions, run_live
+    from .mavlink import MavlinkHub
+
+    scenario_path = Path(scenario_path)
+    scenario = load_scenario(scenario_path)
+    n = len(scenario.mission.agents)
+    duration = scenario.run.duration_s if duration_s is None else duration_s
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = free_port_base(n)
+    feed = UdpFeed("127.0.0.1", free_udp_port())
+    urls = [f"udpin:127.0.0.1:{base + 10 * i}" for i in range(n)]
+    hub = MavlinkHub(urls, tlog_dir=out)
+    cmd = [sys.executable, "-m", "vehicle_sim.cli", str(scenario_path), "--speedup", str(speedup),
+           "--port-base", str(base), "--feed", f"127.0.0.1:{feed.address[1]}", "--out", str(out / "sim"),
+           "--duration", str(duration + 30.0)]
+    print(f"demo: {scenario_path.name}, {n} vehicles on udp 127.0.0.1:{base}+10i, feed on "
+          f"127.0.0.1:{feed.address[1]}, speedup {speedup:g}", file=out_stream, flush=True)
+    sim_log = open(out / "sim.log", "w")
+    child = None
+    try:
+        hub.start()
+        child = subprocess.Popen(cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=dict(os.environ, MAVLINK20="1"))
+        opts = LiveOptions(connect=tuple(urls), out=out, duration_s=duration,
+                           wall_timeout_s=duration / speedup + 60.0, discover_s=20.0, brain=BrainConfig())
+        run = run_live(scenario, scenario_path, feed, hub, opts, out_stream=out_stream)
+        rc = 0 if run.completed else 1
+        print(f"demo: {'mission complete' if run.completed else 'mission NOT complete'} "
+              f"({run.ended_by}); report {out / 'report.md'}", file=out_stream, flush=True)
+        return rc
+    finally:
+        hub.close()
+        feed.close()
+        if child is not None:
+            _stop(child)
+        sim_log.close()
+
+
+def _stop(child: subprocess.Popen, *, grace_s: float = 5.0) -> None:
+    if child.poll() is not None:
+        return
+    child.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace_s
+    while child.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    if child.poll() is None:
+        child.kill()
+        child.wait(timeout=5.0)

@@ -1,0 +1,351 @@
+"""``swarm-gcs run``: fly a mission with whatever MAVLink vehicles answer.
+
+The loop reads the feed (UDP or a recorded ``.jsonl``), steps the brain on every accepted
+scan, turns its orders into missions and uploads them through the MAVLink hub
+(:mod:`gcs.mavlink`), feeds the vehicles' telemetry back to the brain, and records the run
+folder. It ends when the brain says the mission is complete, after ``duration_s`` of feed
+time, after ``wall_timeout_s``, or on Ctrl-C, always closing the links and writing the
+report.
+
+Clocks: the brain runs on feed time. Telemetry arrives on the wall clock, so its time is
+mapped onto the feed's: the last scan's ``t`` plus the wall time since it arrived, scaled
+by the feed's measured rate (a simulator at ``--speedup 5`` runs five feed seconds per
+wall second). Network timeouts are wall-clock, in the hub.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .brain import Brain, BrainConfig, MissionOrder, VehicleState
+from .feed import FeedValidator
+from .mission_items import build_mission
+from .scenario import Scenario
+
+__all__ = ["LiveOptions", "LiveRun", "run_live"]
+
+
+@dataclass(frozen=True)
+class LiveOptions:
+    """Options of a live run.
+
+    Parameters
+    ----------
+    connect : tuple of str
+        MAVLink connection strings, one per link.
+    out : Path
+        Run folder.
+    duration_s : float, optional
+        Stop after this much feed time (default: the scenario's ``[run] duration_s``).
+    wall_timeout_s : float, optional
+        Stop after this much wall time whatever happens (tests, demos).
+    discover_s : float
+        Wait at most this long (wall) for every scenario vehicle to be heard before the
+        initial plan is uploaded to those that were.
+    verify : bool
+        Verify every upload by downloading it back.
+    start_vehicles : bool
+        Arm, switch to AUTO and start the mission on every vehicle after the first upload.
+    status_period_s : float
+        Status line period (wall s); 0 for none.
+    """
+
+    connect: tuple[str, ...]
+    out: Path
+    duration_s: float | None = None
+    wall_timeout_s: float | None = None
+    discover_s: float = 15.0
+    verify: bool = False
+    start_vehicles: bool = True
+    status_period_s: float = 1.0
+    brain: BrainConfig = field(default_factory=BrainConfig)
+
+
+class FeedClock:
+    """Feed time now, from the last scan and the feed's measured rate (feed s per wall s)."""
+
+    def __init__(self) -> None:
+        self._hist: deque[tuple[float, float]] = deque(maxlen=10)
+
+    def on_scan(self, t: float, wall: float) -> None:
+        self._hist.append((t, wall))
+
+    @property
+    def rate(self) -> float:
+        if len(self._hist) < 2:
+            return 1.0
+        (t0, w0), (t1, w1) = self._hist[0], self._hist[-1]
+        if w1 - w0 <= 1e-6 or t1 <= t0:
+            return 1.0
+        return float(min(max((t1 - t0) / (w1 - w0), 0.05), 1000.0))
+
+    def now(self, wall: float) -> float:
+        if not self._hist:
+            return 0.0
+        t, w = self._hist[-1]
+        # Never run ahead of the next scan by more than one scan period's worth.
+        return t + min(wall - w, 2.0) * self.rate
+
+
+@dataclass
+class LiveRun:
+    """What a live run did (for the report and the tests)."""
+
+    scans: list = field(default_factory=list)
+    estimates: list = field(default_factory=list)
+    orders: list = field(default_factory=list)
+    uploads: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    completed: bool = False
+    t_complete: float | None = None
+    ended_by: str = ""
+    metrics: dict = field(default_factory=dict)
+
+
+class _Recorder:
+    """Appends to ``events.jsonl`` and ``feed.jsonl`` as the run goes, so a crash loses nothing."""
+
+    def __init__(self, out: Path) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        self.events = open(out / "events.jsonl", "a", encoding="utf-8")
+        self.feed = open(out / "feed.jsonl", "ab")
+
+    def event(self, kind: str, **fields) -> dict:
+        e = {"kind": kind, "wall": round(time.time(), 3), **fields}
+        self.events.write(json.dumps(e, default=_jsonable) + "\n")
+        self.events.flush()
+        return e
+
+    def scan(self, data: bytes) -> None:
+        self.feed.write(data.rstrip(b"\n") + b"\n")
+        self.feed.flush()
+
+    def close(self) -> None:
+        self.events.close()
+        self.feed.close()
+
+
+def _jsonable(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return str(v)
+
+
+def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOptions, *,
+             out_stream=sys.stdout, clock=time.monotonic) -> LiveRun:
+    """Fly the scenario's mission with the vehicles on ``hub``, the scans from ``feed``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    scenario_path : Path
+        Copied into the run folder.
+    feed : UdpFeed or JsonlReplay
+        Anything with ``poll(timeout) -> list[bytes]`` and ``close()``.
+    hub : gcs.mavlink.MavlinkHub
+        Started by the caller; closed by the caller.
+    options : LiveOptions
+
+    Returns
+    -------
+    LiveRun
+    """
+    out = Path(options.out)
+    rec = _Recorder(out)
+    (out / "scenario.toml").write_text(Path(scenario_path).read_text())
+    mission = scenario.mission
+    frame = mission.area.origin
+    n = len(mission.agents)
+    run = LiveRun()
+    validator = FeedValidator(frame=frame)
+    brain = Brain(scenario, rng=np.random.default_rng(scenario.run.seed), config=options.brain)
+    fclock = FeedClock()
+    duration = scenario.run.duration_s if options.duration_s is None else options.duration_s
+    wall0 = clock()
+    in_flight: dict[int, object] = {}       # sysid -> Future of the upload in progress
+    pending: dict[int, MissionOrder] = {}   # sysid -> newest order waiting for that upload
+    started: set[int] = set()
+    say = (lambda text: print(text, file=out_stream, flush=True)) if out_stream is not None else (lambda text: None)
+
+    def submit(order: MissionOrder) -> None:
+        sysid = order.agent + 1
+        if sysid in in_flight:
+            pending[sysid] = order   # never stack uploads: the newest order waits for the link
+            return
+        items = build_mission(frame, order.waypoints, alt_m=mission.agents[order.agent].alt,
+                              acceptance_radius_m=scenario.planner.acceptance_radius_m)
+        fut = hub.upload_mission(sysid, list(items), set_current=1, verify=options.verify)
+        in_flight[sysid] = fut
+        run.orders.append(order)
+        rec.event("mission", t=round(order.t, 3), sysid=sysid, target=order.target_id, plan=order.plan_index,
+                  reason=order.reason, items=len(items),
+                  waypoints=[[round(float(x), 2), round(float(y), 2)] for x, y in order.waypoints])
+
+    def reap(now_wall: float) -> None:
+        for sysid, fut in list(in_flight.items()):
+            if not fut.done():
+                continue
+            del in_flight[sysid]
+            try:
+                res = fut.result()
+                info = {"ok": bool(res.ok), "result": res.result, "duration_s": round(res.duration_s, 3),
+                        "retries": res.retries, "verified": res.verified, "error": res.error}
+            except Exception as exc:  # one vehicle's failure never stops the run
+                info = {"ok": False, "result": "EXCEPTION", "error": f"{type(exc).__name__}: {exc}"}
+            run.uploads.append({"sysid": sysid, **info})
+            rec.event("upload", sysid=sysid, **info)
+            if not info["ok"]:
+                say(f"upload to vehicle {sysid} failed: {info.get('result')} {info.get('error') or ''}".rstrip())
+            if info["ok"] and options.start_vehicles and sysid not in started:
+                started.add(sysid)
+                for name, call in (("arm", hub.arm), ("mode AUTO", lambda s: hub.set_mode(s, "AUTO")),
+                                   ("mission start", hub.mission_start)):
+                    try:
+                        r = call(sysid).result(timeout=10.0)
+                        rec.event("command", sysid=sysid, command=name, ok=bool(getattr(r, "ok", True)),
+                                  result=str(getattr(r, "result", "")))
+                    except Exception as exc:
+                        rec.event("command", sysid=sysid, command=name, ok=False, result=f"{type(exc).__name__}: {exc}")
+            if sysid in pending:
+                submit(pending.pop(sysid))
+
+    try:
+        # Discovery: wait until every scenario vehicle answered, or the deadline.
+        deadline = clock() + options.discover_s
+        while clock() < deadline and len(_heard(hub, n)) < n:
+            for e in hub.events():
+                rec.event("vehicle", event=type(e).__name__, **_fields(e))
+            time.sleep(0.1)
+        heard = _heard(hub, n)
+        say(f"vehicles heard: {sorted(heard)} of {list(range(1, n + 1))}")
+        rec.event("discovery", heard=sorted(heard), expected=n)
+        for o in brain.start(0.0):
+            if o.agent + 1 in heard:
+                submit(o)
+        next_tel = next_status = clock()
+        while True:
+            now = clock()
+            if options.wall_timeout_s is not None and now - wall0 > options.wall_timeout_s:
+                run.ended_by = "wall timeout"
+                break
+            for data in feed.poll(0.05):
+                scan = validator.accept(data)
+                if scan is None:
+                    continue
+                rec.scan(data)
+                fclock.on_scan(scan.t, clock())
+                orders = brain.on_scan(scan)
+                run.scans.append((scan.t, scan.detections.copy(), np.ones(len(scan.detections), dtype=bool)))
+                run.estimates.append(_estimates_line(scan.t, brain))
+                for o in orders:
+                    submit(o)
+            now = clock()
+            if now >= next_tel:
+                next_tel = now + 0.25
+                t_feed = fclock.now(now)
+                for sysid, v in hub.vehicles().items():
+                    if 1 <= sysid <= n and v.link_ok and v.lat is not None:
+                        xy = frame.latlon_to_xy(np.array([v.lat, v.lon]))
+                        brain.on_vehicle_state(VehicleState(sysid - 1, t_feed, float(xy[0]), float(xy[1]),
+                                                            math.radians(v.heading_deg or 0.0)))
+                for e in hub.events():
+                    rec.event("vehicle", event=type(e).__name__, **_fields(e))
+            reap(now)
+            if options.status_period_s and now >= next_status:
+                next_status = now + options.status_period_s
+                say(_status_line(brain, hub, validator, fclock, n, len(run.uploads), len(in_flight)))
+            if brain.mission_complete:
+                run.completed = True
+                run.t_complete = brain.t
+                run.ended_by = "mission complete"
+                break
+            if brain.t is not None and brain.t >= duration:
+                run.ended_by = "duration"
+                break
+            if getattr(feed, "finished", False) and not in_flight:
+                run.ended_by = "feed ended"
+                break
+    except KeyboardInterrupt:
+        run.ended_by = "interrupted"
+    finally:
+        # Let uploads in flight finish briefly so the record says how they ended.
+        end = clock() + 3.0
+        while in_flight and clock() < end:
+            reap(clock())
+            time.sleep(0.05)
+        for r in brain.replans:
+            rec.event("replan", t=round(r.t, 3), plan=r.plan_index, reasons=list(r.reasons),
+                      assignments=[[a, tid] for a, tid in r.assignments], kept=r.kept_previous,
+                      compute_ms=round(r.compute_s * 1e3, 2))
+        run.metrics = {
+            "ended_by": run.ended_by,
+            "completed": run.completed,
+            "t_complete_s": run.t_complete,
+            "feed_time_s": brain.t,
+            "wall_s": round(clock() - wall0, 3),
+            "scans_accepted": validator.accepted,
+            "scans_rejected": dict(validator.rejected),
+            "replans": max(0, len(brain.replans) - 1),
+            "uploads": len(run.uploads),
+            "uploads_failed": sum(1 for u in run.uploads if not u["ok"]),
+            "upload_retries": sum(int(u.get("retries") or 0) for u in run.uploads),
+            "upload_s_max": max((u.get("duration_s") or 0.0 for u in run.uploads), default=0.0),
+            "lost_agents": sorted(int(i) for i in brain.lost),
+            "assignment": {str(a + 1): tid for a, tid in sorted(brain.assignment.items())},
+            "captured": {str(a + 1): round(t, 2) for a, t in sorted(brain.captured.items())},
+        }
+        rec.event("end", **run.metrics)
+        rec.close()
+        from .report import write_live_report
+
+        write_live_report(run, brain, scenario, out)
+        say(f"run ended ({run.ended_by}); report: {out / 'report.md'}")
+    return run
+
+
+def _heard(hub, n: int) -> set[int]:
+    return {s for s, v in hub.vehicles().items() if 1 <= s <= n and v.link_ok}
+
+
+def _fields(e) -> dict:
+    return {k: getattr(e, k) for k in getattr(e, "__dataclass_fields__", {})}
+
+
+def _estimates_line(t, brain) -> dict:
+    from .offline import estimates_line
+
+    return estimates_line(t, brain.agent_estimates, brain.target_estimates)
+
+
+def _status_line(brain, hub, validator, fclock, n, uploads, in_flight) -> str:
+    parts = [f"t={brain.t if brain.t is not None else 0.0:7.1f}s x{fclock.rate:4.1f}"]
+    vs = hub.vehicles()
+    ids, txy, _ = brain.live_targets() if brain.targets is not None else ((), np.zeros((0, 2)), None)
+    where = dict(zip(ids, txy))
+    for sysid in range(1, n + 1):
+        v = vs.get(sysid)
+        if v is None:
+            parts.append(f"v{sysid}:--")
+            continue
+        tid = brain.assignment.get(sysid - 1)
+        dist = ""
+        if tid in where and v.lat is not None:
+            xy = brain.scenario.mission.area.origin.latlon_to_xy(np.array([v.lat, v.lon]))
+            dist = f" {np.hypot(*(xy - where[tid])):.0f}m"
+        mark = "*" if (sysid - 1) in brain.captured else ""
+        link = "" if v.link_ok else " LOST"
+        parts.append(f"v{sysid}:{v.mode or '?'}->T{tid if tid is not None else '-'}{dist}{mark}{link}")
+    parts.append(f"| tracks A{len(brain.agent_estimates)} T{len(brain.target_estimates)}")
+    parts.append(f"| scans {validator.accepted} (bad {sum(validator.rejected.values())})")
+    parts.append(f"| uploads {uploads} (+{in_flight})")
+    return " ".join(parts)

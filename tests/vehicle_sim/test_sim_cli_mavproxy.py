@@ -9,6 +9,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -106,23 +107,41 @@ def test_mavproxy_loads_qgc_wpl_and_reads_back_identical_list(write_scenario, tm
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                               text=True, env=env, cwd=tmp_path)
 
-        def say(cmd: str, pause: float) -> None:
+        lines: list[str] = []
+
+        def read_output() -> None:
+            for line in iter(mp.stdout.readline, ""):
+                lines.append(line)
+
+        reader = threading.Thread(target=read_output, daemon=True)
+        reader.start()
+
+        def say(cmd: str) -> None:
             mp.stdin.write(cmd + "\n")
             mp.stdin.flush()
-            time.sleep(pause)
 
-        time.sleep(3.0)
-        say(f"wp load {wp_in}", 3.0)
-        say(f"wp save {wp_out}", 0.5)
-        deadline = time.monotonic() + 15
-        while not (wp_out.exists() and wp_out.read_text().count("\n") >= 5) and time.monotonic() < deadline:
-            time.sleep(0.25)
-        say("exit", 0.5)
+        def wait_for(text: str, timeout: float) -> bool:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                if any(text in line for line in list(lines)):
+                    return True
+                time.sleep(0.1)
+            return False
+
+        # MAVProxy reads commands from stdin; send them once it has seen the vehicle.
+        assert wait_for("Detected vehicle 1:1", 30.0), "".join(lines)
+        say(f"wp load {wp_in}")
+        assert wait_for("Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 20.0), "".join(lines)
+        say(f"wp save {wp_out}")
+        assert wait_for("Saved 4 waypoints", 20.0), "".join(lines)
+        say("exit")
         try:
-            log, _ = mp.communicate(timeout=10)
+            mp.wait(timeout=10)
         except subprocess.TimeoutExpired:
             mp.kill()
-            log, _ = mp.communicate(timeout=5)
+            mp.wait(timeout=5)
+        reader.join(timeout=5)
+        log = "".join(lines)
     finally:
         if mp is not None:
             _end(mp)

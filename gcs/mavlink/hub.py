@@ -1,0 +1,582 @@
+"""The ground station's MAVLink hub: links, vehicles, heartbeats, missions, commands.
+
+Threads
+    One background I/O thread (``start()``) owns every socket and every protocol state
+    machine: it reads all links with a selector, sends the 1 Hz GCS HEARTBEAT, detects
+    link loss, and runs the mission and command transactions
+    (:mod:`gcs.mavlink.mission_client`, :mod:`gcs.mavlink.commands`) of all vehicles
+    at once. Public methods are thread-safe: they queue a transaction and return a
+    ``concurrent.futures.Future``, or read a snapshot under a lock.
+Vehicles
+    A vehicle is a sysid whose flight controller sends HEARTBEAT (other GCSs, gimbals,
+    cameras, companion computers are ignored). Its messages are taken from that
+    component only; messages addressed (``target_system``/``target_component``) to
+    another system or component are not acted on.
+Routing
+    Replies go to the link and address each sysid was last heard from, so one server port
+    shared by many vehicles works (see :mod:`gcs.mavlink.links`).
+Faults
+    Link lost after ``link_timeout_s`` without HEARTBEAT (QGroundControl's 3.5 s),
+    restored on the next one; one sysid heard from two endpoints at once is reported as a
+    duplicate; a peer still speaking MAVLink 1 after ``mavlink1_grace_s`` is reported
+    (PX4 starts in MAVLink 1 and switches when it hears MAVLink 2, hence the grace).
+    Bad packets are counted per link; an exception while handling one message is counted
+    and logged, never fatal.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import queue
+import selectors
+import socket
+import threading
+import time
+from collections.abc import Iterable
+from concurrent.futures import Future
+from pathlib import Path
+
+from ._pymavlink import mavlink
+from .commands import Command, mode_command, mode_names
+from .events import (DuplicateSysid, ItemReached, LinkLost, LinkRestored, Mavlink1Peer, StatusText,
+                     VehicleDiscovered)
+from .links import Link, LinkStats, open_link, parse_url
+from .mission_client import ClearMission, DownloadMission, SetCurrent, UploadMission
+from .results import CommandResult, CommandTimeouts, MissionTimeouts, TransferResult
+from .tlog import TlogRecorder
+from .transaction import Transaction
+from .vehicles import VehicleSnapshot, VehicleState, is_autopilot_heartbeat
+
+__all__ = ["MavlinkHub"]
+
+log = logging.getLogger("gcs.mavlink")
+
+#: Longest sleep of the I/O loop: bounds the lateness of every timer.
+MAX_SLEEP_S = 0.05
+TLOG_FLUSH_S = 1.0
+
+
+class _VehicleIO:
+    """What a transaction may do with its vehicle (I/O thread only)."""
+
+    __slots__ = ("_hub", "sysid", "compid", "autopilot")
+
+    def __init__(self, hub: "MavlinkHub", v: VehicleState) -> None:
+        self._hub = hub
+        self.sysid = v.sysid
+        self.compid = v.compid
+        self.autopilot = v.autopilot
+
+    def send(self, msg) -> None:
+        self._hub._send_to(self.sysid, msg)
+
+
+class MavlinkHub:
+    """All MAVLink links of the ground station.
+
+    Parameters
+    ----------
+    urls : list of str
+        Link URLs as pymavlink takes them: ``udpin:127.0.0.1:14550``,
+        ``udpout:HOST:PORT``, ``tcp:HOST:PORT``.
+    source_system, source_component : int, keyword-only
+        The GCS's ids (255 / 190, never component 0 which means broadcast).
+    tlog_dir : path, optional
+        Write one ``.tlog`` per vehicle there.
+    link_timeout_s : float
+        Link lost after this long without HEARTBEAT.
+    heartbeat_period_s : float
+        GCS HEARTBEAT period.
+    mission_timeouts : MissionTimeouts
+    command_timeouts : CommandTimeouts
+    mavlink1_grace_s : float
+        How long a vehicle may speak MAVLink 1 before it is reported.
+    """
+
+    def __init__(self, urls: list[str], *, source_system: int = 255, source_component: int = 190,
+                 tlog_dir: Path | None = None, link_timeout_s: float = 3.5, heartbeat_period_s: float = 1.0,
+                 mission_timeouts: MissionTimeouts = MissionTimeouts(),
+                 command_timeouts: CommandTimeouts = CommandTimeouts(), mavlink1_grace_s: float = 2.5) -> None:
+        urls = list(urls)
+        if not urls:
+            raise ValueError("at least one link URL is needed")
+        for u in urls:
+            parse_url(u)
+        if len(set(urls)) != len(urls):
+            raise ValueError("a link URL is given twice")
+        if not (1 <= source_system <= 255 and 1 <= source_component <= 255):
+            raise ValueError("source_system and source_component must be 1..255 (0 means broadcast)")
+        if not (link_timeout_s > 0 and heartbeat_period_s > 0 and mavlink1_grace_s >= 0):
+            raise ValueError("link_timeout_s and heartbeat_period_s must be > 0")
+        self.urls = urls
+        self.source_system = int(source_system)
+        self.source_component = int(source_component)
+        self.tlog_dir = None if tlog_dir is None else Path(tlog_dir)
+        self.link_timeout_s = float(link_timeout_s)
+        self.heartbeat_period_s = float(heartbeat_period_s)
+        self.mission_timeouts = mission_timeouts
+        self.command_timeouts = command_timeouts
+        self.mavlink1_grace_s = float(mavlink1_grace_s)
+
+        self._lock = threading.Lock()
+        self._changed = threading.Condition(self._lock)
+        self._vehicles: dict[int, VehicleState] = {}
+        self._events: collections.deque = collections.deque()
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._lanes: dict[tuple[int, str], collections.deque[Transaction]] = {}
+        self._links: list[Link] = []
+        self._sel: selectors.BaseSelector | None = None
+        self._wake_r: socket.socket | None = None
+        self._wake_w: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._closed = False
+        self._started = False
+        self._tlog: TlogRecorder | None = None
+        self._other_gcs: set[int] = set()
+        self.errors = 0
+        self.foreign_messages = 0
+
+    # -- life cycle ----------------------------------------------------------------------
+    def start(self) -> "MavlinkHub":
+        """Open every link and start the I/O thread (raises if a link cannot be opened)."""
+        if self._closed:
+            raise RuntimeError("the hub was closed; make a new one")
+        if self._started:
+            return self
+        try:
+            for u in self.urls:
+                self._links.append(open_link(u, source_system=self.source_system,
+                                             source_component=self.source_component))
+            self._sel = selectors.DefaultSelector()
+            self._wake_r, self._wake_w = socket.socketpair()
+            self._wake_r.setblocking(False)
+            self._wake_w.setblocking(False)
+            self._sel.register(self._wake_r, selectors.EVENT_READ, None)
+            for link in self._links:
+                self._sel.register(link.fileno(), selectors.EVENT_READ, link)
+            if self.tlog_dir is not None:
+                self._tlog = TlogRecorder(self.tlog_dir)
+        except BaseException:
+            self._release()
+            raise
+        self._started = True
+        self._thread = threading.Thread(target=self._run, name="gcs-mavlink-io", daemon=True)
+        self._thread.start()
+        log.info("MAVLink hub up as %d/%d on %s", self.source_system, self.source_component, ", ".join(self.urls))
+        return self
+
+    def close(self) -> None:
+        """Stop the I/O thread, fail what is pending, close sockets and tlogs (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        self._wake()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            if self._thread.is_alive():
+                log.error("MAVLink I/O thread did not stop within 5 s")
+        for lane in self._lanes.values():
+            for tx in lane:
+                tx.abandon("CLOSED", "hub closed")
+        self._lanes.clear()
+        while True:
+            try:
+                self._inbox.get_nowait().abandon("CLOSED", "hub closed")
+            except queue.Empty:
+                break
+        self._release()
+
+    def _release(self) -> None:
+        for link in self._links:
+            try:
+                link.close()
+            except OSError:
+                pass
+        if self._sel is not None:
+            self._sel.close()
+        for s in (self._wake_r, self._wake_w):
+            if s is not None:
+                s.close()
+        if self._tlog is not None:
+            self._tlog.close()
+
+    def __enter__(self) -> "MavlinkHub":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def running(self) -> bool:
+        return self._started and not self._closed and self._thread is not None and self._thread.is_alive()
+
+    # -- queries -------------------------------------------------------------------------
+    def vehicles(self) -> dict[int, VehicleSnapshot]:
+        """Every vehicle heard so far, by sysid."""
+        with self._lock:
+            return {s: v.snapshot() for s, v in sorted(self._vehicles.items())}
+
+    def vehicle(self, sysid: int) -> VehicleSnapshot | None:
+        with self._lock:
+            v = self._vehicles.get(int(sysid))
+            return None if v is None else v.snapshot()
+
+    def events(self) -> list:
+        """Queued events, oldest first (drains the queue)."""
+        out = []
+        while True:
+            try:
+                out.append(self._events.popleft())
+            except IndexError:
+                return out
+
+    def wait_for_vehicles(self, sysids: Iterable[int] | int, *, timeout_s: float) -> dict[int, VehicleSnapshot]:
+        """Block until the given sysids (or that many vehicles) are heard, at most ``timeout_s``.
+
+        Returns the vehicles heard (check the result: it may be short after a timeout).
+        """
+        deadline = time.monotonic() + float(timeout_s)
+        with self._changed:
+            while True:
+                if isinstance(sysids, int):
+                    done = len(self._vehicles) >= sysids
+                else:
+                    done = all(int(s) in self._vehicles for s in sysids)
+                left = deadline - time.monotonic()
+                if done or left <= 0:
+                    return {s: v.snapshot() for s, v in sorted(self._vehicles.items())}
+                self._changed.wait(min(left, 0.2))
+
+    def link_stats(self) -> dict[str, LinkStats]:
+        """Counters per link URL (datagrams, messages, bad packets, sends)."""
+        return {link.url: link.stats() for link in self._links}
+
+    @property
+    def bad_packets(self) -> int:
+        """Packets dropped as unparseable (bad CRC, prefix, length, unknown id) on all links."""
+        return sum(link.rx_bad for link in self._links)
+
+    def tlog_path(self, sysid: int) -> Path | None:
+        """Where vehicle ``sysid``'s tlog is written (None without ``tlog_dir``)."""
+        return None if self._tlog is None else self._tlog.path(sysid)
+
+    # -- missions ------------------------------------------------------------------------
+    def upload_mission(self, sysid: int, items, *, set_current: int | None = None, verify: bool = False,
+                       mission_type: int = 0) -> Future:
+        """Upload ``items`` (``gcs.mission_items.MissionItem``, home at seq 0).
+
+        Returns
+        -------
+        Future[TransferResult]
+        """
+        return self._submit(UploadMission(sysid, items, set_current=set_current, verify=verify,
+                                          mission_type=mission_type, timeouts=self.mission_timeouts))
+
+    def download_mission(self, sysid: int, *, mission_type: int = 0) -> Future:
+        """Future[list[MissionItem]]; raises :class:`MissionTransferError` on failure."""
+        return self._submit(DownloadMission(sysid, mission_type=mission_type, timeouts=self.mission_timeouts))
+
+    def clear_mission(self, sysid: int, *, mission_type: int = 0) -> Future:
+        """Future[TransferResult] of ``MISSION_CLEAR_ALL``."""
+        return self._submit(ClearMission(sysid, mission_type=mission_type, timeouts=self.mission_timeouts))
+
+    def set_current(self, sysid: int, seq: int) -> Future:
+        """Future[CommandResult] of ``MISSION_SET_CURRENT``, confirmed by ``MISSION_CURRENT``."""
+        return self._submit(SetCurrent(sysid, seq, timeouts=self.mission_timeouts))
+
+    # -- commands ------------------------------------------------------------------------
+    def command_long(self, sysid: int, command: int, params=(), *, label: str | None = None) -> Future:
+        """Future[CommandResult] of any ``COMMAND_LONG``."""
+        return self._submit(Command(sysid, command, params, timeouts=self.command_timeouts, label=label))
+
+    def arm(self, sysid: int) -> Future:
+        """Future[CommandResult] of ``MAV_CMD_COMPONENT_ARM_DISARM(1)``."""
+        return self.command_long(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
+
+    def set_mode(self, sysid: int, mode: str) -> Future:
+        """Future[CommandResult] of ``MAV_CMD_DO_SET_MODE`` for the autopilot's mode ``mode``."""
+        with self._lock:
+            v = self._vehicles.get(int(sysid))
+            kind = None if v is None else (v.autopilot, v.mav_type)
+        label = f"MAV_CMD_DO_SET_MODE {mode.upper()}"
+        if kind is None:
+            return self._done(CommandResult(ok=False, command=label, result="NOT_CONNECTED", duration_s=0.0,
+                                            retries=0, error=f"vehicle {sysid} not heard", sysid=int(sysid)))
+        params = mode_command(kind[0], kind[1], mode)
+        if params is None:
+            known = ", ".join(sorted(mode_names(*kind)))
+            return self._done(CommandResult(ok=False, command=label, result="UNKNOWN_MODE", duration_s=0.0,
+                                            retries=0, error=f"no mode {mode!r} on this vehicle; known: {known}",
+                                            sysid=int(sysid)))
+        return self.command_long(sysid, mavlink.MAV_CMD_DO_SET_MODE, params, label=label)
+
+    def mission_start(self, sysid: int, *, first: int = 0, last: int = 0) -> Future:
+        """Future[CommandResult] of ``MAV_CMD_MISSION_START`` (0, 0: the whole mission)."""
+        return self.command_long(sysid, mavlink.MAV_CMD_MISSION_START, (float(first), float(last)))
+
+    # -- submission ----------------------------------------------------------------------
+    @staticmethod
+    def _done(value) -> Future:
+        f: Future = Future()
+        f.set_result(value)
+        return f
+
+    def _submit(self, tx: Transaction) -> Future:
+        if not self.running:
+            tx.abandon("CLOSED", "hub is not running (start() it, or it was closed)")
+            return tx.future
+        self._inbox.put(tx)
+        self._wake()
+        return tx.future
+
+    def _wake(self) -> None:
+        w = self._wake_w
+        if w is None:
+            return
+        try:
+            w.send(b"\0")
+        except OSError:
+            pass  # buffer full: the loop is awake anyway
+
+    # -- I/O thread ----------------------------------------------------------------------
+    def _run(self) -> None:
+        next_hb = time.monotonic()
+        next_flush = next_hb + TLOG_FLUSH_S
+        while not self._stop.is_set():
+            try:
+                now = time.monotonic()
+                if now >= next_hb:
+                    next_hb = max(next_hb + self.heartbeat_period_s, now)
+                    self._send_heartbeats()
+                wake = min(next_hb, self._next_deadline())
+                ready = self._sel.select(max(0.0, min(MAX_SLEEP_S, wake - now)))
+                now = time.monotonic()
+                for key, _ in ready:
+                    if key.data is None:
+                        try:
+                            while self._wake_r.recv(4096):
+                                pass
+                        except (BlockingIOError, InterruptedError):
+                            pass
+                        continue
+                    self._read(key.data, now)
+                self._take_inbox(now)
+                self._timers(now)
+                if self._tlog is not None and now >= next_flush:
+                    next_flush = now + TLOG_FLUSH_S
+                    self._tlog.flush()
+            except Exception:  # noqa: BLE001 - the loop must survive anything one iteration does
+                self.errors += 1
+                log.exception("MAVLink I/O loop error (continuing)")
+                time.sleep(0.01)
+        if self._tlog is not None:
+            self._tlog.flush()
+
+    def _read(self, link: Link, now: float) -> None:
+        try:
+            pairs = link.receive()
+        except Exception:  # noqa: BLE001
+            self.errors += 1
+            log.exception("%s: read error", link.url)
+            return
+        for msg, peer in pairs:
+            try:
+                self._on_message(link, peer, msg, now)
+            except Exception:  # noqa: BLE001 - one bad message must not stop the hub
+                self.errors += 1
+                log.exception("%s: error handling %s", link.url, msg.get_type())
+        if not link.is_open:
+            try:
+                self._sel.unregister(link.fileno())
+            except (KeyError, ValueError, OSError):
+                pass
+
+    def _send_heartbeats(self) -> None:
+        msg = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                mavlink.MAV_STATE_ACTIVE, 3)
+        for link in self._links:
+            if not link.is_open:
+                continue
+            buf = link.pack(msg)
+            reached = link.broadcast(buf)
+            if self._tlog is not None:
+                reached_set = set(reached)
+                for v in list(self._vehicles.values()):
+                    if v.link is link and v.peer in reached_set:
+                        self._tlog.write(v.sysid, buf)
+
+    def _send_to(self, sysid: int, msg) -> None:
+        v = self._vehicles.get(sysid)
+        if v is None:
+            return
+        buf = v.link.pack(msg)
+        v.link.send(buf, v.peer)
+        if self._tlog is not None:
+            self._tlog.write(sysid, buf)
+
+    def _on_message(self, link: Link, peer, msg, now: float) -> None:
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if src == self.source_system and comp == self.source_component:
+            return  # our own packet echoed by a router
+        t = msg.get_type()
+        v = self._vehicles.get(src)
+        if t == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_GCS:
+                if src not in self._other_gcs:
+                    self._other_gcs.add(src)
+                    log.info("another ground station (sysid %d) heard on %s; ignored", src, link.describe(peer))
+                return
+            if not is_autopilot_heartbeat(msg):
+                return
+            if v is None:
+                v = self._discover(link, peer, msg, now)
+            elif comp != v.compid:
+                return
+            self._heartbeat(v, link, peer, msg, now)
+        if v is None or comp != v.compid:
+            return
+        if t != "HEARTBEAT":
+            # Route replies to where this sysid was last heard from.
+            v.link, v.peer = link, peer
+        v.last_heard = now
+        if self._tlog is not None:
+            self._tlog.write(src, msg.get_msgbuf())
+        if t in ("GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT"):
+            with self._lock:
+                v.update(msg)
+        elif t == "MISSION_ITEM_REACHED":
+            self._events.append(ItemReached(src, int(msg.seq)))
+        elif t == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
+            self._events.append(StatusText(src, text.rstrip("\0"), int(msg.severity)))
+        ts = getattr(msg, "target_system", None)
+        if ts is not None and ts not in (0, self.source_system):
+            self.foreign_messages += 1
+            return
+        tc = getattr(msg, "target_component", None)
+        if tc is not None and ts not in (None, 0) and tc not in (0, self.source_component):
+            self.foreign_messages += 1
+            return
+        for lane in ("mission", "command"):
+            q = self._lanes.get((src, lane))
+            if q:
+                tx = q[0]
+                try:
+                    tx.on_message(_VehicleIO(self, v), msg, now)
+                except Exception as exc:  # noqa: BLE001
+                    log.exception("vehicle %d: %s failed", src, type(tx).__name__)
+                    tx.reject(exc)
+                if tx.finished:
+                    self._next_in_lane(src, lane, now)
+
+    def _discover(self, link: Link, peer, msg, now: float) -> VehicleState:
+        src = msg.get_srcSystem()
+        v = VehicleState(sysid=src, compid=msg.get_srcComponent(), link=link, peer=peer, first_heard=now,
+                         last_heard=now, last_heartbeat=now)
+        with self._changed:
+            self._vehicles[src] = v
+            v.update(msg)
+            self._changed.notify_all()
+        self._events.append(VehicleDiscovered(src, link.url))
+        log.info("vehicle %d discovered on %s (component %d, %s)", src, link.describe(peer), v.compid, v.mode)
+        return v
+
+    def _heartbeat(self, v: VehicleState, link: Link, peer, msg, now: float) -> None:
+        name = link.describe(peer)
+        v.endpoints[name] = now
+        for k in [k for k, seen in v.endpoints.items() if now - seen > self.link_timeout_s]:
+            del v.endpoints[k]
+        if len(v.endpoints) > 1:
+            if not v.duplicate_reported:
+                v.duplicate_reported = True
+                names = tuple(sorted(v.endpoints))
+                self._events.append(DuplicateSysid(v.sysid, names))
+                log.warning("duplicate sysid %d: heard from %s at once (give each vehicle its own SYSID_THISMAV)",
+                            v.sysid, " and ".join(names))
+        else:
+            v.duplicate_reported = False
+        v.link, v.peer = link, peer
+        v.last_heartbeat = now
+        version = 1 if msg.get_msgbuf()[0] == 0xFE else 2
+        with self._lock:
+            v.mavlink_version = version
+            if version == 2 and v.v1_reported:
+                v.v1_reported = False
+                log.info("vehicle %d now speaks MAVLink 2", v.sysid)
+            if not v.link_ok:
+                v.link_ok = True
+                self._events.append(LinkRestored(v.sysid))
+                log.warning("vehicle %d: link restored", v.sysid)
+
+    def _take_inbox(self, now: float) -> None:
+        while True:
+            try:
+                tx = self._inbox.get_nowait()
+            except queue.Empty:
+                return
+            v = self._vehicles.get(tx.sysid)
+            if v is None:
+                tx.abandon("NOT_CONNECTED", f"vehicle {tx.sysid} not heard (no HEARTBEAT yet)")
+                continue
+            if v.v1_reported:
+                tx.abandon("MAVLINK1_PEER", f"vehicle {tx.sysid} speaks only MAVLink 1; MAVLink 2 is required")
+                continue
+            q = self._lanes.setdefault((tx.sysid, tx.lane), collections.deque())
+            q.append(tx)
+            if len(q) == 1:
+                self._start(tx, now)
+                if tx.finished:
+                    self._next_in_lane(tx.sysid, tx.lane, now)
+
+    def _start(self, tx: Transaction, now: float) -> None:
+        v = self._vehicles[tx.sysid]
+        try:
+            tx.start(_VehicleIO(self, v), now)
+        except Exception as exc:  # noqa: BLE001
+            log.exception("vehicle %d: %s could not start", tx.sysid, type(tx).__name__)
+            tx.reject(exc)
+
+    def _next_in_lane(self, sysid: int, lane: str, now: float) -> None:
+        q = self._lanes.get((sysid, lane))
+        while q and q[0].finished:
+            q.popleft()
+            if q:
+                self._start(q[0], now)
+
+    def _next_deadline(self) -> float:
+        best = math.inf
+        for q in self._lanes.values():
+            if q:
+                best = min(best, q[0].next_deadline())
+        return best
+
+    def _timers(self, now: float) -> None:
+        for (sysid, lane), q in list(self._lanes.items()):
+            if not q or now < q[0].next_deadline():
+                continue
+            tx = q[0]
+            v = self._vehicles[sysid]
+            try:
+                tx.on_timer(_VehicleIO(self, v), now)
+            except Exception as exc:  # noqa: BLE001
+                log.exception("vehicle %d: %s failed", sysid, type(tx).__name__)
+                tx.reject(exc)
+            if tx.finished:
+                self._next_in_lane(sysid, lane, now)
+        for v in list(self._vehicles.values()):
+            if v.link_ok and now - v.last_heartbeat > self.link_timeout_s:
+                with self._lock:
+                    v.link_ok = False
+                silent = now - v.last_heartbeat
+                self._events.append(LinkLost(v.sysid, silent_s=silent))
+                log.warning("vehicle %d: link lost (no HEARTBEAT for %.1f s)", v.sysid, silent)
+            if v.mavlink_version == 1 and not v.v1_reported and now - v.first_heard >= self.mavlink1_grace_s:
+                v.v1_reported = True
+                self._events.append(Mavlink1Peer(v.link.url, v.sysid))
+                log.error("vehicle %d on %s speaks only MAVLink 1; this ground station needs MAVLink 2 "
+                          "(ArduPilot: SERIALn_PROTOCOL = 2; PX4: MAV_PROTO_VER = 2)", v.sysid,
+                          v.link.describe(v.peer))

@@ -1,0 +1,145 @@
+"""Per-vehicle state kept by the hub, and the frozen snapshot handed to the application."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ._pymavlink import mavlink, mavutil
+
+__all__ = ["NON_VEHICLE_TYPES", "VehicleSnapshot", "VehicleState", "is_autopilot_heartbeat", "mode_name"]
+
+#: HEARTBEAT types that are never a vehicle's autopilot (other GCSs, payloads, routers).
+NON_VEHICLE_TYPES = frozenset({
+    mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_GIMBAL, mavlink.MAV_TYPE_ADSB, mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+    mavlink.MAV_TYPE_CAMERA, mavlink.MAV_TYPE_ANTENNA_TRACKER, mavlink.MAV_TYPE_FLARM, mavlink.MAV_TYPE_SERVO,
+    mavlink.MAV_TYPE_ODID, mavlink.MAV_TYPE_BATTERY, mavlink.MAV_TYPE_CHARGING_STATION, mavlink.MAV_TYPE_LOG,
+    mavlink.MAV_TYPE_OSD, mavlink.MAV_TYPE_IMU, mavlink.MAV_TYPE_GPS, mavlink.MAV_TYPE_WINCH,
+    mavlink.MAV_TYPE_GENERIC,
+})
+
+
+def is_autopilot_heartbeat(msg) -> bool:
+    """A vehicle's flight controller (not a GCS, gimbal, camera or companion computer)."""
+    return msg.type not in NON_VEHICLE_TYPES and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+
+
+def mode_name(msg) -> str:
+    """The autopilot's name of the mode in a HEARTBEAT (ArduPlane ``AUTO``, PX4 ``MISSION``...)."""
+    try:
+        return mavutil.mode_string_v10(msg)
+    except Exception:  # noqa: BLE001 - an odd heartbeat must not stop the link
+        return f"Mode({int(msg.custom_mode)})"
+
+
+@dataclass(frozen=True)
+class VehicleSnapshot:
+    """One vehicle as the hub last saw it.
+
+    Parameters
+    ----------
+    sysid : int
+    link : str
+        URL of the link it is heard on.
+    lat, lon : float or None
+        Degrees (``GLOBAL_POSITION_INT``); None before the first position.
+    alt_rel_m : float or None
+        Metres above home.
+    heading_deg : float or None
+        Clockwise from north.
+    mode : str
+        Autopilot mode name from the last HEARTBEAT.
+    armed : bool
+    mission_seq : int or None
+        ``MISSION_CURRENT.seq``.
+    last_heard : float
+        ``time.monotonic()`` of the last message from it.
+    link_ok : bool
+        False after ``link_timeout_s`` without HEARTBEAT.
+    mavlink_version : int
+        1 or 2, from the last HEARTBEAT's frame.
+    compid, autopilot, mav_type : int
+    peer : str or None
+        ``HOST:PORT`` it was last heard from (server links).
+    mission_total : int or None
+        ``MISSION_CURRENT.total`` (MAVLink 2), items excluding home.
+    last_heartbeat : float
+    """
+
+    sysid: int
+    link: str
+    lat: float | None
+    lon: float | None
+    alt_rel_m: float | None
+    heading_deg: float | None
+    mode: str
+    armed: bool
+    mission_seq: int | None
+    last_heard: float
+    link_ok: bool
+    mavlink_version: int
+    compid: int = 1
+    autopilot: int = 0
+    mav_type: int = 0
+    peer: str | None = None
+    mission_total: int | None = None
+    last_heartbeat: float = 0.0
+
+
+@dataclass
+class VehicleState:
+    """Mutable record owned by the hub's I/O thread (read under the hub's lock)."""
+
+    sysid: int
+    compid: int
+    link: object
+    peer: tuple[str, int] | None
+    first_heard: float
+    last_heard: float
+    last_heartbeat: float
+    autopilot: int = 0
+    mav_type: int = 0
+    mode: str = ""
+    armed: bool = False
+    lat: float | None = None
+    lon: float | None = None
+    alt_rel_m: float | None = None
+    heading_deg: float | None = None
+    mission_seq: int | None = None
+    mission_total: int | None = None
+    link_ok: bool = True
+    mavlink_version: int = 2
+    v1_reported: bool = False
+    #: endpoint name -> monotonic time of the last autopilot heartbeat from it
+    endpoints: dict[str, float] = field(default_factory=dict)
+    duplicate_reported: bool = False
+
+    def update(self, msg) -> None:
+        """Fold one telemetry message into the state."""
+        t = msg.get_type()
+        if t == "HEARTBEAT":
+            self.autopilot = int(msg.autopilot)
+            self.mav_type = int(msg.type)
+            self.mode = mode_name(msg)
+            self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        elif t == "GLOBAL_POSITION_INT":
+            self.lat = msg.lat * 1e-7
+            self.lon = msg.lon * 1e-7
+            self.alt_rel_m = msg.relative_alt * 1e-3
+            if msg.hdg != 65535:
+                self.heading_deg = msg.hdg * 0.01
+        elif t == "ATTITUDE" and self.heading_deg is None:
+            self.heading_deg = math.degrees(msg.yaw) % 360.0
+        elif t == "MISSION_CURRENT":
+            self.mission_seq = int(msg.seq)
+            total = int(getattr(msg, "total", 0) or 0)
+            self.mission_total = None if total in (0, 65535) else total
+
+    def snapshot(self) -> VehicleSnapshot:
+        return VehicleSnapshot(
+            sysid=self.sysid, link=self.link.url, lat=self.lat, lon=self.lon, alt_rel_m=self.alt_rel_m,
+            heading_deg=self.heading_deg, mode=self.mode, armed=self.armed, mission_seq=self.mission_seq,
+            last_heard=self.last_heard, link_ok=self.link_ok, mavlink_version=self.mavlink_version,
+            compid=self.compid, autopilot=self.autopilot, mav_type=self.mav_type,
+            peer=None if self.peer is None else f"{self.peer[0]}:{self.peer[1]}", mission_total=self.mission_total,
+            last_heartbeat=self.last_heartbeat)

@@ -153,7 +153,7 @@ class World:
             objs = np.concatenate([self.fleet.xy[self.fleet.alive], self.targets.xy[self.targets.alive(t)]])
             self._scans.append(scan(objs, self.scenario.sensor, self.bounds, rng=self.rng_sensor, seq=k, t=t))
             # The truth at the instant of the scan, for evaluation beside the feed.
-            self._truths.append(self.truth_record())
+            self._truths.append(self._snapshot())
 
     # -- missions and modes (what the MAVLink layer or the offline runner calls) ---------
     def set_route(self, i: int, route: tuple[NavPoint, ...], *, index: int = 0) -> None:
@@ -202,7 +202,7 @@ class World:
     def drain_truth(self) -> list[dict]:
         """:meth:`truth_record` taken at each scan since the last call (one per scan)."""
         out, self._truths = self._truths, []
-        return out
+        return [_truth_dict(snap) for snap in out]
 
     def drain_reached(self) -> list[Reached]:
         """Reached events since the last call (the same ones ``step`` returned)."""
@@ -252,25 +252,16 @@ class World:
         "vx", "vy", "bank_deg", "alive", "mode", "wp_seq"}], "targets": [{"id": j, "x", "y",
         "vx", "vy", "alive"}]}`` in ENU metres and m/s.
         """
-        f = self.fleet
-        vel = self.agent_velocity
-        names = {ROUTE: "route", LOITER: "loiter", HOLD: "hold"}
-        agents = [{
-            "id": i, "sysid": i + 1,
-            "x": round(float(f.xy[i, 0]), 3), "y": round(float(f.xy[i, 1]), 3), "alt": float(f.alt[i]),
-            "heading_deg": round(math.degrees(float(f.heading[i])) % 360.0, 3),
-            "vx": round(float(vel[i, 0]), 3), "vy": round(float(vel[i, 1]), 3),
-            "bank_deg": round(math.degrees(float(f.lat[i, 3])), 3),
-            "alive": bool(f.alive[i]), "mode": names[int(self.navigator.mode[i])],
-            "wp_seq": self.navigator.current_seq(i),
-        } for i in range(f.n)]
-        live = self.target_alive
-        targets = [{
-            "id": j, "x": round(float(self.targets.xy[j, 0]), 3), "y": round(float(self.targets.xy[j, 1]), 3),
-            "vx": round(float(self.targets.vel[j, 0]), 3), "vy": round(float(self.targets.vel[j, 1]), 3),
-            "alive": bool(live[j]),
-        } for j in range(self.targets.m)]
-        return {"t": round(self.t, 6), "agents": agents, "targets": targets}
+        return _truth_dict(self._snapshot())
+
+    def _snapshot(self) -> tuple:
+        """Compact copy of the true state (arrays), turned into a dict only when drained:
+        a long run that never drains its truth keeps kilobytes per scan, not dicts."""
+        f, nav = self.fleet, self.navigator
+        seqs = np.array([nav.current_seq(i) for i in range(f.n)], dtype=np.int64)
+        return (self.t, f.xy.copy(), f.alt.copy(), f.heading.copy(), self.agent_velocity, f.lat[:, 3].copy(),
+                f.alive.copy(), nav.mode.copy(), seqs, self.targets.xy.copy(), self.targets.vel.copy(),
+                self.target_alive.copy())
 
     def safety_summary(self) -> dict:
         """Safety truth (JSON-ready): the :class:`SafetyMonitor` matrices plus, per agent,
@@ -293,3 +284,23 @@ class World:
         out["assigned"] = assigned
         out["killed_at_s"] = {str(k): v for k, v in self.killed_at.items()}
         return out
+
+
+_MODE_NAMES = {ROUTE: "route", LOITER: "loiter", HOLD: "hold"}
+
+
+def _truth_dict(snap: tuple) -> dict:
+    t, xy, alt, heading, vel, bank, alive, mode, seqs, txy, tvel, talive = snap
+    agents = [{
+        "id": i, "sysid": i + 1,
+        "x": round(float(xy[i, 0]), 3), "y": round(float(xy[i, 1]), 3), "alt": float(alt[i]),
+        "heading_deg": round(math.degrees(float(heading[i])) % 360.0, 3),
+        "vx": round(float(vel[i, 0]), 3), "vy": round(float(vel[i, 1]), 3),
+        "bank_deg": round(math.degrees(float(bank[i])), 3),
+        "alive": bool(alive[i]), "mode": _MODE_NAMES[int(mode[i])], "wp_seq": int(seqs[i]),
+    } for i in range(xy.shape[0])]
+    targets = [{
+        "id": j, "x": round(float(txy[j, 0]), 3), "y": round(float(txy[j, 1]), 3),
+        "vx": round(float(tvel[j, 0]), 3), "vy": round(float(tvel[j, 1]), 3), "alive": bool(talive[j]),
+    } for j in range(txy.shape[0])]
+    return {"t": round(t, 6), "agents": agents, "targets": targets}

@@ -192,3 +192,22 @@ def test_speedup_scales_simulated_time(write_scenario, speedup):
         t_sim = sim.world.t
         wall = time.monotonic() - t0
     assert t_sim == pytest.approx(speedup * wall, rel=0.2, abs=0.1)
+
+
+def test_drained_truth_is_taken_at_each_scan_instant(write_scenario):
+    sc = load_sim_scenario(write_scenario("[sensor]\nrate_hz = 3.0\n"))
+    w = World(sc)
+    w.set_mission(0, [[900.0, 400.0]])
+    snaps = []
+    for _ in range(12):
+        w.step(0.25)
+        snaps.append((w.t, w.agent_xy[0].copy()))
+    truth = w.drain_truth()
+    scans = w.drain_scans()
+    assert [r["t"] for r in truth] == [s.t for s in scans]
+    # scans at k/3 s, rounded to the 100 Hz step at or after it
+    assert [r["t"] for r in truth][:4] == pytest.approx([0.0, 0.34, 0.67, 1.0])
+    # straight east at 25 m/s from x = 100: the truth is the state at the scan, not at drain time
+    for r in truth:
+        assert r["agents"][0]["x"] == pytest.approx(100.0 + 25.0 * r["t"], abs=1e-6)
+    assert w.truth_record()["t"] == 3.0

@@ -1,12 +1,10 @@
 """Mission metrics from truth: what the offline runner measures, per run and over seeds.
 
 :class:`MissionJudge` watches a run from the simulator's truth: which true target each
-agent's assigned target id is, when the agent comes within the acceptance radius of it (a
-capture), and when the mission is complete (as many distinct targets captured, each by
-its assigned agent, as there are agents alive and targets live, and every agent alive has
-reached its own). :class:`TrackingScore` accumulates OSPA per scan and OSPA(2) over a
-sliding window for one tracker. :func:`summarise` turns per-run metrics into mean,
-median and 90 % interval over seeds.
+agent's assigned target id stands for, when the agent comes within the acceptance radius
+of it (a capture), and when the mission is complete. :class:`TrackingScore` accumulates
+OSPA per scan and OSPA(2) over a sliding window for one tracker. :func:`summarise` turns
+per-run metrics into mean, median and 90 % interval over seeds.
 """
 
 from __future__ import annotations
@@ -23,19 +21,26 @@ __all__ = ["MissionJudge", "TrackingScore", "summarise"]
 class MissionJudge:
     """Captures and completion from truth.
 
+    A capture is agent ``i`` within the acceptance radius of the true target it is
+    assigned to at that moment. The mission is complete at the first instant when distinct
+    alive agents have captured distinct targets, as many as there are agents alive or
+    targets live (whichever is fewer): a maximum matching between agents and the targets
+    each has captured. Captures are kept once made, as the brain keeps an agent on the
+    target it reached: a target faster than its agent may escape afterwards, the capture
+    stands.
+
     Parameters
     ----------
     n_agents, n_targets : int
     radius_m : float
-        Acceptance radius: a capture is an agent this close to its assigned target.
+        Acceptance radius (m).
     """
 
     def __init__(self, n_agents: int, n_targets: int, *, radius_m: float) -> None:
         self.radius_m = radius_m
         self.n_targets = n_targets
         self.capture_t = np.full(n_targets, np.nan)            # first capture of each true target
-        self.agent_capture_t = np.full(n_agents, np.nan)        # when each agent reached its current target
-        self._assigned = np.full(n_agents, -1)
+        self.captures: list[set[int]] = [set() for _ in range(n_agents)]
         self.t_complete = math.nan
 
     def true_target_of(self, target_id: int, est_xy, truth_xy, truth_alive, *, gate_m: float = 150.0) -> int:
@@ -54,33 +59,46 @@ class MissionJudge:
 
     def update(self, t: float, assigned_true: np.ndarray, agent_xy, agent_alive, target_xy, target_alive) -> None:
         """One look at the truth; ``assigned_true[i]`` is agent i's true target or -1."""
-        assigned_true = np.asarray(assigned_true)
-        changed = assigned_true != self._assigned
-        self.agent_capture_t[changed] = np.nan
-        self._assigned = assigned_true.copy()
-        for i, j in enumerate(assigned_true):
-            if j < 0 or not agent_alive[i] or not target_alive[j] or not np.isnan(self.agent_capture_t[i]):
+        for i, j in enumerate(np.asarray(assigned_true)):
+            if j < 0 or not agent_alive[i] or not target_alive[j]:
                 continue
             if np.hypot(*(agent_xy[i] - target_xy[j])) <= self.radius_m:
-                self.agent_capture_t[i] = t
+                self.captures[i].add(int(j))
                 if np.isnan(self.capture_t[j]):
                     self.capture_t[j] = t
         if math.isnan(self.t_complete) and self._complete(agent_alive, target_alive):
             self.t_complete = t
 
     def _complete(self, agent_alive, target_alive) -> bool:
-        alive = np.flatnonzero(agent_alive)
-        if len(alive) == 0:
+        alive = [i for i in np.flatnonzero(agent_alive)]
+        need = min(len(alive), int(np.sum(target_alive)))
+        if need == 0:
             return False
-        mine = [i for i in alive if self._assigned[i] >= 0]
-        if not all(not np.isnan(self.agent_capture_t[i]) for i in mine):
+        edges = {i: [j for j in self.captures[i] if target_alive[j]] for i in alive}
+        if sum(1 for i in alive if edges[i]) < need:
             return False
-        reached = {int(self._assigned[i]) for i in mine}
-        return len(reached) >= min(len(alive), int(np.sum(target_alive)))
+        return _max_matching(edges) >= need
 
     @property
     def complete(self) -> bool:
         return not math.isnan(self.t_complete)
+
+
+def _max_matching(edges: dict[int, list[int]]) -> int:
+    """Size of a maximum bipartite matching (augmenting paths; a handful of agents)."""
+    owner: dict[int, int] = {}
+
+    def augment(i: int, seen: set[int]) -> bool:
+        for j in edges[i]:
+            if j in seen:
+                continue
+            seen.add(j)
+            if j not in owner or augment(owner[j], seen):
+                owner[j] = i
+                return True
+        return False
+
+    return sum(1 for i in edges if augment(i, set()))
 
 
 class TrackingScore:

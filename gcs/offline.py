@@ -144,25 +144,30 @@ def run_offline(scenario_path, *, seed: int | None = None, truth_planning: bool 
         xy = world.agent_xy
         flown += np.hypot(*(xy - last_xy).T) * world.agent_alive
         last_xy = xy.copy()
-        for s in world.drain_scans():
+        scans = world.drain_scans()
+        truths = world.drain_truth()  # the true state at each scan's instant, one per scan
+        for s, snap in zip(scans, truths):
             t0 = time.perf_counter()
             orders = brain.on_scan(ScanInput(s.t, s.seq, s.detections))
             brain_s.append(time.perf_counter() - t0)
             apply(orders)
-            truth_agents = {i: world.agent_xy[i].copy() for i in range(n) if world.agent_alive[i]}
-            live_t = world.target_alive
-            truth_targets = {j: world.target_xy[j].copy() for j in range(m) if live_t[j]}
+            truth_agents = {a["id"]: np.array([a["x"], a["y"]]) for a in snap["agents"] if a["alive"]}
+            truth_targets = {g["id"]: np.array([g["x"], g["y"]]) for g in snap["targets"] if g["alive"]}
             score_agents.update(s.t, {e.label: e.position for e in brain.agent_estimates}, truth_agents)
             score_targets.update(s.t, {e.label: e.position for e in brain.target_estimates}, truth_targets)
             line = estimates_line(s.t, brain.agent_estimates, brain.target_estimates)
             run.events.append({"kind": "estimates", **line})
             if keep_history:
                 run.feed_lines.append(encode_scan(s, sensor=sim_sc.sensor.name).decode())
-                run.truth_lines.append(world.truth_record())
+                run.truth_lines.append(snap)
                 run.estimates.append(line)
                 run.scans.append((s.t, s.detections.copy(), s.source < 0))
-                run.truth.append({"t": s.t, "agents": world.agent_xy.copy(), "agent_alive": world.agent_alive.copy(),
-                                  "targets": world.target_xy.copy(), "target_alive": live_t.copy()})
+                run.truth.append({
+                    "t": s.t,
+                    "agents": np.array([[a["x"], a["y"]] for a in snap["agents"]]).reshape(-1, 2),
+                    "agent_alive": np.array([a["alive"] for a in snap["agents"]], dtype=bool),
+                    "targets": np.array([[g["x"], g["y"]] for g in snap["targets"]]).reshape(-1, 2),
+                    "target_alive": np.array([g["alive"] for g in snap["targets"]], dtype=bool)})
         for rec in brain.replans[n_replans_seen:]:
             run.events.append({"t": round(rec.t, 3), "kind": "replan", "plan": rec.plan_index, "reasons": list(rec.reasons),
                                "assignments": [[a, tid] for a, tid in rec.assignments], "kept": rec.kept_previous,

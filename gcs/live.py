@@ -88,10 +88,12 @@ class FeedClock:
         return float(min(max((t1 - t0) / (w1 - w0), 0.05), 1000.0))
 
     def now(self, wall: float) -> float:
+        """Feed time at wall-clock instant ``wall`` (before or after the last scan)."""
         if not self._hist:
             return 0.0
         t, w = self._hist[-1]
-        # Never run ahead of the next scan by more than one scan period's worth.
+        # Extrapolate at most two wall seconds past the last scan: a stalled feed must not
+        # make telemetry look newer than anything the trackers have seen.
         return t + min(wall - w, 2.0) * self.rate
 
 
@@ -252,12 +254,13 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             now = clock()
             if now >= next_tel:
                 next_tel = now + 0.25
-                t_feed = fclock.now(now)
                 for sysid, v in hub.vehicles().items():
                     if 1 <= sysid <= n and v.link_ok and v.lat is not None:
                         xy = frame.latlon_to_xy(np.array([v.lat, v.lon]))
-                        brain.on_vehicle_state(VehicleState(sysid - 1, t_feed, float(xy[0]), float(xy[1]),
-                                                            math.radians(v.heading_deg or 0.0)))
+                        # Stamped when the vehicle was last heard (position reports are its most
+                        # frequent message), mapped onto feed time.
+                        brain.on_vehicle_state(VehicleState(sysid - 1, fclock.now(v.last_heard), float(xy[0]),
+                                                            float(xy[1]), math.radians(v.heading_deg or 0.0)))
                 for e in hub.events():
                     rec.event("vehicle", event=type(e).__name__, **_fields(e))
             reap(now)

@@ -259,13 +259,22 @@ class AgentRegistry:
                 a.track_xy, a.track_v, a.track_t = positions[k].copy(), velocities[k].copy(), t
 
     def state(self, agent: int, t: float, *, source: str, fresh_s: float) -> tuple[np.ndarray, float, float]:
-        """``(position (2,), heading (rad), last seen (s))`` of one agent under a position source."""
+        """``(position (2,), heading (rad), last seen (s))`` of one agent under a position source.
+
+        Telemetry a little older than ``t`` (latency, a 4 Hz position stream against a 1 Hz
+        feed, a simulator at speedup) is carried forward along the heading at the agent's
+        speed, so a vehicle's position at a scan's time is where it is in the scan.
+        """
         a = self._agents[agent]
         tel_ok = a.tel_xy is not None and source in ("both", "telemetry")
         trk_ok = a.track_xy is not None and source in ("both", "tracker")
         use_tel = tel_ok and (source == "telemetry" or t - a.tel_t <= fresh_s or not trk_ok or a.tel_t >= a.track_t)
         if use_tel:
-            return a.tel_xy.copy(), a.tel_heading, a.tel_t
+            lag = t - a.tel_t
+            xy = a.tel_xy.copy()
+            if 0.0 < lag <= fresh_s:
+                xy = xy + np.array([np.sin(a.tel_heading), np.cos(a.tel_heading)]) * a.speed * lag
+            return xy, a.tel_heading, a.tel_t
         if trk_ok:
             v = a.track_v
             heading = float(np.arctan2(v[0], v[1])) if np.hypot(*v) > 1.0 else a.heading

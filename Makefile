@@ -19,11 +19,10 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# Until the live ground station lands, the demo is the plan preview of the bundled paper scenario.
+# The demo mission: the simulator as a child process on loopback, the ground station flying
+# it over MAVLink with a live status line, then the report (runs/<UTC time>/report.md).
 demo: $(STAMP)
-	mkdir -p $(OUT)
-	$(BIN)/swarm-gcs plan $(SCENARIO) --plot $(OUT)/plan.png --export $(OUT)/missions
-	@echo "figure: $(OUT)/plan.png   missions: $(OUT)/missions/"
+	$(BIN)/swarm-gcs demo $(SCENARIO) --speedup 10
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -70,6 +70,7 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--speedup", type=float, default=5.0, help="simulated seconds per wall second (default 5)")
     demo.add_argument("--out", type=Path, metavar="DIR")
     demo.add_argument("--duration", type=float, help="feed seconds (default [run] duration_s)")
+    demo.add_argument("--verify", action="store_true", help="verify every upload by downloading it back")
 
     bench = sub.add_parser("bench", help="benchmark tables, peers side by side")
     bench.add_argument("which", nargs="?", default="all", choices=("all", "planner", "tracker", "sim", "mission"))
@@ -243,7 +244,8 @@ def _cmd_demo(args) -> int:
     from .demo import run_demo
 
     scenario = args.scenario or BUNDLED / "paper-horizontal.toml"
-    return run_demo(scenario, speedup=args.speedup, out=_run_dir(args.out), duration_s=args.duration)
+    return run_demo(scenario, speedup=args.speedup, out=_run_dir(args.out), duration_s=args.duration,
+                    verify=args.verify)
 
 
 def _cmd_bench(args) -> int:

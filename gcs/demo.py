@@ -51,7 +51,7 @@ def free_port_base(n: int, *, start: int = 24550, stop: int = 60000, step: int =
 
 
 def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s: float | None = None,
-             out_stream=sys.stdout) -> int:
+             verify: bool = False, out_stream=sys.stdout) -> int:
     """Run the demo; returns the exit code of ``swarm-gcs run``'s part (0 on success)."""
     from .brain import BrainConfig
     from .feed_sources import UdpFeed
@@ -79,7 +79,8 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
         hub.start()
         child = subprocess.Popen(cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=dict(os.environ, MAVLINK20="1"))
         opts = LiveOptions(connect=tuple(urls), out=out, duration_s=duration,
-                           wall_timeout_s=duration / speedup + 60.0, discover_s=20.0, brain=BrainConfig())
+                           wall_timeout_s=duration / speedup + 60.0, discover_s=20.0, verify=verify,
+                           brain=BrainConfig())
         run = run_live(scenario, scenario_path, feed, hub, opts, out_stream=out_stream)
         rc = 0 if run.completed else 1
         print(f"demo: {'mission complete' if run.completed else 'mission NOT complete'} "

@@ -456,6 +456,7 @@ class UploadMission(Transaction):
         self.rerequests = 0
         self.verified: bool | None = None
         self.upload_result = ""
+        self.verify_tries = 0
         self.plan: deque[str] = deque()
 
     def next_deadline(self) -> float:
@@ -516,12 +517,27 @@ class UploadMission(Transaction):
                     return
                 log.info("vehicle %d: current mission item set to %d", self.sysid, self.set_current)
             elif isinstance(s, DownloadStep):
+                self.verify_tries += 1
                 if not s.ok:
+                    if s.result == "TIMEOUT" and self.verify_tries < self.t.verify_attempts:
+                        log.warning("vehicle %d: verify download timed out; downloading again", self.sysid)
+                        self._begin(io, now, "verify")
+                        continue
                     self.verified = False
                     self.resolve(self._result(False, "VERIFY_FAILED", now, f"verify download: {s.error}"))
                     return
                 diff = items_match(self.wire, s.wire,
                                    skip_home=io.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA)
+                if diff is not None and self.upload_result == "NO_FINAL_ACK" and self.retries < self.t.max_retries:
+                    # The upload did not complete on the vehicle after all: upload again.
+                    log.warning("vehicle %d: no final ACK and the vehicle lacks the mission (%s); uploading again",
+                                self.sysid, diff)
+                    self.retries += 1
+                    self.verify_tries = 0
+                    self.step = UploadStep(self.wire, mission_type=self.mission_type, timeouts=self.t,
+                                           settle_by_download=True)
+                    self.step.start(io, now)
+                    continue
                 self.verified = diff is None
                 if diff is not None:
                     log.error("vehicle %d: mission verify failed: %s", self.sysid, diff)

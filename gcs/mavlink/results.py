@@ -105,11 +105,15 @@ class MissionTimeouts:
     stall_factor : float
         Upload in progress: the vehicle paces the transfer and re-requests lost items itself
         (ArduPilot after 1 s, the simulator after 1.5 s); the GCS re-sends ``MISSION_COUNT``
-        only after ``stall_factor * transfer_s`` without a request, so it never races the
-        vehicle's own retry.
+        (which restarts the transfer from item 0) only after ``stall_factor * transfer_s``
+        without a request, so a few lost re-requests in a row do not throw away the items
+        already accepted.
     backoff_s, backoff_max_s : float
         Delay before retry ``k`` (1-based) after a DENIED, a cancel or a timeout:
         ``min(backoff_s * 2**(k-1), backoff_max_s)``.
+    verify_attempts : int
+        Downloads tried when verifying an upload (a verify download can time out on a very
+        lossy link although the mission is intact).
     download_window : int
         Download requests in flight at once. 1 (the spec's sequential order, which PX4
         requires); ArduPilot and the simulator answer any request, so more is allowed there.
@@ -118,16 +122,17 @@ class MissionTimeouts:
     transfer_s: float = 1.5
     item_s: float = 0.25
     max_retries: int = 5
-    stall_factor: float = 2.0
+    stall_factor: float = 4.0
     backoff_s: float = 0.25
     backoff_max_s: float = 2.0
+    verify_attempts: int = 2
     download_window: int = 1
 
     def __post_init__(self) -> None:
         if not (self.transfer_s > 0 and self.item_s > 0 and self.stall_factor >= 1 and self.backoff_s >= 0):
             raise ValueError("mission timeouts must be positive (stall_factor >= 1)")
-        if self.max_retries < 0 or self.download_window < 1:
-            raise ValueError("max_retries must be >= 0 and download_window >= 1")
+        if self.max_retries < 0 or self.download_window < 1 or self.verify_attempts < 1:
+            raise ValueError("max_retries must be >= 0, download_window and verify_attempts >= 1")
 
     def backoff(self, k: int) -> float:
         """Delay before retry ``k`` (1-based)."""

@@ -46,10 +46,13 @@ class FakeVehicle:
     def __init__(self, port: int, *, sysid: int = 7, compid: int = 1, version: int = 2, hb_period_s: float = 0.2,
                  count_replies=(), order=None, item_acks=None, legacy_requests: bool = False,
                  foreign_ack: bool = False, drop_requests=(), command_script=None,
-                 mav_type: int = m.MAV_TYPE_FIXED_WING, autopilot: int = m.MAV_AUTOPILOT_ARDUPILOTMEGA) -> None:
-        self.dest = ("127.0.0.1", port)
+                 mav_type: int = m.MAV_TYPE_FIXED_WING, autopilot: int = m.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                 listen: bool = False) -> None:
+        # listen: bind ``port`` ourselves and answer whoever writes to it (a udpout GCS).
+        self.listen = listen
+        self.dest = None if listen else ("127.0.0.1", port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
+        self.sock.bind(("127.0.0.1", port if listen else 0))
         self.sock.setblocking(False)
         mod = mav10 if version == 1 else mav20
         self.mod = mod
@@ -93,6 +96,8 @@ class FakeVehicle:
     def send(self, msg) -> None:
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
+        if self.dest is None:
+            return
         try:
             self.sock.sendto(buf, self.dest)
         except OSError:
@@ -122,9 +127,11 @@ class FakeVehicle:
                 continue
             while True:
                 try:
-                    data, _ = self.sock.recvfrom(65535)
+                    data, addr = self.sock.recvfrom(65535)
                 except (BlockingIOError, OSError):
                     break
+                if self.listen:
+                    self.dest = addr
                 for msg in self.parser.parse_buffer(data) or []:
                     if msg.get_type() == "BAD_DATA":
                         continue

@@ -245,7 +245,8 @@ class Brain:
             cost = self.planner.cost_matrix(start_xy, f_xy)
             if cfg.intercept and not initial:
                 aim, length = intercept_points(start_xy, self.speeds[free_agents], f_xy, f_v, cost,
-                                               bounds=self.bounds, iterations=cfg.intercept_iterations)
+                                               bounds=self.bounds, iterations=cfg.intercept_iterations,
+                                               horizon_s=cfg.intercept_horizon_s)
             else:
                 aim = np.broadcast_to(f_xy[None, :, :], cost.shape + (2,))
                 length = cost

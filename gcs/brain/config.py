@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 __all__ = ["BrainConfig", "POSITION_SOURCES"]
@@ -42,6 +43,8 @@ class BrainConfig:
         Aim at where a moving target will be when the agent gets there (beyond the paper).
     intercept_iterations : int
         Fixed-point iterations of the intercept time.
+    intercept_horizon_s : float
+        Predict a target's motion at most this far ahead (s).
     drop_agent_detections : bool
         Remove from the target filter's input the detections the agents explain, so agents
         arriving near targets do not spawn false targets (beyond the paper).
@@ -58,6 +61,7 @@ class BrainConfig:
     switch_margin: float = 0.1
     intercept: bool = True
     intercept_iterations: int = 12
+    intercept_horizon_s: float = 30.0
     drop_agent_detections: bool = True
 
     def __post_init__(self) -> None:
@@ -68,5 +72,7 @@ class BrainConfig:
                 raise ValueError(f"{name} must be > 0")
         if self.confirm_scans < 1 or self.drop_scans < 1 or self.intercept_iterations < 1:
             raise ValueError("confirm_scans, drop_scans and intercept_iterations must be >= 1")
+        if not self.intercept_horizon_s > 0:
+            raise ValueError("intercept_horizon_s must be > 0")
         if not self.lead_time_s >= 0 or not 0 <= self.switch_margin < 1:
             raise ValueError("lead_time_s must be >= 0 and switch_margin in [0, 1)")

@@ -16,7 +16,8 @@ import numpy as np
 __all__ = ["intercept_points"]
 
 
-def intercept_points(agent_xy, speed, target_xy, target_v, cost_m, *, bounds, iterations: int = 12):
+def intercept_points(agent_xy, speed, target_xy, target_v, cost_m, *, bounds, iterations: int = 12,
+                     horizon_s: float = np.inf):
     """Aim points and path lengths to them, for every agent-target pair.
 
     Parameters
@@ -31,6 +32,9 @@ def intercept_points(agent_xy, speed, target_xy, target_v, cost_m, *, bounds, it
         Grid path lengths to the targets' current positions (m); ``inf`` if unreachable.
     bounds : (xmin, ymin, xmax, ymax)
     iterations : int
+    horizon_s : float
+        Predict at most this far ahead (s): a velocity estimate is not worth extrapolating
+        for minutes (a target turns, or reflects at the area's edge).
 
     Returns
     -------
@@ -54,7 +58,7 @@ def intercept_points(agent_xy, speed, target_xy, target_v, cost_m, *, bounds, it
     aim = np.broadcast_to(p[None, :, :], cost.shape + (2,)).copy()
     finite = np.isfinite(detour)
     for _ in range(iterations):
-        aim = np.clip(p[None, :, :] + v[None, :, :] * t[..., None], lo, hi)
+        aim = np.clip(p[None, :, :] + v[None, :, :] * np.minimum(t, horizon_s)[..., None], lo, hi)
         d = np.hypot(*(aim - a[:, None, :]).transpose(2, 0, 1))
         t = np.where(finite, detour * d / u[:, None], 0.0)
     length = np.where(finite, detour * np.hypot(*(aim - a[:, None, :]).transpose(2, 0, 1)), np.inf)

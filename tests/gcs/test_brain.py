@@ -135,3 +135,15 @@ def test_target_registry_keeps_ids_over_track_rebirths_and_confirms_new_ones():
     for t in (7.0, 8.0, 9.0):
         reg.update(t, [(3, 0), (4, 0)], [[45.0, 0.0], [-3000.0, 3000.0]], np.zeros((2, 2)))
     assert reg.live(9.0)[0] == (0, 2)
+
+
+def test_intercept_prediction_stops_at_the_horizon():
+    # A target running away at 20 m/s from an agent 1 km behind at 25 m/s: met after 200 s
+    # without a horizon; with 30 s the aim is the target's position 30 s ahead.
+    args = ([[0.0, 0.0]], [25.0], [[1000.0, 0.0]], [[20.0, 0.0]], np.array([[1000.0]]))
+    bounds = (-1e5, -1e5, 1e5, 1e5)
+    aim, _ = intercept_points(*args, bounds=bounds, iterations=400)
+    np.testing.assert_allclose(aim[0, 0], [5000.0, 0.0], rtol=1e-6)
+    aim30, length30 = intercept_points(*args, bounds=bounds, iterations=50, horizon_s=30.0)
+    np.testing.assert_allclose(aim30[0, 0], [1600.0, 0.0])
+    assert length30[0, 0] == pytest.approx(1600.0)

@@ -243,6 +243,11 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             for data in feed.poll(0.05):
                 scan = validator.accept(data)
                 if scan is None:
+                    n_bad = sum(validator.rejected.values())
+                    # Every refusal is counted; the first ones, then one in a hundred, are logged.
+                    if n_bad <= 5 or n_bad % 100 == 0:
+                        rec.event("feed-rejected", reason=validator.last_error, count=n_bad)
+                        say(f"feed: refused a datagram ({validator.last_error}); {n_bad} refused so far")
                     continue
                 rec.scan(data)
                 fclock.on_scan(scan.t, clock())

@@ -51,3 +51,29 @@ def test_demo_completes_with_verified_uploads_and_a_complete_run_folder(write_sc
             types.add(msg.get_type())
         conn.close()
         assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "MISSION_ITEM_INT", "MISSION_ACK"} <= types, types
+
+
+def test_live_vehicle_killed_is_detected_and_its_target_reassigned(write_scenario, tmp_path):
+    # Three vehicles, two targets (one spare). Vehicle sysid 1 is killed at t = 20 s: it stops
+    # answering and vanishes from the sensor. The hub reports the link lost, the brain declares
+    # the agent lost and sends another vehicle to its target; the mission completes without it.
+    agents = ((100.0, 250.0), (100.0, 600.0), (100.0, 950.0))
+    targets = ((1800.0, 300.0, 0.0, 0.0), (1800.0, 900.0, 0.0, 0.0))
+    faults = '[faults]\nevents = [ { t = 20.0, kind = "kill", agent = 0 } ]\n\n'
+    path = write_scenario(agents=agents, targets=targets, faults=faults, duration=400.0)
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "demo", str(path), "--speedup", "20", "--out", str(out)],
+                          capture_output=True, text=True, timeout=240, cwd=ROOT, env=dict(os.environ, MAVLINK20="1"))
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
+    first = {m["sysid"]: m["target"] for m in events if m["kind"] == "mission" and m["plan"] == 0}
+    assert first[1] in (0, 1)
+    lost = [e for e in events if e["kind"] == "vehicle" and e["event"] == "LinkLost"]
+    assert [e["sysid"] for e in lost] == [1]
+    takeover = [m for m in events if m["kind"] == "mission" and m["t"] > 20.0 and m["target"] == first[1]
+                and m["sysid"] != 1]
+    assert takeover, "the killed vehicle's target was not reassigned"
+    assert "agent 0 lost" in takeover[0]["reason"]
+    assert takeover[0]["t"] <= 20.0 + 10.0 + 5.0 + 1.0
+    end = json.loads((out / "metrics.json").read_text())["live"]
+    assert end["lost_agents"] == [0] and end["completed"]

@@ -27,6 +27,7 @@ Faults
 from __future__ import annotations
 
 import collections
+import dataclasses
 import logging
 import math
 import queue
@@ -93,12 +94,15 @@ class MavlinkHub:
     command_timeouts : CommandTimeouts
     mavlink1_grace_s : float
         How long a vehicle may speak MAVLink 1 before it is reported.
+    origin : planner.geodesy.LocalFrame, optional
+        Mission origin: snapshots then carry ``x_m``/``y_m`` in its ENU frame (pymap3d).
     """
 
     def __init__(self, urls: list[str], *, source_system: int = 255, source_component: int = 190,
                  tlog_dir: Path | None = None, link_timeout_s: float = 3.5, heartbeat_period_s: float = 1.0,
                  mission_timeouts: MissionTimeouts = MissionTimeouts(),
-                 command_timeouts: CommandTimeouts = CommandTimeouts(), mavlink1_grace_s: float = 2.5) -> None:
+                 command_timeouts: CommandTimeouts = CommandTimeouts(), mavlink1_grace_s: float = 2.5,
+                 origin=None) -> None:
         urls = list(urls)
         if not urls:
             raise ValueError("at least one link URL is needed")
@@ -119,6 +123,7 @@ class MavlinkHub:
         self.mission_timeouts = mission_timeouts
         self.command_timeouts = command_timeouts
         self.mavlink1_grace_s = float(mavlink1_grace_s)
+        self.origin = origin
 
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
@@ -218,12 +223,26 @@ class MavlinkHub:
     def vehicles(self) -> dict[int, VehicleSnapshot]:
         """Every vehicle heard so far, by sysid."""
         with self._lock:
-            return {s: v.snapshot() for s, v in sorted(self._vehicles.items())}
+            snaps = {s: v.snapshot() for s, v in sorted(self._vehicles.items())}
+        return self._with_enu(snaps)
 
     def vehicle(self, sysid: int) -> VehicleSnapshot | None:
         with self._lock:
             v = self._vehicles.get(int(sysid))
-            return None if v is None else v.snapshot()
+            snap = None if v is None else v.snapshot()
+        return None if snap is None else self._with_enu({snap.sysid: snap})[snap.sysid]
+
+    def _with_enu(self, snaps: dict[int, VehicleSnapshot]) -> dict[int, VehicleSnapshot]:
+        if self.origin is None:
+            return snaps
+        have = [s for s, v in snaps.items() if v.lat is not None]
+        if not have:
+            return snaps
+        import numpy as np
+        xy = np.atleast_2d(self.origin.latlon_to_xy(np.array([[snaps[s].lat, snaps[s].lon] for s in have])))
+        for k, s in enumerate(have):
+            snaps[s] = dataclasses.replace(snaps[s], x_m=float(xy[k, 0]), y_m=float(xy[k, 1]))
+        return snaps
 
     def events(self) -> list:
         """Queued events, oldest first (drains the queue)."""
@@ -240,12 +259,14 @@ class MavlinkHub:
         Returns the vehicles heard (check the result: it may be short after a timeout).
         """
         deadline = time.monotonic() + float(timeout_s)
+        if not isinstance(sysids, int):
+            sysids = [int(s) for s in sysids]
         with self._changed:
             while True:
                 if isinstance(sysids, int):
                     done = len(self._vehicles) >= sysids
                 else:
-                    done = all(int(s) in self._vehicles for s in sysids)
+                    done = all(s in self._vehicles for s in sysids)
                 left = deadline - time.monotonic()
                 if done or left <= 0:
                     return {s: v.snapshot() for s, v in sorted(self._vehicles.items())}
@@ -437,14 +458,16 @@ class MavlinkHub:
             elif comp != v.compid:
                 return
             self._heartbeat(v, link, peer, msg, now)
-        if v is None or comp != v.compid:
+        if v is None:
+            return
+        if self._tlog is not None:
+            self._tlog.write(src, msg.get_msgbuf())  # every component of the vehicle
+        if comp != v.compid:
             return
         if t != "HEARTBEAT":
             # Route replies to where this sysid was last heard from.
             v.link, v.peer = link, peer
         v.last_heard = now
-        if self._tlog is not None:
-            self._tlog.write(src, msg.get_msgbuf())
         if t in ("GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT"):
             with self._lock:
                 v.update(msg)

@@ -8,7 +8,8 @@ Upload (the vehicle paces it)
     ``INVALID_SEQUENCE``). No answer to ``MISSION_COUNT`` within ``transfer_s``, or no
     request for ``stall_factor * transfer_s`` mid-transfer: ``MISSION_COUNT`` is sent
     again (which restarts the transfer, as QGroundControl does), after a back-off, at most
-    ``max_retries`` times. After a restart, requests for items other than 0 are stale
+    ``max_retries`` times in a row without progress (a pass that gets further than every
+    earlier one resets the count). After a restart, requests for items other than 0 are stale
     (they crossed the new ``MISSION_COUNT``) and are ignored until the vehicle asks for 0.
 ACK results
     ``ACCEPTED`` ends the upload (a stale one, before every item was sent, is ignored);
@@ -108,6 +109,8 @@ class UploadStep(Step):
         self.settle_by_download = settle_by_download
         self.retries = 0
         self.rerequests = 0
+        self._streak = 0
+        self._best = 0
         self.phase = "count"
         self.restarted = False
         self.sent: set[int] = set()
@@ -127,13 +130,21 @@ class UploadStep(Step):
         self.deadline = math.inf
 
     def _retry(self, io: VehicleIO, now: float, result: str, why: str) -> None:
-        if self.retries >= self.t.max_retries:
+        # The budget is max_retries restarts in a row *without progress*: a pass that got
+        # further than every earlier one (on a very lossy link) earns a fresh budget, so a
+        # long transfer is not lost to a few rare stalls; the total stays bounded (at most
+        # ``count`` such records).
+        if len(self.sent) > self._best:
+            self._best = len(self.sent)
+            self._streak = 0
+        if self._streak >= self.t.max_retries:
             log.error("vehicle %d: mission upload failed: %s; giving up after %d retries", io.sysid, why, self.retries)
             self._finish(False, result, f"{why}; gave up after {self.retries} retries")
             return
+        self._streak += 1
         self.retries += 1
-        delay = self.t.backoff(self.retries)
-        log.warning("vehicle %d: mission upload: %s; retry %d/%d in %.2f s", io.sysid, why, self.retries,
+        delay = self.t.backoff(self._streak)
+        log.warning("vehicle %d: mission upload: %s; retry %d/%d in %.2f s", io.sysid, why, self._streak,
                     self.t.max_retries, delay)
         self.phase = "backoff"
         self.deadline = now + delay

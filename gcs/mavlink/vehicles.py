@@ -64,6 +64,9 @@ class VehicleSnapshot:
     mission_total : int or None
         ``MISSION_CURRENT.total`` (MAVLink 2), items excluding home.
     last_heartbeat : float
+    x_m, y_m : float or None
+        Position in the mission's local ENU frame (pymap3d), when the hub was given an
+        ``origin``.
     """
 
     sysid: int
@@ -84,6 +87,8 @@ class VehicleSnapshot:
     peer: str | None = None
     mission_total: int | None = None
     last_heartbeat: float = 0.0
+    x_m: float | None = None
+    y_m: float | None = None
 
 
 @dataclass

@@ -25,9 +25,12 @@ def test_discovery_and_state_of_three_vehicles_on_separate_ports(tmp_path):
     base = free_port_base(3)
     urls = [f"udpin:127.0.0.1:{base + 10 * i}" for i in range(3)]
     sim = None
-    with MavlinkHub(urls) as hub:
+    path = scenario_file(tmp_path, 3)
+    from vehicle_sim.scenario import load_sim_scenario
+    origin = load_sim_scenario(path).mission.area.origin
+    with MavlinkHub(urls, origin=origin) as hub:
         try:
-            sim = SimThread(scenario_file(tmp_path, 3), speedup=2.0, port_base=base).__enter__()
+            sim = SimThread(path, speedup=2.0, port_base=base).__enter__()
             seen = hub.wait_for_vehicles([1, 2, 3], timeout_s=5.0)
             assert sorted(seen) == [1, 2, 3]
             # wait for a position of each vehicle
@@ -39,6 +42,7 @@ def test_discovery_and_state_of_three_vehicles_on_separate_ports(tmp_path):
                 assert v.heading_deg == pytest.approx(90.0, abs=3.0)
                 assert v.alt_rel_m == pytest.approx(120.0)
                 x, y = _enu(sim.frame, v)
+                assert (v.x_m, v.y_m) == pytest.approx((x, y), abs=1e-6)  # the hub's own ENU
                 # flying east at 25 m/s from (100, 200 + 300 i) (the loiter of an empty mission bends it)
                 assert abs(y - (200.0 + 300.0 * (sysid - 1))) < 150.0
                 assert -1.0 < x - 100.0 < 25.0 * t_sim + 30.0

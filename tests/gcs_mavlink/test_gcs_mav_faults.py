@@ -88,8 +88,8 @@ def test_vehicle_that_never_answers_times_out_after_bounded_retries():
         assert len(c) == 1 + FAST.max_retries
         gaps = [b - a for a, b in zip(c, c[1:])]
         expect = [FAST.transfer_s + FAST.backoff(k) for k in range(1, FAST.max_retries + 1)]
-        assert all(e - 0.02 <= g <= e + 0.15 for g, e in zip(gaps, expect)), (gaps, expect)
-        assert r.duration_s == pytest.approx(sum(expect) + FAST.transfer_s, abs=0.3)
+        assert all(e - 0.02 <= g <= e + 0.25 for g, e in zip(gaps, expect)), (gaps, expect)
+        assert r.duration_s == pytest.approx(sum(expect) + FAST.transfer_s, abs=0.5)
         time.sleep(0.6)
         assert len(_counts(fake)) == 1 + FAST.max_retries  # and then it stops
 

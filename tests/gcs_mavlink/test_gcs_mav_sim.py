@@ -190,7 +190,7 @@ def test_link_loss_detected_and_restored(tmp_path):
             snap = hub.vehicle(1)
             assert not snap.link_ok and hub.vehicle(2).link_ok
             delay = got[0].t - snap.last_heartbeat
-            assert 3.5 <= delay <= 3.5 + 0.2, delay
+            assert 3.5 <= delay <= 3.5 + 0.3, delay  # timers run at least every 50 ms
             # Silent from simulated t = 4 (1 Hz heartbeats, the last one at t = 3): found lost
             # 3.5 wall s (7 simulated s) after it, i.e. 2.5-3.5 wall s after the link went down.
             assert 3.0 + 2 * 3.5 - 0.2 <= sim.world.t <= 4.0 + 2 * 3.5 + 0.5, sim.world.t

@@ -23,7 +23,9 @@ Final ACK lost
 Download
     ``MISSION_REQUEST_LIST`` -> ``MISSION_COUNT`` -> one ``MISSION_REQUEST_INT`` per item
     (``download_window`` in flight, 1 by default), each re-requested after ``item_s`` at
-    most ``max_retries`` times -> ``MISSION_ACK(ACCEPTED)``.
+    most ``max_retries`` times -> ``MISSION_ACK(ACCEPTED)``. An item still missing after
+    that sends ``MISSION_REQUEST_LIST`` again (a list retry) and resumes with the missing
+    items only, when the count is unchanged.
 After an upload in flight
     ArduPilot keeps the old current index on a new list; ``set_current`` sends
     ``MISSION_SET_CURRENT`` and waits for ``MISSION_CURRENT`` to show it.
@@ -273,9 +275,14 @@ class DownloadStep(Step):
         if t == "MISSION_COUNT":
             if self.phase != "list":
                 return  # the answer to a repeated MISSION_REQUEST_LIST
-            self.count = int(msg.count)
-            self.wire = [None] * self.count
-            self.items = [None] * self.count
+            n = int(msg.count)
+            if not (n == self.count and self.wire):  # a resumed download keeps what it has
+                self.wire = [None] * n
+                self.items = [None] * n
+            self.count = n
+            self._next = 0
+            self.pending.clear()
+            self.tries.clear()
             if self.count == 0:
                 self._done(io)
                 return
@@ -326,9 +333,11 @@ class DownloadStep(Step):
                 continue
             n = self.tries.get(seq, 0)
             if n >= self.t.max_retries:
-                log.error("vehicle %d: mission download failed: item %d not received after %d retries",
-                          io.sysid, seq, n)
-                self._finish(False, "TIMEOUT", f"item {seq} not received after {n} retries")
+                # Resume rather than fail while the list retries last: ask for the count again
+                # and request only the items still missing (the vehicle's list may have changed,
+                # in which case a different count starts over).
+                self.pending.clear()
+                self._retry_list(io, now, "TIMEOUT", f"item {seq} not received after {n} retries")
                 return
             self.tries[seq] = n + 1
             self.retries += 1

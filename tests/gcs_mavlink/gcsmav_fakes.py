@@ -35,8 +35,8 @@ class FakeVehicle:
         Request items with MISSION_REQUEST instead of MISSION_REQUEST_INT.
     foreign_ack : bool
         Right after MISSION_COUNT, send a MISSION_ACK(ACCEPTED) addressed to GCS 254.
-    drop_requests : set of int
-        Download: ignore the first MISSION_REQUEST_INT for these seqs.
+    drop_requests : set of int, or dict seq -> times
+        Download: ignore the first MISSION_REQUEST_INT (or that many) for these seqs.
     command_script : dict command -> list of (result or None)
         Answers to successive COMMAND_LONGs of that command (None: no answer); ACCEPTED after.
     mav_type, autopilot : int
@@ -66,7 +66,8 @@ class FakeVehicle:
         self.item_acks = dict(item_acks or {})
         self.legacy_requests = legacy_requests
         self.foreign_ack = foreign_ack
-        self.drop_requests = set(drop_requests)
+        self.drop_requests = dict(drop_requests) if isinstance(drop_requests, dict) else \
+            {k: 1 for k in drop_requests}
         self.command_script = {k: list(v) for k, v in (command_script or {}).items()}
         self.mav_type, self.autopilot = mav_type, autopilot
         self.received: list[tuple[float, object]] = []
@@ -189,8 +190,8 @@ class FakeVehicle:
         elif t == "MISSION_REQUEST_LIST":
             self.send(m.MAVLink_mission_count_message(255, 190, len(self.stored), 0))
         elif t == "MISSION_REQUEST_INT":
-            if msg.seq in self.drop_requests:
-                self.drop_requests.discard(msg.seq)
+            if self.drop_requests.get(msg.seq, 0) > 0:
+                self.drop_requests[msg.seq] -= 1
                 return
             if not 0 <= msg.seq < len(self.stored):
                 self._ack(m.MAV_MISSION_INVALID_SEQUENCE)

@@ -144,6 +144,20 @@ def test_download_re_requests_a_lost_item_after_the_item_timeout():
         assert acks and acks[-1][1].type == m.MAV_MISSION_ACCEPTED
 
 
+def test_download_resumes_after_an_item_exhausts_its_retries():
+    port = free_port_base(1)
+    items = _items(5)
+    with _hub(port, mission_timeouts=FAST) as hub, FakeVehicle(port) as fake:
+        assert 7 in hub.wait_for_vehicles([7], timeout_s=3.0)
+        assert hub.upload_mission(7, items).result(timeout=5.0).ok
+        fake.drop_requests = {3: FAST.max_retries + 1}  # item 3 lost six times in a row
+        got = hub.download_mission(7).result(timeout=10.0)
+        assert [to_wire(i).key() for i in got] == [to_wire(i).key() for i in items]
+        seqs = [x.seq for _, x in fake.of_type("MISSION_REQUEST_INT")]
+        assert seqs == [0, 1, 2] + [3] * (FAST.max_retries + 2) + [4]  # items 0-2 not fetched again
+        assert len(fake.of_type("MISSION_REQUEST_LIST")) == 2
+
+
 def test_download_failure_raises_with_the_result():
     port = free_port_base(1)
     with _hub(port, mission_timeouts=FAST) as hub, FakeVehicle(port, drop_requests=set()) as fake:

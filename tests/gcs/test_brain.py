@@ -9,7 +9,6 @@ from gcs.brain import Brain, BrainConfig, ScanInput, VehicleState
 from gcs.brain.identity import TargetRegistry
 from gcs.brain.intercept import intercept_points
 from gcs.scenario import load_scenario
-from planner.frames import heading_vector
 
 
 def make_brain(write_scenario, **cfg):

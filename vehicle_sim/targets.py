@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.mission import TargetSpec
 
 __all__ = ["TargetSet"]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as ml
 
-from vehicle_sim.mav.mission_server import ITEM_TIMEOUT_S, MAX_RETRIES, MissionServer
+from vehicle_sim.mav.mission_server import ITEM_TIMEOUT_S, MAX_RETRIES
 from vehicle_sim.mav.vehicle import Vehicle
 from vehicle_sim.scenario import load_sim_scenario
 from vehicle_sim.world import World

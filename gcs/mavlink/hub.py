@@ -180,7 +180,8 @@ class MavlinkHub:
         self._closed = True
         self._stop.set()
         self._wake()
-        if self._thread is not None:
+        if self._thread is not None and self._thread is not threading.current_thread():
+            # (close() from a future's callback runs in the I/O thread: it just stops the loop)
             self._thread.join(timeout=5.0)
             if self._thread.is_alive():
                 log.error("MAVLink I/O thread did not stop within 5 s")

@@ -565,8 +565,7 @@ class UploadMission(Transaction):
                     return
                 log.info("vehicle %d: mission verified by download (%d items)", self.sysid, len(self.items))
             if not self.plan:
-                result = self.upload_result if self.upload_result != "NO_FINAL_ACK" else "NO_FINAL_ACK"
-                self.resolve(self._result(True, result, now))
+                self.resolve(self._result(True, self.upload_result, now))
                 return
             self._begin(io, now, self.plan.popleft())
 

@@ -347,4 +347,9 @@ def open_link(url: str, *, source_system: int, source_component: int) -> Link:
     """Open the link a URL names (raises ``ValueError`` / ``OSError`` with the URL in it)."""
     kind, host, port = parse_url(url)
     cls = {"udpin": UdpServerLink, "udpout": UdpClientLink, "tcp": TcpLink}[kind]
-    return cls(url, host, port, source_system=source_system, source_component=source_component)
+    try:
+        return cls(url, host, port, source_system=source_system, source_component=source_component)
+    except OSError as exc:
+        if url in str(exc):
+            raise
+        raise OSError(exc.errno, f"cannot open {url}: {exc.strerror or exc}") from None

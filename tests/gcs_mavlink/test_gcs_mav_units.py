@@ -163,6 +163,13 @@ def test_udpout_and_tcp_links():
         finally:
             conn.close()
 
+    closed = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    closed.bind(("127.0.0.1", 0))
+    refused_port = closed.getsockname()[1]
+    closed.close()
+    with pytest.raises(OSError, match=f"tcp:127.0.0.1:{refused_port}"):
+        MavlinkHub([f"tcp:127.0.0.1:{refused_port}"]).start()
+
     th = threading.Thread(target=serve, daemon=True)
     th.start()
     try:

@@ -86,6 +86,8 @@ class Brain:
         self._next_check = math.inf
         self._plan_index = 0
         self._n = n
+        self._aims: dict[int, np.ndarray] = {}     # agent -> where its current mission ends
+        self._missed: dict[int, float] = {}        # agent -> distance to its target, at its aim point
 
     # -- inputs --------------------------------------------------------------------------
     def start(self, t0: float = 0.0) -> list[MissionOrder]:
@@ -140,9 +142,14 @@ class Brain:
         while self._next_check <= t + 1e-9:
             self._next_check += period
         decision = self._decide(t)
-        if decision is None:
+        missed = {i: d for i, d in self._missed.items() if i in self.assignment and i not in self.captured}
+        self._missed = {}
+        if decision is None and not missed:
             return []
-        return self._replan(t, decision.reasons, decision=decision)
+        reasons = tuple(decision.reasons) if decision is not None else ()
+        reasons += tuple(f"agent {i} at its aim point, target {self.assignment[i]} {d:.0f} m away"
+                         for i, d in sorted(missed.items()))
+        return self._replan(t, reasons, decision=decision, redo=set(missed))
 
     # -- state ---------------------------------------------------------------------------
     def agent_state(self, agent: int, t: float | None = None):
@@ -195,8 +202,15 @@ class Brain:
             if i in self.captured or i in self.lost or tid not in where:
                 continue
             pos, _, _ = self.agent_state(i, t)
-            if np.hypot(*(pos - where[tid])) <= radius:
+            d = float(np.hypot(*(pos - where[tid])))
+            if d <= radius:
                 self.captured[i] = t
+                self._missed.pop(i, None)
+            elif i in self._aims and np.hypot(*(pos - self._aims[i])) <= radius:
+                # At its aim point and the target is not there: the intercept was aimed on a
+                # velocity estimate that did not hold. Without this, an agent would circle
+                # the wrong point for as long as its target stays within the move threshold.
+                self._missed[i] = d
 
     def _decide(self, t: float):
         ids, xy, _ = self.live_targets(t)
@@ -220,7 +234,8 @@ class Brain:
             step = step / 2.0
         return xy
 
-    def _replan(self, t: float, reasons, *, initial: bool = False, decision=None) -> list[MissionOrder]:
+    def _replan(self, t: float, reasons, *, initial: bool = False, decision=None,
+                redo: set[int] = frozenset()) -> list[MissionOrder]:
         t_start = time.perf_counter()  # compute time of the decision, for the log; decisions never read it
         cfg = self.config
         planner_cfg = self.scenario.planner
@@ -268,7 +283,8 @@ class Brain:
         for agent in sorted(new_assignment):
             tid = new_assignment[agent]
             old = self.assignment.get(agent)
-            if not initial and old == tid and tid not in moved and agent not in getattr(decision, "agents_joined", ()):
+            if (not initial and old == tid and tid not in moved and agent not in redo
+                    and agent not in getattr(decision, "agents_joined", ())):
                 continue
             why = ("initial plan" if initial else
                    f"assigned target {tid}" + (f" (was {old})" if old is not None and old != tid else "")
@@ -276,6 +292,7 @@ class Brain:
             order = self._order(agent, tid, aims[agent], states[agent], t, why, lead=not initial)
             if order is not None:
                 orders.append(order)
+                self._aims[agent] = order.waypoints[-1].copy()
         self.assignment = new_assignment
         # The basis of a target is where it was when its agents' missions were planned: a
         # target whose missions were not re-issued keeps its old basis, so slow drift

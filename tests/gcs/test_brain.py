@@ -146,3 +146,30 @@ def test_intercept_prediction_stops_at_the_horizon():
     aim30, length30 = intercept_points(*args, bounds=bounds, iterations=50, horizon_s=30.0)
     np.testing.assert_allclose(aim30[0, 0], [1600.0, 0.0])
     assert length30[0, 0] == pytest.approx(1600.0)
+
+
+def test_agent_at_its_aim_point_without_its_target_is_replanned(write_scenario):
+    brain = make_brain(write_scenario, intercept=True)
+    brain.start(0.0)
+    heading = np.array([math.pi / 2, math.pi / 2])
+    agents = np.array([[300.0, 300.0], [300.0, 900.0]])
+    orders = []
+    # Target 0 runs west at 12 m/s for 20 s, then stops: intercepts aimed on that velocity
+    # end short of where it stopped... or past it; either way not on it.
+    for k in range(21):
+        t = float(k)
+        targets = np.array([[1700.0 - 12.0 * t, 300.0], [1700.0, 900.0]])
+        orders += feed(brain, t, agents, heading, targets)
+    aimed = [o for o in orders if o.agent == 0]
+    assert aimed, "no intercept order for agent 0"
+    aim = aimed[-1].waypoints[-1]
+    stopped = np.array([[1700.0 - 12.0 * 20, 300.0], [1700.0, 900.0]])
+    assert np.hypot(*(aim - stopped[0])) > 100.0
+    later = []
+    for k in range(21, 32):
+        t = float(k)
+        agents = np.array([aim, [300.0, 900.0]])       # agent 0 is at its aim point
+        later += feed(brain, t, agents, heading, stopped)
+    redo = [o for o in later if o.agent == 0]
+    assert redo and "at its aim point" in redo[0].reason, [o.reason for o in later]
+    np.testing.assert_allclose(redo[0].waypoints[-1], stopped[0], atol=40.0)

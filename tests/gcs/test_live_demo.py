@@ -62,7 +62,9 @@ def test_live_vehicle_killed_is_detected_and_its_target_reassigned(write_scenari
     faults = '[faults]\nevents = [ { t = 20.0, kind = "kill", agent = 0 } ]\n\n'
     path = write_scenario(agents=agents, targets=targets, faults=faults, duration=400.0)
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "demo", str(path), "--speedup", "20", "--out", str(out)],
+    # Speedup 5: the hub's link-loss timeout (3.5 s of wall time, QGroundControl's figure) is
+    # then 17.5 s of mission time, well before the mission ends.
+    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "demo", str(path), "--speedup", "5", "--out", str(out)],
                           capture_output=True, text=True, timeout=240, cwd=ROOT, env=dict(os.environ, MAVLINK20="1"))
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]

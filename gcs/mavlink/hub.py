@@ -45,7 +45,7 @@ from .events import (DuplicateSysid, ItemReached, LinkLost, LinkRestored, Mavlin
                      VehicleDiscovered)
 from .links import Link, LinkStats, open_link, parse_url
 from .mission_client import ClearMission, DownloadMission, SetCurrent, UploadMission
-from .results import CommandResult, CommandTimeouts, MissionTimeouts, TransferResult
+from .results import CommandResult, CommandTimeouts, MissionTimeouts
 from .tlog import TlogRecorder
 from .transaction import Transaction
 from .vehicles import VehicleSnapshot, VehicleState, is_autopilot_heartbeat

@@ -268,5 +268,5 @@ def test_unknown_vehicle_and_closed_hub_resolve_at_once():
     assert hub.arm(1).result(timeout=1.0).result == "CLOSED"
     with pytest.raises(OSError):
         # the port is ours while a hub holds it: a second binder fails loudly
-        with _hub(port) as h1, _hub(port):
+        with _hub(port), _hub(port):
             pass

@@ -246,7 +246,6 @@ def test_auto_flies_uploaded_mission_and_reports_items_in_order(scenario):
             assert reached == [1, 2, 3]
             assert currents[0] >= 1 and sorted(currents) == currents
             # after the loiter item: circles it, current stays on the last item
-            sim.world  # keep the reference for clarity
             m = wait_msg(g, "MISSION_CURRENT", sysid=1)
             assert m.seq == 3
     finally:

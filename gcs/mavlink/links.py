@@ -24,6 +24,8 @@ are counted per link and dropped.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import logging
 import socket
 import time
@@ -86,7 +88,7 @@ def parse_url(url: str) -> tuple[str, str, int]:
     return kind, host, p
 
 
-class Link:
+class Link(ABC):
     """Base of the links: counters, the encoder and per-datagram parsing."""
 
     url: str
@@ -134,20 +136,24 @@ class Link:
         return good
 
     # -- interface -----------------------------------------------------------------------
+    @abstractmethod
     def fileno(self) -> int:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def receive(self) -> list[tuple[object, Peer]]:
         """Pending messages with the address each came from (non-blocking)."""
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def send(self, buf: bytes, peer: Peer) -> None:
         """Send to one peer (ignored by links with a fixed destination); never raises."""
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def broadcast(self, buf: bytes) -> list[Peer]:
         """Send to every live peer; returns the peers reached."""
-        raise NotImplementedError
+        ...
 
     def describe(self, peer: Peer) -> str:
         """The endpoint name used in events and logs."""
@@ -161,8 +167,9 @@ class Link:
     def n_peers(self) -> int:
         return 1
 
+    @abstractmethod
     def close(self) -> None:
-        raise NotImplementedError
+        ...
 
 
 class UdpServerLink(Link):

@@ -11,6 +11,8 @@ vehicles at once (the concurrency MAVSDK's async API gives, without an event loo
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import logging
 import math
 from concurrent.futures import Future
@@ -31,15 +33,16 @@ class VehicleIO(Protocol):
     def send(self, msg) -> None: ...
 
 
-class Step:
+class Step(ABC):
     """One protocol exchange; sets ``finished`` when done (result in the subclass)."""
 
     def __init__(self) -> None:
         self.deadline = math.inf
         self.finished = False
 
+    @abstractmethod
     def start(self, io: VehicleIO, now: float) -> None:
-        raise NotImplementedError
+        ...
 
     def on_message(self, io: VehicleIO, msg, now: float) -> None:
         pass
@@ -75,6 +78,6 @@ class Transaction(Step):
         if not self.future.done():
             self.future.set_exception(exc)
 
+    @abstractmethod
     def abandon(self, result: str, error: str) -> None:
         """Complete without running (hub closing, vehicle unknown); subclasses build the value."""
-        raise NotImplementedError

@@ -27,6 +27,8 @@ import numpy as np
 
 from .brain import Brain, BrainConfig, MissionOrder, VehicleState
 from .feed import FeedValidator
+from .mavlink.events import LinkLost, LinkRestored
+from .reconcile import Reconciler
 from .mission_items import build_mission
 from .scenario import Scenario
 
@@ -106,6 +108,7 @@ class LiveRun:
     orders: list = field(default_factory=list)
     uploads: list = field(default_factory=list)
     events: list = field(default_factory=list)
+    reconciliations: list = field(default_factory=list)
     completed: bool = False
     t_complete: float | None = None
     ended_by: str = ""
@@ -175,19 +178,23 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
     duration = scenario.run.duration_s if options.duration_s is None else options.duration_s
     wall0 = clock()
     in_flight: dict[int, object] = {}       # sysid -> Future of the upload in progress
+    in_flight_items: dict[int, tuple] = {}  # sysid -> the items of that upload
+    sent: dict[int, tuple] = {}             # sysid -> the last mission the vehicle acknowledged
+    reconciler = Reconciler(hub.download_mission, lambda s: getattr(hub.vehicle(s), "mission_seq", None))
     pending: dict[int, MissionOrder] = {}   # sysid -> newest order waiting for that upload
     started: set[int] = set()
     say = (lambda text: print(text, file=out_stream, flush=True)) if out_stream is not None else (lambda text: None)
 
     def submit(order: MissionOrder) -> None:
         sysid = order.agent + 1
-        if sysid in in_flight:
+        if sysid in in_flight or sysid in reconciler:
             pending[sysid] = order   # never stack uploads: the newest order waits for the link
             return
         items = build_mission(frame, order.waypoints, alt_m=mission.agents[order.agent].alt,
                               acceptance_radius_m=scenario.planner.acceptance_radius_m)
         fut = hub.upload_mission(sysid, list(items), set_current=1, verify=options.verify)
         in_flight[sysid] = fut
+        in_flight_items[sysid] = items
         run.orders.append(order)
         rec.event("mission", t=round(order.t, 3), sysid=sysid, target=order.target_id, plan=order.plan_index,
                   reason=order.reason, items=len(items),
@@ -198,10 +205,13 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             if not fut.done():
                 continue
             del in_flight[sysid]
+            items = in_flight_items.pop(sysid, None)
             try:
                 res = fut.result()
                 info = {"ok": bool(res.ok), "result": res.result, "duration_s": round(res.duration_s, 3),
                         "retries": res.retries, "verified": res.verified, "error": res.error}
+                if res.ok:
+                    sent[sysid] = items
             except Exception as exc:  # one vehicle's failure never stops the run
                 info = {"ok": False, "result": "EXCEPTION", "error": f"{type(exc).__name__}: {exc}"}
             run.uploads.append({"sysid": sysid, **info})
@@ -218,15 +228,43 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
                                   result=str(getattr(r, "result", "")))
                     except Exception as exc:
                         rec.event("command", sysid=sysid, command=name, ok=False, result=f"{type(exc).__name__}: {exc}")
-            if sysid in pending:
+            if sysid in pending and sysid not in reconciler:
                 submit(pending.pop(sysid))
+
+    def on_event(e) -> None:
+        """Record a hub event; link changes go to the brain (after a reconciliation when
+        the link comes back: the vehicle's mission is downloaded before anything is sent)."""
+        rec.event("vehicle", event=type(e).__name__, **_fields(e))
+        sysid = getattr(e, "sysid", None)
+        if sysid is None or not 1 <= sysid <= n:
+            return
+        if isinstance(e, LinkLost):
+            brain.on_link(sysid - 1, ok=False)
+            reconciler.cancel(sysid)
+            if pending.pop(sysid, None) is not None:
+                rec.event("order-dropped", sysid=sysid, why="link lost")
+            say(f"vehicle {sysid}: link lost; it keeps its mission, no uploads until it is back")
+        elif isinstance(e, LinkRestored):
+            reconciler.start(sysid, sent.get(sysid))
+            say(f"vehicle {sysid}: link back; downloading its mission before deciding")
+
+    def reconcile() -> None:
+        for check in reconciler.done():
+            rec.event("reconcile", sysid=check.sysid, intact=check.intact, detail=check.detail,
+                      items=len(check.onboard), current_seq=check.current_seq)
+            run.reconciliations.append(check)
+            say(f"vehicle {check.sysid}: mission {'intact' if check.intact else 'differs'}"
+                f" (current item {check.current_seq}){': ' + check.detail if check.detail else ''}")
+            brain.on_link(check.sysid - 1, ok=True, mission_intact=check.intact)
+            if check.sysid in pending and check.sysid not in in_flight:
+                submit(pending.pop(check.sysid))
 
     try:
         # Discovery: wait until every scenario vehicle answered, or the deadline.
         deadline = clock() + options.discover_s
         while clock() < deadline and len(_heard(hub, n)) < n:
             for e in hub.events():
-                rec.event("vehicle", event=type(e).__name__, **_fields(e))
+                on_event(e)
             time.sleep(0.1)
         heard = _heard(hub, n)
         say(f"vehicles heard: {sorted(heard)} of {list(range(1, n + 1))}")
@@ -267,7 +305,8 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
                         brain.on_vehicle_state(VehicleState(sysid - 1, fclock.now(v.last_heard), float(xy[0]),
                                                             float(xy[1]), math.radians(v.heading_deg or 0.0)))
                 for e in hub.events():
-                    rec.event("vehicle", event=type(e).__name__, **_fields(e))
+                    on_event(e)
+                reconcile()
             reap(now)
             if options.status_period_s and now >= next_status:
                 next_status = now + options.status_period_s
@@ -309,6 +348,9 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             "upload_retries": sum(int(u.get("retries") or 0) for u in run.uploads),
             "upload_s_max": max((u.get("duration_s") or 0.0 for u in run.uploads), default=0.0),
             "lost_agents": sorted(int(i) for i in brain.lost),
+            "offline_agents": sorted(int(i) for i in brain.offline),
+            "reconciliations": [{"sysid": c.sysid, "intact": c.intact, "current_seq": c.current_seq}
+                                for c in run.reconciliations],
             "assignment": {str(a + 1): tid for a, tid in sorted(brain.assignment.items())},
             "captured": {str(a + 1): round(t, 2) for a, t in sorted(brain.captured.items())},
         }

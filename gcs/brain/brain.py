@@ -11,7 +11,8 @@ extended). Only the agents whose target changed, or whose target moved, get a ne
 Decisions beyond the paper, each documented in :class:`BrainConfig`: plans start from a
 lead point ahead of each fixed-wing; an assignment is kept unless the new one is better
 by a margin; moving targets are met where they will be (intercept); an agent that reached
-its target stays on it (a captured target is no longer reassigned).
+its target stays on it (a captured target is no longer reassigned); a vehicle whose link is
+lost keeps its target for ``link_grace_s`` and is never sent a mission while offline.
 """
 
 from __future__ import annotations
@@ -77,6 +78,7 @@ class Brain:
         self.assignment: dict[int, int] = {}          # agent -> target id
         self.captured: dict[int, float] = {}          # agent -> feed time it reached its target
         self.lost: set[int] = set()
+        self.offline: dict[int, float] = {}       # agent -> feed time its link was lost
         self.orders: list[MissionOrder] = []
         self.replans: list[ReplanRecord] = []
         self.agent_estimates: list = []
@@ -88,6 +90,7 @@ class Brain:
         self._n = n
         self._aims: dict[int, np.ndarray] = {}     # agent -> where its current mission ends
         self._missed: dict[int, float] = {}        # agent -> distance to its target, at its aim point
+        self._redo: dict[int, str] = {}            # agent -> why its mission must be sent again
 
     # -- inputs --------------------------------------------------------------------------
     def start(self, t0: float = 0.0) -> list[MissionOrder]:
@@ -114,6 +117,31 @@ class Brain:
         if state.agent in self.lost and self.config.position_source != "tracker":
             self.lost.discard(state.agent)  # it is back; the next check plans it in
 
+    def on_link(self, agent: int, *, ok: bool, t: float | None = None, mission_intact: bool = True) -> None:
+        """The MAVLink layer's view of a vehicle's link.
+
+        Parameters
+        ----------
+        agent : int
+        ok : bool
+            False when the link was lost, True when it is back.
+        t : float, optional
+            Feed time of the change (default: the brain's time).
+        mission_intact : bool, keyword-only
+            With ``ok=True``: whether the mission downloaded from the vehicle is the one
+            last uploaded (the ground station reconciles before the vehicle rejoins). A
+            vehicle that lost or changed its mission gets a new one at the next check.
+        """
+        if not 0 <= agent < self._n:
+            return
+        t = (self.t if self.t is not None else 0.0) if t is None else float(t)
+        if not ok:
+            self.offline.setdefault(agent, t)
+            return
+        self.offline.pop(agent, None)
+        if not mission_intact:
+            self._redo[agent] = "its mission on the vehicle differs from the plan"
+
     def on_scan(self, scan: ScanInput) -> list[MissionOrder]:
         """Step both trackers on a scan; replan when a check is due and the trigger fires."""
         if self.agents is None:
@@ -135,6 +163,7 @@ class Brain:
         self.targets.update(t, [e.label for e in target_est], [e.position for e in target_est],
                             [e.velocity for e in target_est])
         self._update_lost(t)
+        self._expire_offline(t)
         self._update_captures(t)
         if t + 1e-9 < self._next_check:
             return []
@@ -144,12 +173,16 @@ class Brain:
         decision = self._decide(t)
         missed = {i: d for i, d in self._missed.items() if i in self.assignment and i not in self.captured}
         self._missed = {}
-        if decision is None and not missed:
+        # A mission cannot reach an offline vehicle: its redo waits until the link is back.
+        redo = {i: why for i, why in self._redo.items() if i not in self.offline}
+        self._redo = {i: why for i, why in self._redo.items() if i in self.offline}
+        if decision is None and not missed and not redo:
             return []
         reasons = tuple(decision.reasons) if decision is not None else ()
         reasons += tuple(f"agent {i} at its aim point, target {self.assignment[i]} {d:.0f} m away"
                          for i, d in sorted(missed.items()))
-        return self._replan(t, reasons, decision=decision, redo=set(missed))
+        reasons += tuple(f"agent {i}: {why}" for i, why in sorted(redo.items()))
+        return self._replan(t, reasons, decision=decision, redo=set(missed) | set(redo))
 
     # -- state ---------------------------------------------------------------------------
     def agent_state(self, agent: int, t: float | None = None):
@@ -174,10 +207,20 @@ class Brain:
             return [i for i in range(self._n) if alive[i]]
         return [i for i in range(self._n) if i not in self.lost]
 
+    def planning_agents(self) -> list[int]:
+        """Agents the plan counts on: alive, and commandable or offline for less than
+        ``link_grace_s`` (still flying the last mission they were sent)."""
+        alive = self.alive_agents()
+        if not self.offline:
+            return alive
+        t = self.t if self.t is not None else 0.0
+        grace = self.config.link_grace_s
+        return [i for i in alive if i not in self.offline or t - self.offline[i] <= grace]
+
     @property
     def mission_complete(self) -> bool:
-        """Every agent alive has reached its target, and as many targets are reached as can be."""
-        alive = self.alive_agents()
+        """Every agent planned on has reached its target, and as many targets are reached as can be."""
+        alive = self.planning_agents()
         if not alive:
             return False
         ids, _, _ = self.live_targets()
@@ -193,6 +236,14 @@ class Brain:
         for i in range(self._n):
             if i not in self.lost and t - self.agents.last_seen(i, source=src) > self.config.agent_timeout_s:
                 self.lost.add(i)
+
+    def _expire_offline(self, t: float) -> None:
+        """An agent offline past the grace period gives up its target and its capture:
+        another agent will be sent, and it rejoins as a new agent when its link is back."""
+        grace = self.config.link_grace_s
+        for i, since in self.offline.items():
+            if t - since > grace:
+                self.captured.pop(i, None)
 
     def _update_captures(self, t: float) -> None:
         ids, xy, _ = self.live_targets(t)
@@ -214,7 +265,7 @@ class Brain:
 
     def _decide(self, t: float):
         ids, xy, _ = self.live_targets(t)
-        decision = replan_decision(self._basis, target_ids=ids, target_xy=xy, agent_ids=tuple(self.alive_agents()),
+        decision = replan_decision(self._basis, target_ids=ids, target_xy=xy, agent_ids=tuple(self.planning_agents()),
                                    move_threshold_m=self.scenario.planner.move_threshold_m)
         return decision if decision.replan else None
 
@@ -239,9 +290,12 @@ class Brain:
         t_start = time.perf_counter()  # compute time of the decision, for the log; decisions never read it
         cfg = self.config
         planner_cfg = self.scenario.planner
-        alive = self.alive_agents()
-        # Agents that reached their target stay on it; the others are (re)assigned.
-        locked = {i: self.assignment[i] for i in alive if i in self.captured and i in self.assignment}
+        alive = self.planning_agents()
+        # Agents that reached their target stay on it, and so do offline agents in their
+        # grace period (they fly their last mission and cannot be re-tasked); the others
+        # are (re)assigned.
+        locked = {i: self.assignment[i] for i in alive
+                  if (i in self.captured or i in self.offline) and i in self.assignment}
         ids, txy, tv = self.live_targets(t)
         where = {tid: k for k, tid in enumerate(ids)}
         locked = {i: tid for i, tid in locked.items() if tid in where}
@@ -283,6 +337,8 @@ class Brain:
         for agent in sorted(new_assignment):
             tid = new_assignment[agent]
             old = self.assignment.get(agent)
+            if agent in self.offline:
+                continue   # no link: nothing can be sent; it rejoins through on_link()
             if (not initial and old == tid and tid not in moved and agent not in redo
                     and agent not in getattr(decision, "agents_joined", ())):
                 continue

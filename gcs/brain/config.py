@@ -47,6 +47,12 @@ class BrainConfig:
     drop_agent_detections : bool
         Remove from the target filter's input the detections the agents explain, so agents
         arriving near targets do not spawn false targets (beyond the paper).
+    link_grace_s : float
+        A vehicle whose MAVLink link is lost keeps flying its last mission, but can no
+        longer be re-tasked. For this long (feed s) it keeps its target, so a short link
+        outage costs nothing; after that its target goes to a vehicle that can be
+        commanded. It rejoins the plan when its link is back and its mission has been
+        downloaded and compared with the plan.
     """
 
     position_source: str = "both"
@@ -62,11 +68,12 @@ class BrainConfig:
     intercept_iterations: int = 12
     intercept_horizon_s: float = 30.0
     drop_agent_detections: bool = True
+    link_grace_s: float = 20.0
 
     def __post_init__(self) -> None:
         if self.position_source not in POSITION_SOURCES:
             raise ValueError(f"position_source must be one of {POSITION_SOURCES}, got {self.position_source!r}")
-        for name in ("telemetry_fresh_s", "agent_timeout_s", "agent_gate_m", "target_gate_m"):
+        for name in ("telemetry_fresh_s", "agent_timeout_s", "agent_gate_m", "target_gate_m", "link_grace_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0")
         if self.confirm_scans < 1 or self.drop_scans < 1 or self.intercept_iterations < 1:

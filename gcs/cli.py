@@ -63,6 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-start", action="store_true", help="upload missions but do not arm / AUTO / start")
     run.add_argument("--discover", type=float, default=15.0, help="seconds to wait for the vehicles (default 15)")
     run.add_argument("--position-source", choices=("both", "tracker", "telemetry"), default="both")
+    _signing_options(run)
 
     demo = sub.add_parser("demo", help="swarm-sim + swarm-gcs run on loopback, live status, then the report")
     demo.add_argument("scenario", type=Path, nargs="?", default=None,
@@ -71,11 +72,32 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, metavar="DIR")
     demo.add_argument("--duration", type=float, help="feed seconds (default [run] duration_s)")
     demo.add_argument("--verify", action="store_true", help="verify every upload by downloading it back")
+    _signing_options(demo)
 
     bench = sub.add_parser("bench", help="benchmark tables, peers side by side")
     bench.add_argument("which", nargs="?", default="all", choices=("all", "planner", "tracker", "sim", "mission"))
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="options passed to the benchmark")
     return p
+
+
+def _signing_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="MAVLink 2 signing key (32 raw bytes or 64 hex digits, mode 0600): sign everything sent, "
+                        "refuse unsigned or wrongly signed packets")
+    p.add_argument("--signing-state", type=Path, metavar="FILE",
+                   help="signing timestamp state (default: FILE.gcs-state.json beside the key)")
+
+
+def _signing(args):
+    """``SigningConfig`` from the options, or None; raises SigningKeyError (exit 2)."""
+    from .mavlink import SigningConfig, load_key
+
+    if args.signing_key is None:
+        if args.signing_state is not None:
+            raise ValueError("--signing-state needs --signing-key")
+        return None
+    state = args.signing_state or args.signing_key.with_name(args.signing_key.name + ".gcs-state.json")
+    return SigningConfig(load_key(args.signing_key), state_path=state)
 
 
 def _cmd_plan(args) -> int:
@@ -213,6 +235,11 @@ def _cmd_run(args) -> int:
     from .mavlink import MavlinkHub
     from .scenario import load_scenario
 
+    try:
+        signing = _signing(args)
+    except ValueError as exc:  # SigningKeyError too; never shows the key
+        print(f"swarm-gcs: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     scenario = load_scenario(args.scenario)
     n = len(scenario.mission.agents)
     urls = args.connect or [f"udpin:127.0.0.1:{14550 + 10 * i}" for i in range(n)]
@@ -226,13 +253,17 @@ def _cmd_run(args) -> int:
                        discover_s=args.discover, verify=args.verify, start_vehicles=not args.no_start,
                        brain=BrainConfig(position_source=args.position_source))
     try:
-        hub = MavlinkHub(urls, tlog_dir=out)
+        hub = MavlinkHub(urls, tlog_dir=out, signing=signing)
     except OSError as exc:
         feed.close()
         print(f"swarm-gcs: cannot open MAVLink links: {exc}", file=sys.stderr)
         return EXIT_FAIL
     try:
-        hub.start()
+        try:
+            hub.start()
+        except ValueError as exc:  # SigningStateError
+            print(f"swarm-gcs: {exc}", file=sys.stderr)
+            return EXIT_USAGE
         run = run_live(scenario, args.scenario, feed, hub, opts)
     finally:
         hub.close()
@@ -243,9 +274,14 @@ def _cmd_run(args) -> int:
 def _cmd_demo(args) -> int:
     from .demo import run_demo
 
+    try:
+        signing = _signing(args)
+    except ValueError as exc:
+        print(f"swarm-gcs: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     scenario = args.scenario or BUNDLED / "paper-horizontal.toml"
     return run_demo(scenario, speedup=args.speedup, out=_run_dir(args.out), duration_s=args.duration,
-                    verify=args.verify)
+                    verify=args.verify, signing=signing, signing_key_path=args.signing_key)
 
 
 def _cmd_bench(args) -> int:

@@ -51,8 +51,11 @@ def free_port_base(n: int, *, start: int = 24550, stop: int = 60000, step: int =
 
 
 def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s: float | None = None,
-             verify: bool = False, out_stream=sys.stdout) -> int:
-    """Run the demo; returns the exit code of ``swarm-gcs run``'s part (0 on success)."""
+             verify: bool = False, out_stream=sys.stdout, signing=None, signing_key_path: Path | None = None) -> int:
+    """Run the demo; returns the exit code of ``swarm-gcs run``'s part (0 on success).
+
+    With ``signing`` (a ``gcs.mavlink.SigningConfig``) the hub signs, and the simulator
+    child gets ``--signing-key signing_key_path`` (its state file beside the key)."""
     from .brain import BrainConfig
     from .feed_sources import UdpFeed
     from .live import LiveOptions, run_live
@@ -67,10 +70,14 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
     base = free_port_base(n)
     feed = UdpFeed("127.0.0.1", free_udp_port())
     urls = [f"udpin:127.0.0.1:{base + 10 * i}" for i in range(n)]
-    hub = MavlinkHub(urls, tlog_dir=out)
+    hub = MavlinkHub(urls, tlog_dir=out, signing=signing)
     cmd = [sys.executable, "-m", "vehicle_sim.cli", str(scenario_path), "--speedup", str(speedup),
            "--port-base", str(base), "--feed", f"127.0.0.1:{feed.address[1]}", "--out", str(out / "sim"),
            "--duration", str(duration + 30.0)]
+    if signing is not None:
+        if signing_key_path is None:
+            raise ValueError("signing needs signing_key_path for the simulator")
+        cmd += ["--signing-key", str(signing_key_path)]
     print(f"demo: {scenario_path.name}, {n} vehicles on udp 127.0.0.1:{base}+10i, feed on "
           f"127.0.0.1:{feed.address[1]}, speedup {speedup:g}", file=out_stream, flush=True)
     sim_log = open(out / "sim.log", "w")

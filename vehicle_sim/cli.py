@@ -4,6 +4,7 @@
 
     swarm-sim SCENARIO [--speedup K] [--port-base 14550] [--single-port HOST:PORT]
               [--feed HOST:PORT] [--out DIR] [--duration S] [--seed N]
+              [--signing-key FILE [--signing-state FILE]]
 
 Exit codes: 0 finished (duration reached or SIGINT/SIGTERM), 2 bad usage or scenario
 (one message naming the key), 1 anything else.
@@ -70,6 +71,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive, metavar="S", help="simulated seconds (default [run].duration_s)")
     p.add_argument("--seed", type=int, metavar="N", help="overrides [run].seed")
     p.add_argument("--no-telemetry", action="store_true", help="no MAVLink at all (feed only)")
+    p.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="MAVLink 2 signing key (32 raw bytes or 64 hex digits, mode 0600): vehicles sign "
+                        "everything and refuse unsigned or wrongly signed messages")
+    p.add_argument("--signing-state", type=Path, metavar="FILE",
+                   help="signing timestamp state (default: FILE.sim-state.json beside the key)")
     return p
 
 
@@ -88,9 +94,22 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= args.port_base <= 65535:
         print("swarm-sim: --port-base out of range", file=sys.stderr)
         return 2
+    from .mav.signing import SigningKeyError, SigningStateError, load_key
     from .runtime import RuntimeOptions, SimRuntime
     from .scenario import load_sim_scenario
     from .world import World
+
+    key = state_path = None
+    if args.signing_key is not None:
+        try:
+            key = load_key(args.signing_key)
+        except SigningKeyError as exc:
+            print(f"swarm-sim: {exc}", file=sys.stderr)
+            return 2
+        state_path = args.signing_state or args.signing_key.with_name(args.signing_key.name + ".sim-state.json")
+    elif args.signing_state is not None:
+        print("swarm-sim: --signing-state needs --signing-key", file=sys.stderr)
+        return 2
 
     try:
         scenario = load_sim_scenario(args.scenario)
@@ -106,8 +125,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         world = World(scenario, seed=args.seed)
         opts = RuntimeOptions(speedup=args.speedup, port_base=args.port_base, single_port=args.single_port,
-                              feed=args.feed, out_dir=out, telemetry=not args.no_telemetry)
-        runtime = SimRuntime(world, opts)
+                              feed=args.feed, out_dir=out, telemetry=not args.no_telemetry,
+                              signing_key=key, signing_state=state_path)
+        try:
+            runtime = SimRuntime(world, opts)
+        except SigningStateError as exc:
+            print(f"swarm-sim: {exc}", file=sys.stderr)
+            return 2
         (Path(out) / "scenario.toml").write_bytes(Path(args.scenario).read_bytes())
 
         def _on_signal(signum, frame):

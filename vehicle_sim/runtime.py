@@ -24,7 +24,7 @@ import json
 import math
 import selectors
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from .feed import FeedWriter
 from .mav.link import UdpLink
+from .mav.signing import LinkSigner, SigningState
 from .mav.vehicle import Vehicle
 from .world import BASE_DT, World
 
@@ -67,6 +68,11 @@ class RuntimeOptions:
         Send MAVLink at all (off: world + feed only, for benchmarks).
     position_hz : float
         GLOBAL_POSITION_INT and ATTITUDE rate (simulated Hz), >= 4 by default.
+    signing_key : bytes, optional
+        32-byte MAVLink 2 signing key: vehicles sign and accept only signed messages
+        (:mod:`vehicle_sim.mav.signing`). Not in ``repr``.
+    signing_state : path, optional
+        The signing timestamp state file (None: in memory only).
     """
 
     speedup: float = 1.0
@@ -76,8 +82,12 @@ class RuntimeOptions:
     out_dir: str | Path | None = None
     telemetry: bool = True
     position_hz: float = 4.0
+    signing_key: bytes | None = field(default=None, repr=False)
+    signing_state: str | Path | None = None
 
     def __post_init__(self) -> None:
+        if self.signing_key is not None and len(self.signing_key) != 32:
+            raise ValueError("signing_key must be 32 bytes")
         if not self.speedup > 0:
             raise ValueError("speedup must be > 0")
         if not 1 <= self.port_base <= 65535:
@@ -131,6 +141,10 @@ class SimRuntime:
         self.dropped = np.zeros(n, dtype=np.int64)
         self.sent = np.zeros(n, dtype=np.int64)
         self._parsers: list[_Parser] = []
+        self.signing_state = None
+        if options.telemetry and options.signing_key is not None:
+            self.signing_state = SigningState(options.signing_state)
+            self.signing_state.check_writable()
         if options.telemetry:
             if options.single_port is not None:
                 link = UdpLink(options.single_port, clock=clock)
@@ -143,7 +157,10 @@ class SimRuntime:
                     self._parsers.append(_Parser())
                 self._link_of = list(range(n))
             for i in range(n):
-                self.vehicles.append(Vehicle(i, world, self._sender(i), frame=self.frame, clock=clock))
+                signer = None if self.signing_state is None else LinkSigner(
+                    options.signing_key, self.signing_state, channel=f"vehicle {i + 1}", link_id=0)
+                self.vehicles.append(Vehicle(i, world, self._sender(i), frame=self.frame, clock=clock,
+                                             signer=signer))
         self._sel = selectors.DefaultSelector()
         for k, link in enumerate(self.links):
             self._sel.register(link.sock, selectors.EVENT_READ, k)
@@ -221,6 +238,8 @@ class SimRuntime:
         for v in self.vehicles:
             if v.missions.upload is not None and self.world.fleet.alive[v.index]:
                 v.missions.poll()
+        if self.signing_state is not None:
+            self.signing_state.maybe_save()
         return n
 
     # -- telemetry -----------------------------------------------------------------------
@@ -327,11 +346,15 @@ class SimRuntime:
             return
         summary = self.world.safety_summary()
         summary["links"] = {"sent": self.sent.tolist(), "dropped": self.dropped.tolist()}
+        if self.signing_state is not None:
+            summary["signing"] = {"rejected": [v.signing_rejects for v in self.vehicles]}
         summary["feed"] = {"sent": self.feed.sent, "send_errors": self.feed.send_errors,
                            "truncated": self.feed.truncated}
         (self.out_dir / "safety.json").write_text(json.dumps(summary, indent=1))
 
     def close(self) -> None:
+        if self.signing_state is not None:
+            self.signing_state.close()
         self._sel.close()
         for link in self.links:
             link.close()

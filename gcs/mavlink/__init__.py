@@ -10,11 +10,13 @@ from .events import (DuplicateSysid, ItemReached, LinkLost, LinkRestored, Mavlin
 from .hub import MavlinkHub
 from .links import LinkStats
 from .results import CommandResult, CommandTimeouts, MissionTimeouts, MissionTransferError, TransferResult
+from .signing import SigningConfig, SigningKeyError, SigningStateError, load_key
 from .tlog import tlog_name
 from .vehicles import VehicleSnapshot
 from .wire import WireItem, items_match, to_wire
 
 __all__ = ["CommandResult", "CommandTimeouts", "DuplicateSysid", "ItemReached", "LinkLost", "LinkRestored",
-           "LinkStats", "Mavlink1Peer", "MavlinkHub", "MissionTimeouts", "MissionTransferError", "StatusText",
-           "TransferResult", "VehicleDiscovered", "VehicleSnapshot", "WireItem", "items_match", "tlog_name",
-           "to_wire"]
+           "LinkStats", "Mavlink1Peer", "MavlinkHub", "MissionTimeouts", "MissionTransferError", "SigningConfig",
+           "SigningKeyError", "SigningStateError", "StatusText",
+           "TransferResult", "VehicleDiscovered", "VehicleSnapshot", "WireItem", "items_match", "load_key",
+           "tlog_name", "to_wire"]

@@ -46,6 +46,7 @@ from .events import (DuplicateSysid, ItemReached, LinkLost, LinkRestored, Mavlin
 from .links import Link, LinkStats, open_link, parse_url
 from .mission_client import ClearMission, DownloadMission, SetCurrent, UploadMission
 from .results import CommandResult, CommandTimeouts, MissionTimeouts
+from .signing import LinkSigner, SigningConfig, SigningState
 from .tlog import TlogRecorder
 from .transaction import Transaction
 from .vehicles import VehicleSnapshot, VehicleState, is_autopilot_heartbeat
@@ -96,13 +97,19 @@ class MavlinkHub:
         How long a vehicle may speak MAVLink 1 before it is reported.
     origin : planner.geodesy.LocalFrame, optional
         Mission origin: snapshots then carry ``x_m``/``y_m`` in its ENU frame (pymap3d).
+    signing : SigningConfig, optional
+        MAVLink 2 signing: everything sent is signed (link ``k`` of ``urls`` has link id
+        ``k``), and only packets signed with the key and newer than the last one of their
+        stream are accepted; the others are counted per link (``link_stats()``:
+        ``rx_unsigned``, ``rx_bad_signature``, ``rx_replayed``). Timestamps are kept in
+        ``signing.state_path`` (:mod:`gcs.mavlink.signing`).
     """
 
     def __init__(self, urls: list[str], *, source_system: int = 255, source_component: int = 190,
                  tlog_dir: Path | None = None, link_timeout_s: float = 3.5, heartbeat_period_s: float = 1.0,
                  mission_timeouts: MissionTimeouts = MissionTimeouts(),
                  command_timeouts: CommandTimeouts = CommandTimeouts(), mavlink1_grace_s: float = 2.5,
-                 origin=None) -> None:
+                 origin=None, signing: SigningConfig | None = None) -> None:
         urls = list(urls)
         if not urls:
             raise ValueError("at least one link URL is needed")
@@ -124,6 +131,10 @@ class MavlinkHub:
         self.command_timeouts = command_timeouts
         self.mavlink1_grace_s = float(mavlink1_grace_s)
         self.origin = origin
+        if signing is not None and not isinstance(signing, SigningConfig):
+            raise TypeError("signing must be a SigningConfig")
+        self.signing = signing
+        self._signing_state: SigningState | None = None
 
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
@@ -152,9 +163,15 @@ class MavlinkHub:
         if self._started:
             return self
         try:
-            for u in self.urls:
+            if self.signing is not None:
+                self._signing_state = SigningState(self.signing.state_path)
+                self._signing_state.check_writable()
+            for k, u in enumerate(self.urls):
+                signer = None
+                if self._signing_state is not None:
+                    signer = LinkSigner(self.signing.key, self._signing_state, channel=u, link_id=k % 256)
                 self._links.append(open_link(u, source_system=self.source_system,
-                                             source_component=self.source_component))
+                                             source_component=self.source_component, signer=signer))
             self._sel = selectors.DefaultSelector()
             self._wake_r, self._wake_w = socket.socketpair()
             self._wake_r.setblocking(False)
@@ -209,6 +226,8 @@ class MavlinkHub:
                 s.close()
         if self._tlog is not None:
             self._tlog.close()
+        if self._signing_state is not None:
+            self._signing_state.close()
 
     def __enter__(self) -> "MavlinkHub":
         return self.start()
@@ -276,6 +295,16 @@ class MavlinkHub:
     def link_stats(self) -> dict[str, LinkStats]:
         """Counters per link URL (datagrams, messages, bad packets, sends)."""
         return {link.url: link.stats() for link in self._links}
+
+    @property
+    def signing_rejects(self) -> dict[str, int]:
+        """Packets refused by the signature check on all links, by reason (``unsigned``,
+        ``bad_signature``, ``replayed``); all zero without signing."""
+        out = {"unsigned": 0, "bad_signature": 0, "replayed": 0}
+        for link in self._links:
+            for k, v in link.rx_refused.items():
+                out[k] += v
+        return out
 
     @property
     def bad_packets(self) -> int:
@@ -388,6 +417,8 @@ class MavlinkHub:
                     self._read(key.data, now)
                 self._take_inbox(now)
                 self._timers(now)
+                if self._signing_state is not None:
+                    self._signing_state.maybe_save()
                 if self._tlog is not None and now >= next_flush:
                     next_flush = now + TLOG_FLUSH_S
                     self._tlog.flush()

@@ -32,6 +32,7 @@ import time
 from dataclasses import dataclass
 
 from ._pymavlink import mavutil, new_mav, new_parser
+from .signing import LinkSigner
 
 __all__ = ["Link", "LinkStats", "TcpLink", "UdpClientLink", "UdpServerLink", "open_link", "parse_url"]
 
@@ -60,6 +61,10 @@ class LinkStats:
     tx_errors: int
     peers: int
     open: bool
+    rx_unsigned: int = 0
+    rx_bad_signature: int = 0
+    rx_replayed: int = 0
+    reconnects: int = 0
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
@@ -93,20 +98,29 @@ class Link(ABC):
 
     url: str
 
-    def __init__(self, url: str, *, source_system: int, source_component: int) -> None:
+    def __init__(self, url: str, *, source_system: int, source_component: int,
+                 signer: LinkSigner | None = None) -> None:
         self.url = url
         self.mav = new_mav(source_system, source_component)
         self._parser = new_parser()
+        self.signer = signer
+        if signer is not None:
+            signer.attach(self.mav)
+        self._refusals_logged: set[tuple[int, str]] = set()
         self.rx_datagrams = 0
         self.rx_messages = 0
         self.rx_bad = 0
+        self.rx_refused = {"unsigned": 0, "bad_signature": 0, "replayed": 0}
         self.tx_packets = 0
         self.tx_errors = 0
+        self.reconnects = 0
         self.is_open = True
 
     # -- encoding ------------------------------------------------------------------------
     def pack(self, msg) -> bytes:
         """Encode ``msg`` with this link's ids and sequence number (I/O thread only)."""
+        if self.signer is not None:
+            self.signer.stamp(self.mav)
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         return bytes(buf)
@@ -125,15 +139,36 @@ class Link(ABC):
             # A truncated packet is left in the buffer; drop it with the datagram.
             self.rx_bad += 1
             self._parser = new_parser()
+        return self._accept(msgs)
+
+    def _accept(self, msgs: list) -> list:
+        """The decodable messages of ``msgs`` that pass the signature check (others counted)."""
         good = []
         for m in msgs:
             t = m.get_type()
             if t == "BAD_DATA" or t.startswith("UNKNOWN"):
                 self.rx_bad += 1
-            else:
-                good.append(m)
+                continue
+            if self.signer is not None:
+                reason = self.signer.check(m)
+                if reason is not None:
+                    self._refused(m, reason)
+                    continue
+            good.append(m)
         self.rx_messages += len(good)
         return good
+
+    def _refused(self, msg, reason: str) -> None:
+        self.rx_refused[reason] += 1
+        key = (msg.get_srcSystem(), reason)
+        if key not in self._refusals_logged and len(self._refusals_logged) < 256:
+            # Once per sender and reason: enough to diagnose a vehicle without the key,
+            # bounded against a flood.
+            self._refusals_logged.add(key)
+            hint = {"unsigned": "is signing set up on it?", "bad_signature": "does it have the same key?",
+                    "replayed": "an old timestamp: a replay, or its clock went back"}[reason]
+            log.warning("%s: refused %s %s from sysid %d/%d (%s); further ones only counted", self.url,
+                        reason.replace("_", " "), msg.get_type(), msg.get_srcSystem(), msg.get_srcComponent(), hint)
 
     # -- interface -----------------------------------------------------------------------
     @abstractmethod
@@ -162,7 +197,9 @@ class Link(ABC):
     def stats(self) -> LinkStats:
         return LinkStats(url=self.url, rx_datagrams=self.rx_datagrams, rx_messages=self.rx_messages,
                          rx_bad=self.rx_bad, tx_packets=self.tx_packets, tx_errors=self.tx_errors,
-                         peers=self.n_peers(), open=self.is_open)
+                         peers=self.n_peers(), open=self.is_open, rx_unsigned=self.rx_refused["unsigned"],
+                         rx_bad_signature=self.rx_refused["bad_signature"],
+                         rx_replayed=self.rx_refused["replayed"], reconnects=self.reconnects)
 
     def n_peers(self) -> int:
         return 1
@@ -175,8 +212,9 @@ class Link(ABC):
 class UdpServerLink(Link):
     """``udpin``: a bound UDP socket shared by any number of vehicles."""
 
-    def __init__(self, url: str, host: str, port: int, *, source_system: int, source_component: int) -> None:
-        super().__init__(url, source_system=source_system, source_component=source_component)
+    def __init__(self, url: str, host: str, port: int, *, source_system: int, source_component: int,
+                 signer: LinkSigner | None = None) -> None:
+        super().__init__(url, source_system=source_system, source_component=source_component, signer=signer)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind((host, port))
@@ -240,8 +278,9 @@ class UdpServerLink(Link):
 class UdpClientLink(Link):
     """``udpout``: a pymavlink ``mavudp`` connection with a fixed destination."""
 
-    def __init__(self, url: str, host: str, port: int, *, source_system: int, source_component: int) -> None:
-        super().__init__(url, source_system=source_system, source_component=source_component)
+    def __init__(self, url: str, host: str, port: int, *, source_system: int, source_component: int,
+                 signer: LinkSigner | None = None) -> None:
+        super().__init__(url, source_system=source_system, source_component=source_component, signer=signer)
         self.conn = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=source_system,
                                                source_component=source_component)
         self.sock = self.conn.port
@@ -286,8 +325,9 @@ class UdpClientLink(Link):
 class TcpLink(Link):
     """``tcp``: a pymavlink ``mavtcp`` client (one stream, one parser state kept across reads)."""
 
-    def __init__(self, url: str, host: str, port: int, *, source_system: int, source_component: int) -> None:
-        super().__init__(url, source_system=source_system, source_component=source_component)
+    def __init__(self, url: str, host: str, port: int, *, source_system: int, source_component: int,
+                 signer: LinkSigner | None = None) -> None:
+        super().__init__(url, source_system=source_system, source_component=source_component, signer=signer)
         self.conn = mavutil.mavlink_connection(f"tcp:{host}:{port}", source_system=source_system,
                                                source_component=source_component, retries=1)
         self.sock = self.conn.port
@@ -318,15 +358,7 @@ class TcpLink(Link):
             self.rx_bad += 1
             self._parser = new_parser()
             return []
-        out = []
-        for m in msgs:
-            t = m.get_type()
-            if t == "BAD_DATA" or t.startswith("UNKNOWN"):
-                self.rx_bad += 1
-            else:
-                self.rx_messages += 1
-                out.append((m, None))
-        return out
+        return [(m, None) for m in self._accept(msgs)]
 
     def send(self, buf: bytes, peer: Peer) -> None:
         if not self.is_open:
@@ -350,12 +382,15 @@ class TcpLink(Link):
             pass
 
 
-def open_link(url: str, *, source_system: int, source_component: int) -> Link:
-    """Open the link a URL names (raises ``ValueError`` / ``OSError`` with the URL in it)."""
+def open_link(url: str, *, source_system: int, source_component: int, signer: LinkSigner | None = None) -> Link:
+    """Open the link a URL names (raises ``ValueError`` / ``OSError`` with the URL in it).
+
+    With ``signer`` everything sent is signed and only correctly signed, new packets are
+    passed on (:mod:`gcs.mavlink.signing`)."""
     kind, host, port = parse_url(url)
     cls = {"udpin": UdpServerLink, "udpout": UdpClientLink, "tcp": TcpLink}[kind]
     try:
-        return cls(url, host, port, source_system=source_system, source_component=source_component)
+        return cls(url, host, port, source_system=source_system, source_component=source_component, signer=signer)
     except OSError as exc:
         if url in str(exc):
             raise

@@ -43,6 +43,7 @@ from planner.geodesy import LocalFrame
 from ..guidance import DEFAULT_LOITER_RADIUS_M
 from ..navigator import NavPoint
 from .mission_server import MISSION, MissionItem, MissionServer
+from .signing import LinkSigner
 
 __all__ = ["MODES", "Vehicle"]
 
@@ -93,10 +94,16 @@ class Vehicle:
         Wall clock (s) of the mission protocol timeouts.
     capacity : int
         Mission items per type.
+    signer : LinkSigner, optional
+        MAVLink 2 signing: everything the vehicle sends is signed, and every message that
+        is not signed with the key, or repeats an old timestamp of its stream, is refused
+        before it is looked at (counted in :attr:`signing_rejects`): no command, mission
+        write or other request is acted on unless it is signed.
     """
 
     def __init__(self, index: int, world, send: Callable[[bytes], None], *, frame: LocalFrame,
-                 clock: Callable[[], float] = time.monotonic, capacity: int = 724) -> None:
+                 clock: Callable[[], float] = time.monotonic, capacity: int = 724,
+                 signer: LinkSigner | None = None) -> None:
         self.index = index
         self.sysid = index + 1
         self.compid = mavlink.MAV_COMP_ID_AUTOPILOT1
@@ -104,6 +111,9 @@ class Vehicle:
         self.frame = frame
         self._send_bytes = send
         self.mav = mavlink.MAVLink(_Writer(self._write), srcSystem=self.sysid, srcComponent=self.compid)
+        self.signer = signer
+        if signer is not None:
+            signer.attach(self.mav)
         self.mode = AUTO
         self.armed = True
         self.current = 0
@@ -128,7 +138,15 @@ class Vehicle:
         self._send_bytes(bytes(buf))
 
     def _send_msg(self, msg) -> None:
+        if self.signer is not None:
+            self.signer.stamp(self.mav)
         self.mav.send(msg)
+
+    @property
+    def signing_rejects(self) -> dict[str, int]:
+        """Messages refused by the signature check, by reason (all 0 without signing)."""
+        c = self.signer.counts if self.signer is not None else {}
+        return {r: int(c.get(r, 0)) for r in ("unsigned", "bad_signature", "replayed")}
 
     @property
     def t_boot_ms(self) -> int:
@@ -223,6 +241,8 @@ class Vehicle:
     def handle(self, msg) -> None:
         """Handle one decoded message (any exception is contained and counted)."""
         try:
+            if self.signer is not None and msg.get_type() != "BAD_DATA" and self.signer.check(msg) is not None:
+                return
             self._handle(msg)
         except Exception:  # noqa: BLE001 - one bad message must never stop the vehicle
             self.errors += 1

@@ -133,7 +133,8 @@ class AdaptiveBirth:
         if int(self.max_births) < 1:
             raise ValueError("max_births must be >= 1")
 
-    def propose(self, detections: np.ndarray, assoc_prob: np.ndarray) -> BirthTerms:
+    def propose(self, detections: np.ndarray, assoc_prob: np.ndarray, *,
+                covariances: np.ndarray | None = None) -> BirthTerms:
         """Birth terms for the next scan from this scan's detections.
 
         Parameters
@@ -142,6 +143,9 @@ class AdaptiveBirth:
             ENU metres.
         assoc_prob : ndarray, shape (M,)
             ``r_U``: posterior probability that each detection was associated with a track.
+        covariances : ndarray, shape (M, 2, 2), optional
+            Position covariance of each detection (m^2), e.g. a radar plot's, elongated
+            across the line of sight; default ``sigma_pos_m^2 I``.
 
         Returns
         -------
@@ -170,4 +174,7 @@ class AdaptiveBirth:
         means[:, 2] = z[:, 1]
         cov = np.diag([self.sigma_pos_m**2, self.sigma_vel**2, self.sigma_pos_m**2, self.sigma_vel**2])
         covs = np.broadcast_to(cov, (keep.shape[0], 4, 4)).copy()
+        if covariances is not None:
+            pos = np.asarray(covariances, dtype=float).reshape(-1, 2, 2)[keep]
+            covs[np.ix_(np.arange(keep.shape[0]), [0, 2], [0, 2])] = pos
         return BirthTerms(means, covs, np.clip(r[keep], 1e-12, 1.0 - 1e-12))

@@ -109,7 +109,7 @@ class GLMBFilter:
         n = self.motion.ndim_state
         self._area = (b[2] - b[0]) * (b[3] - b[1])
         self._log_kappa = math.log(config.clutter_rate / self._area)
-        self._gate = float(chi2.ppf(config.gate_probability, self.measurement.ndim_meas))
+        self._gates: dict[int, float] = {}
         self._births = configured_births(config.births)
         self._adaptive = (
             AdaptiveBirth(
@@ -188,15 +188,25 @@ class GLMBFilter:
         return {(int(k[0]), int(k[1])): float(min(1.0, v)) for k, v in zip(keys, r) if v > 0}
 
     # ------------------------------------------------------------------ the filter
-    def step(self, t: float, detections: np.ndarray) -> list[TrackEstimate]:
+    def _gate(self, ndim: int) -> float:
+        if ndim not in self._gates:
+            self._gates[ndim] = float(chi2.ppf(self.config.gate_probability, ndim))
+        return self._gates[ndim]
+
+    def step(self, t: float, detections: np.ndarray, *,
+             measurement: MeasurementModel | None = None) -> list[TrackEstimate]:
         """Process one scan: joint prediction to ``t`` and update with ``detections``.
 
         Parameters
         ----------
         t : float
             Scan timestamp, seconds; not earlier than the previous scan's.
-        detections : ndarray, shape (N, 2)
-            Detected positions, ENU metres (``N`` may be 0).
+        detections : ndarray, shape (N, m)
+            Measurements of the scan's model (``N`` may be 0): ENU positions (m) for the
+            default position model.
+        measurement : MeasurementModel, optional
+            This scan's model (e.g. a radar's range-bearing model about its position);
+            defaults to the filter's ``measurement``.
 
         Returns
         -------
@@ -208,7 +218,8 @@ class GLMBFilter:
             raise ValueError("t must be finite")
         if self._time is not None and t < self._time:
             raise ValueError(f"scan time {t} is earlier than the previous scan's {self._time}")
-        z = _validate_detections(detections, self.measurement.ndim_meas)
+        model = self.measurement if measurement is None else measurement
+        z = _validate_detections(detections, model.ndim_meas)
         dt = 0.0 if self._time is None else t - self._time
         cfg = self.config
         n_meas = z.shape[0]
@@ -228,14 +239,16 @@ class GLMBFilter:
         n_rows = n_surv + n_birth
 
         # 2. Per-row innovations, per-pair likelihoods, gating and costs.
-        innov = kalman.innovate(self.measurement, rows_means, rows_covs)
+        innov = kalman.innovate(model, rows_means, rows_covs)
         log_exist = np.concatenate([np.full(n_surv, math.log(cfg.p_survival)), np.log(births.r)])
         log_absent = np.concatenate([np.full(n_surv, math.log1p(-cfg.p_survival)), np.log1p(-births.r)])
         log_miss = log_exist + math.log1p(-cfg.p_detect)
         if n_meas and n_rows:
-            d2, loglik = kalman.pair_statistics(self.measurement, innov, z)
-            g_rows, g_meas = np.nonzero(d2 < self._gate)
-            g_val = log_exist[g_rows] + math.log(cfg.p_detect) + loglik[g_rows, g_meas] - self._log_kappa
+            d2, loglik = kalman.pair_statistics(model, innov, z)
+            g_rows, g_meas = np.nonzero(d2 < self._gate(model.ndim_meas))
+            # Clutter intensity in measurement space: uniform in ENU times the map's Jacobian.
+            log_kappa = self._log_kappa + model.log_clutter_jacobian(z)
+            g_val = log_exist[g_rows] + math.log(cfg.p_detect) + loglik[g_rows, g_meas] - log_kappa[g_meas]
         else:
             g_rows = np.zeros(0, dtype=np.int64)
             g_meas = np.zeros(0, dtype=np.int64)
@@ -314,7 +327,7 @@ class GLMBFilter:
         covs_new = rows_covs[rows].copy()
         if np.any(detected):
             means_new[detected] = kalman.updated_means(
-                self.measurement, rows_means, innov, z, rows[detected], meas[detected]
+                model, rows_means, innov, z, rows[detected], meas[detected]
             )
             covs_new[detected] = innov.cov_post[rows[detected]]
         self._means = means_new
@@ -334,7 +347,8 @@ class GLMBFilter:
             1.0, np.bincount(entry_meas[used], weights=entry_w[used], minlength=n_meas)
         )
         if self._adaptive is not None:
-            self._pending = self._adaptive.propose(z, self._assoc_prob)
+            birth_xy, birth_cov = model.birth_positions(z)
+            self._pending = self._adaptive.propose(birth_xy, self._assoc_prob, covariances=birth_cov)
 
         self._time = t
         self._scan += 1

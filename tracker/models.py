@@ -3,7 +3,10 @@
 The filter only talks to :class:`MotionModel` and :class:`MeasurementModel`, so a
 nonlinear model (an EKF range-bearing sensor, say) can be added by implementing
 :meth:`MeasurementModel.predict_measurement` (returning the Jacobian) and
-:meth:`MeasurementModel.residual` (wrapping angles); nothing else changes.
+:meth:`MeasurementModel.residual` (wrapping angles); a model whose measurement is not the
+position also says how clutter uniform in ENU looks in its space
+(:meth:`MeasurementModel.log_clutter_jacobian`) and where its measurements put new tracks
+(:meth:`MeasurementModel.birth_positions`). :mod:`tracker.range_bearing` is one.
 
 State convention everywhere: ``[x, vx, y, vy]`` in ENU metres and m/s.
 """
@@ -69,6 +72,23 @@ class MeasurementModel(ABC):
     def residual(self, z: np.ndarray, z_hat: np.ndarray) -> np.ndarray:
         """Innovation ``z - z_hat`` (override to wrap angles); broadcasting shapes (..., m)."""
         return z - z_hat
+
+    def log_clutter_jacobian(self, z: np.ndarray) -> np.ndarray:
+        """``log |det d(x, y) / dz|`` per measurement, shape (M,).
+
+        Clutter uniform over the filter's ENU bounds (intensity ``kappa`` per m^2) has the
+        intensity ``kappa |det d(x, y) / dz|`` in measurement space; a measurement of the
+        position itself has 0 (the default).
+        """
+        return np.zeros(np.asarray(z).reshape(-1, self.ndim_meas).shape[0])
+
+    def birth_positions(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Where measurements put measurement-driven births: ENU positions (M, 2) and their
+        covariances (M, 2, 2), or None for the filter's isotropic ``sigma_meas_m``.
+
+        The default takes the measurement as the position (a position measurement).
+        """
+        return np.asarray(z, dtype=float).reshape(-1, 2), None
 
 
 @dataclass(frozen=True)

@@ -56,6 +56,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--feed-listen", default=f"127.0.0.1:{DEFAULT_FEED_PORT}", metavar="HOST:PORT",
                      help=f"UDP address of the feed (default 127.0.0.1:{DEFAULT_FEED_PORT}, loopback only)")
     run.add_argument("--feed-replay", type=Path, metavar="FEED.jsonl", help="replay a recorded feed instead")
+    run.add_argument("--replay-speedup", type=float, default=1.0, metavar="K",
+                     help="feed seconds per wall second of --feed-replay (default 1; inf: as fast as read)")
     run.add_argument("--out", type=Path, metavar="DIR", help="run folder (default runs/<UTC time>)")
     run.add_argument("--duration", type=float, help="stop after this much feed time (s)")
     run.add_argument("--wall-timeout", type=float, help="stop after this much wall time (s)")
@@ -64,6 +66,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--discover", type=float, default=15.0, help="seconds to wait for the vehicles (default 15)")
     run.add_argument("--position-source", choices=("both", "tracker", "telemetry"), default="both")
     _signing_options(run)
+    _feed_key_option(run)
 
     demo = sub.add_parser("demo", help="swarm-sim + swarm-gcs run on loopback, live status, then the report")
     demo.add_argument("scenario", type=Path, nargs="?", default=None,
@@ -73,6 +76,7 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--duration", type=float, help="feed seconds (default [run] duration_s)")
     demo.add_argument("--verify", action="store_true", help="verify every upload by downloading it back")
     _signing_options(demo)
+    _feed_key_option(demo)
 
     bench = sub.add_parser("bench", help="benchmark tables, peers side by side")
     bench.add_argument("which", nargs="?", default="all", choices=("all", "planner", "tracker", "sim", "mission"))
@@ -86,6 +90,19 @@ def _signing_options(p: argparse.ArgumentParser) -> None:
                         "refuse unsigned or wrongly signed packets")
     p.add_argument("--signing-state", type=Path, metavar="FILE",
                    help="signing timestamp state (default: FILE.gcs-state.json beside the key)")
+
+
+def _feed_key_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--feed-key", type=Path, metavar="FILE",
+                   help="shared feed key (same file format as --signing-key): refuse scans without a valid "
+                        "HMAC-SHA256 'mac' member")
+
+
+def _feed_key(args) -> bytes | None:
+    """The feed key from ``--feed-key``, or None; raises SigningKeyError (exit 2)."""
+    from .mavlink import load_key
+
+    return None if args.feed_key is None else load_key(args.feed_key)
 
 
 def _signing(args):
@@ -237,6 +254,7 @@ def _cmd_run(args) -> int:
 
     try:
         signing = _signing(args)
+        feed_key = _feed_key(args)
     except ValueError as exc:  # SigningKeyError too; never shows the key
         print(f"swarm-gcs: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -244,16 +262,23 @@ def _cmd_run(args) -> int:
     n = len(scenario.mission.agents)
     urls = args.connect or [f"udpin:127.0.0.1:{14550 + 10 * i}" for i in range(n)]
     try:
-        feed = JsonlReplay(args.feed_replay) if args.feed_replay else UdpFeed(*_host_port(args.feed_listen))
+        if not args.replay_speedup > 0:
+            raise ValueError("--replay-speedup must be > 0")
+        feed = (JsonlReplay(args.feed_replay, speedup=args.replay_speedup) if args.feed_replay
+                else UdpFeed(*_host_port(args.feed_listen)))
     except (ValueError, OSError) as exc:
         print(f"swarm-gcs: feed: {exc}", file=sys.stderr)
         return EXIT_USAGE
     out = _run_dir(args.out)
     opts = LiveOptions(connect=tuple(urls), out=out, duration_s=args.duration, wall_timeout_s=args.wall_timeout,
                        discover_s=args.discover, verify=args.verify, start_vehicles=not args.no_start,
-                       brain=BrainConfig(position_source=args.position_source))
+                       brain=BrainConfig(position_source=args.position_source), feed_key=feed_key)
     try:
         hub = MavlinkHub(urls, tlog_dir=out, signing=signing)
+    except ValueError as exc:  # a malformed --connect URL
+        feed.close()
+        print(f"swarm-gcs: --connect: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except OSError as exc:
         feed.close()
         print(f"swarm-gcs: cannot open MAVLink links: {exc}", file=sys.stderr)
@@ -276,12 +301,14 @@ def _cmd_demo(args) -> int:
 
     try:
         signing = _signing(args)
+        feed_key = _feed_key(args)
     except ValueError as exc:
         print(f"swarm-gcs: {exc}", file=sys.stderr)
         return EXIT_USAGE
     scenario = args.scenario or BUNDLED / "paper-horizontal.toml"
     return run_demo(scenario, speedup=args.speedup, out=_run_dir(args.out), duration_s=args.duration,
-                    verify=args.verify, signing=signing, signing_key_path=args.signing_key)
+                    verify=args.verify, signing=signing, signing_key_path=args.signing_key,
+                    feed_key=feed_key, feed_key_path=args.feed_key)
 
 
 def _cmd_bench(args) -> int:

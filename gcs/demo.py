@@ -51,11 +51,14 @@ def free_port_base(n: int, *, start: int = 24550, stop: int = 60000, step: int =
 
 
 def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s: float | None = None,
-             verify: bool = False, out_stream=sys.stdout, signing=None, signing_key_path: Path | None = None) -> int:
+             verify: bool = False, out_stream=sys.stdout, signing=None, signing_key_path: Path | None = None,
+             feed_key: bytes | None = None, feed_key_path: Path | None = None) -> int:
     """Run the demo; returns the exit code of ``swarm-gcs run``'s part (0 on success).
 
     With ``signing`` (a ``gcs.mavlink.SigningConfig``) the hub signs, and the simulator
-    child gets ``--signing-key signing_key_path`` (its state file beside the key)."""
+    child gets ``--signing-key signing_key_path`` (its state file beside the key). With
+    ``feed_key`` the run refuses unauthenticated scans and the child gets
+    ``--feed-key feed_key_path``."""
     from .brain import BrainConfig
     from .feed_sources import UdpFeed
     from .live import LiveOptions, run_live
@@ -78,6 +81,10 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
         if signing_key_path is None:
             raise ValueError("signing needs signing_key_path for the simulator")
         cmd += ["--signing-key", str(signing_key_path)]
+    if feed_key is not None:
+        if feed_key_path is None:
+            raise ValueError("feed_key needs feed_key_path for the simulator")
+        cmd += ["--feed-key", str(feed_key_path)]
     print(f"demo: {scenario_path.name}, {n} vehicles on udp 127.0.0.1:{base}+10i, feed on "
           f"127.0.0.1:{feed.address[1]}, speedup {speedup:g}", file=out_stream, flush=True)
     sim_log = open(out / "sim.log", "w")
@@ -87,7 +94,7 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
         child = subprocess.Popen(cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=dict(os.environ, MAVLINK20="1"))
         opts = LiveOptions(connect=tuple(urls), out=out, duration_s=duration,
                            wall_timeout_s=duration / speedup + 60.0, discover_s=20.0, verify=verify,
-                           brain=BrainConfig())
+                           brain=BrainConfig(), feed_key=feed_key)
         run = run_live(scenario, scenario_path, feed, hub, opts, out_stream=out_stream)
         rc = 0 if run.completed else 1
         print(f"demo: {'mission complete' if run.completed else 'mission NOT complete'} "

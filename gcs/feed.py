@@ -19,6 +19,7 @@ import numpy as np
 from planner.geodesy import LocalFrame
 
 from .brain.events import ScanInput
+from .feed_auth import MacError, verify_datagram
 
 __all__ = ["FeedRejected", "FeedValidator", "MAX_DATAGRAM", "decode_scan"]
 
@@ -102,10 +103,14 @@ class FeedValidator:
     ----------
     frame : LocalFrame
         The mission's origin, for ``wgs84`` scans.
+    key : bytes, optional
+        Shared feed key: scans without a valid ``mac`` member are refused
+        (:mod:`gcs.feed_auth`).
     """
 
-    def __init__(self, *, frame: LocalFrame) -> None:
+    def __init__(self, *, frame: LocalFrame, key: bytes | None = None) -> None:
         self.frame = frame
+        self._key = key
         self.accepted = 0
         self.rejected: Counter[str] = Counter()
         self._last: dict[str, tuple[int, float]] = {}
@@ -114,6 +119,14 @@ class FeedValidator:
     def accept(self, data: bytes | str) -> ScanInput | None:
         """The scan if it is well-formed and newer than the last one of its sensor; else None."""
         try:
+            if self._key is not None:
+                raw = data.encode("utf-8", errors="surrogatepass") if isinstance(data, str) else data
+                if len(raw) > MAX_DATAGRAM:
+                    raise FeedRejected("oversize", f"{len(raw)} bytes > {MAX_DATAGRAM}")
+                try:
+                    verify_datagram(raw, self._key)
+                except MacError as exc:
+                    raise FeedRejected(exc.reason, str(exc)) from None
             dec = decode_scan(data, frame=self.frame)
             last = self._last.get(dec.sensor)
             if last is not None:

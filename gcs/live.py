@@ -56,6 +56,8 @@ class LiveOptions:
         Verify every upload by downloading it back.
     start_vehicles : bool
         Arm, switch to AUTO and start the mission on every vehicle after the first upload.
+    feed_key : bytes, optional
+        Shared feed key: scans without a valid ``mac`` are refused (``gcs.feed_auth``).
     status_period_s : float
         Status line period (wall s); 0 for none.
     """
@@ -69,6 +71,7 @@ class LiveOptions:
     start_vehicles: bool = True
     status_period_s: float = 1.0
     brain: BrainConfig = field(default_factory=BrainConfig)
+    feed_key: bytes | None = field(default=None, repr=False)
 
 
 class FeedClock:
@@ -172,7 +175,7 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
     frame = mission.area.origin
     n = len(mission.agents)
     run = LiveRun()
-    validator = FeedValidator(frame=frame)
+    validator = FeedValidator(frame=frame, key=options.feed_key)
     brain = Brain(scenario, rng=np.random.default_rng(scenario.run.seed), config=options.brain)
     fclock = FeedClock()
     duration = scenario.run.duration_s if options.duration_s is None else options.duration_s

@@ -74,6 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", type=Path, metavar="FILE",
                    help="MAVLink 2 signing key (32 raw bytes or 64 hex digits, mode 0600): vehicles sign "
                         "everything and refuse unsigned or wrongly signed messages")
+    p.add_argument("--feed-key", type=Path, metavar="FILE",
+                   help="shared feed key (same file format as --signing-key): every scan carries an "
+                        "HMAC-SHA256 'mac' member")
     p.add_argument("--signing-state", type=Path, metavar="FILE",
                    help="signing timestamp state (default: FILE.sim-state.json beside the key)")
     return p
@@ -110,6 +113,13 @@ def main(argv: list[str] | None = None) -> int:
     elif args.signing_state is not None:
         print("swarm-sim: --signing-state needs --signing-key", file=sys.stderr)
         return 2
+    feed_key = None
+    if args.feed_key is not None:
+        try:
+            feed_key = load_key(args.feed_key)
+        except SigningKeyError as exc:
+            print(f"swarm-sim: feed key: {exc}", file=sys.stderr)
+            return 2
 
     try:
         scenario = load_sim_scenario(args.scenario)
@@ -126,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         world = World(scenario, seed=args.seed)
         opts = RuntimeOptions(speedup=args.speedup, port_base=args.port_base, single_port=args.single_port,
                               feed=args.feed, out_dir=out, telemetry=not args.no_telemetry,
-                              signing_key=key, signing_state=state_path)
+                              signing_key=key, signing_state=state_path, feed_key=feed_key)
         try:
             runtime = SimRuntime(world, opts)
         except SigningStateError as exc:

@@ -13,6 +13,8 @@ datagram over the limit would be dropped whole by the receiver.
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
 import socket
 from pathlib import Path
@@ -27,16 +29,28 @@ __all__ = ["FeedWriter", "MAX_DATAGRAM", "encode_scan"]
 MAX_DATAGRAM = 65507
 
 
-def encode_scan(s: Scan, *, sensor: str) -> bytes:
-    """Feed v1 JSON (UTF-8 bytes, no newline) of one scan."""
+#: Bytes a ``mac`` member adds (``,"mac":"`` + 64 hex digits + ``"``).
+MAC_TAIL_LEN = 73
+
+
+def encode_scan(s: Scan, *, sensor: str, key: bytes | None = None) -> bytes:
+    """Feed v1 JSON (UTF-8 bytes, no newline) of one scan.
+
+    With ``key``, the scan ends with a ``mac`` member: HMAC-SHA256 of the object serialised
+    without it (the layout is in ``docs/feed.md``; the ground station checks it).
+    """
+    limit = MAX_DATAGRAM - (MAC_TAIL_LEN if key is not None else 0)
     dets = np.round(np.asarray(s.detections, dtype=float), 3).tolist()
     obj = {"type": "scan", "v": 1, "sensor": sensor, "seq": int(s.seq), "t": round(float(s.t), 6),
            "frame": "enu", "detections": dets}
     data = json.dumps(obj, separators=(",", ":")).encode("utf-8")
-    while len(data) > MAX_DATAGRAM and obj["detections"]:
-        keep = max(0, int(len(obj["detections"]) * MAX_DATAGRAM / len(data)) - 1)
+    while len(data) > limit and obj["detections"]:
+        keep = max(0, int(len(obj["detections"]) * limit / len(data)) - 1)
         obj["detections"] = obj["detections"][:keep]
         data = json.dumps(obj, separators=(",", ":")).encode("utf-8")
+    if key is not None:
+        mac = hmac.new(key, data, hashlib.sha256).hexdigest().encode("ascii")
+        data = data[:-1] + b',"mac":"' + mac + b'"}'
     return data
 
 
@@ -51,10 +65,14 @@ class FeedWriter:
         Destination of the datagrams.
     jsonl : path, optional
         File to append one JSON object per line to.
+    key : bytes, optional
+        Shared feed key: every scan carries a ``mac`` member.
     """
 
-    def __init__(self, *, sensor: str, udp: tuple[str, int] | None = None, jsonl: str | Path | None = None) -> None:
+    def __init__(self, *, sensor: str, udp: tuple[str, int] | None = None, jsonl: str | Path | None = None,
+                 key: bytes | None = None) -> None:
         self.sensor = sensor
+        self._key = key
         self.sent = 0
         self.send_errors = 0
         self.truncated = 0
@@ -66,7 +84,7 @@ class FeedWriter:
 
     def write(self, s: Scan) -> bytes:
         """Emit one scan; returns the encoded datagram."""
-        data = encode_scan(s, sensor=self.sensor)
+        data = encode_scan(s, sensor=self.sensor, key=self._key)
         if len(json.loads(data)["detections"]) < len(s.detections):
             self.truncated += 1
         if self._sock is not None:

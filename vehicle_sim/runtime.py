@@ -73,6 +73,8 @@ class RuntimeOptions:
         (:mod:`vehicle_sim.mav.signing`). Not in ``repr``.
     signing_state : path, optional
         The signing timestamp state file (None: in memory only).
+    feed_key : bytes, optional
+        Shared feed key: every scan carries an HMAC-SHA256 ``mac`` member. Not in ``repr``.
     """
 
     speedup: float = 1.0
@@ -84,6 +86,7 @@ class RuntimeOptions:
     position_hz: float = 4.0
     signing_key: bytes | None = field(default=None, repr=False)
     signing_state: str | Path | None = None
+    feed_key: bytes | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.signing_key is not None and len(self.signing_key) != 32:
@@ -169,7 +172,7 @@ class SimRuntime:
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
         self.feed = FeedWriter(sensor=world.scenario.sensor.name, udp=options.feed,
-                               jsonl=(out / "feed.jsonl") if out is not None else None)
+                               jsonl=(out / "feed.jsonl") if out is not None else None, key=options.feed_key)
         self._truth = open(out / "truth.jsonl", "a", encoding="utf-8") if out is not None else None
         if options.position_hz != 4.0:
             for v in self.vehicles:

@@ -155,7 +155,7 @@ class Brain:
         if cfg.position_source != "tracker":
             known = np.array([self.agents.state(i, t, source="telemetry", fresh_s=cfg.telemetry_fresh_s)[0]
                               for i in range(self._n) if i not in self.lost]).reshape(-1, 2)
-        agent_est, target_est = self.trackers.step(t, scan.detections, agent_positions=known)
+        agent_est, target_est = self.trackers.step(t, scan.detections, agent_positions=known, polar=scan.polar)
         self.agent_estimates = agent_est
         self.target_estimates = target_est
         self.agents.update(t, [e.label for e in agent_est], [e.position for e in agent_est],

@@ -15,6 +15,9 @@ import numpy as np
 
 from tracker import GLMBConfig, GLMBFilter, unexplained_by_estimates, unexplained_mask
 
+from .events import PolarPlots
+from .polar import step_polar
+
 __all__ = ["TrackerPair"]
 
 
@@ -41,7 +44,8 @@ class TrackerPair:
         self.target_estimates: list = []
         self.dropped = 0
 
-    def step(self, t: float, detections: np.ndarray, *, agent_positions: np.ndarray | None = None):
+    def step(self, t: float, detections: np.ndarray, *, agent_positions: np.ndarray | None = None,
+             polar: PolarPlots | None = None):
         """Step both filters on one scan.
 
         Parameters
@@ -51,12 +55,17 @@ class TrackerPair:
         agent_positions : ndarray of shape (N, 2), optional
             Known agent positions (telemetry); without them the agent filter's own
             estimates explain detections.
+        polar : PolarPlots, optional
+            The detections as a radar's plots: both filters then use the range-bearing
+            model (:mod:`gcs.brain.polar`).
 
         Returns
         -------
         (list of TrackEstimate, list of TrackEstimate)
             Agent and target estimates.
         """
+        if polar is not None:
+            return step_polar(self, t, detections, polar, agent_positions=agent_positions)
         det = np.asarray(detections, dtype=float).reshape(-1, 2)
         self.agent_estimates = self.agent_filter.step(t, det)
         target_det = det

@@ -143,6 +143,7 @@ class MavlinkHub:
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
         self._lanes: dict[tuple[int, str], collections.deque[Transaction]] = {}
         self._links: list[Link] = []
+        self._fd_of: dict[int, tuple[int, int]] = {}
         self._sel: selectors.BaseSelector | None = None
         self._wake_r: socket.socket | None = None
         self._wake_w: socket.socket | None = None
@@ -178,7 +179,7 @@ class MavlinkHub:
             self._wake_w.setblocking(False)
             self._sel.register(self._wake_r, selectors.EVENT_READ, None)
             for link in self._links:
-                self._sel.register(link.fileno(), selectors.EVENT_READ, link)
+                self._sync_fd(link)
             if self.tlog_dir is not None:
                 self._tlog = TlogRecorder(self.tlog_dir)
         except BaseException:
@@ -417,6 +418,9 @@ class MavlinkHub:
                     self._read(key.data, now)
                 self._take_inbox(now)
                 self._timers(now)
+                for link in self._links:
+                    link.tick(now)
+                    self._sync_fd(link)
                 if self._signing_state is not None:
                     self._signing_state.maybe_save()
                 if self._tlog is not None and now >= next_flush:
@@ -442,11 +446,25 @@ class MavlinkHub:
             except Exception:  # noqa: BLE001 - one bad message must not stop the hub
                 self.errors += 1
                 log.exception("%s: error handling %s", link.url, msg.get_type())
-        if not link.is_open:
+        self._sync_fd(link)
+
+    def _sync_fd(self, link: Link) -> None:
+        """Keep the selector registration in step with the link's socket (a TCP link
+        drops its socket when the connection closes and gets a new one on reconnection)."""
+        # (fd, generation): a new socket may reuse the old one's descriptor number.
+        want = (link.fileno(), link.socket_generation) if link.is_open else None
+        have = self._fd_of.get(id(link))
+        if want == have:
+            return
+        if have is not None:
             try:
-                self._sel.unregister(link.fileno())
+                self._sel.unregister(have[0])
             except (KeyError, ValueError, OSError):
                 pass
+            del self._fd_of[id(link)]
+        if want is not None and want[0] >= 0:
+            self._sel.register(want[0], selectors.EVENT_READ, link)
+            self._fd_of[id(link)] = want
 
     def _send_heartbeats(self) -> None:
         msg = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,

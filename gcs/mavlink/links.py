@@ -14,8 +14,11 @@ URLs as pymavlink spells them:
     A client socket with one fixed destination (:class:`UdpClientLink`), opened with
     ``mavutil.mavlink_connection``.
 ``tcp:HOST:PORT``
-    A TCP client (ArduPilot SITL's 5760), opened with ``mavutil.mavlink_connection``
-    (:class:`TcpLink`). A closed connection is reported and not reopened.
+    A TCP client (ArduPilot SITL's 5760) (:class:`TcpLink`). A closed or failed connection
+    is reopened with a bounded back-off, without blocking the other links.
+
+``serial:DEVICE:BAUD`` (also ``/dev/ttyUSB0[,BAUD]``)
+    A serial port through pyserial (:class:`SerialLink`), reopened when it fails.
 
 Every UDP datagram is parsed on its own: a broken or truncated datagram cannot swallow
 the start of the next one. Bad packets (bad CRC, bad prefix, truncation, unknown ids)
@@ -26,7 +29,11 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 
+import errno
 import logging
+import math
+import os
+import select
 import socket
 import time
 from dataclasses import dataclass
@@ -34,7 +41,7 @@ from dataclasses import dataclass
 from ._pymavlink import mavutil, new_mav, new_parser
 from .signing import LinkSigner
 
-__all__ = ["Link", "LinkStats", "TcpLink", "UdpClientLink", "UdpServerLink", "open_link", "parse_url"]
+__all__ = ["Link", "LinkStats", "SerialLink", "TcpLink", "UdpClientLink", "UdpServerLink", "open_link", "parse_url"]
 
 log = logging.getLogger("gcs.mavlink")
 
@@ -45,6 +52,14 @@ PEER_TTL_S = 60.0
 MAX_PEERS = 1024
 #: At most this many datagrams per link per read, so one flooding peer cannot starve others.
 READ_BURST = 512
+#: TCP reconnection: first delay, longest delay, longest wait for one connect.
+TCP_BACKOFF_S = 0.5
+TCP_BACKOFF_MAX_S = 10.0
+TCP_CONNECT_TIMEOUT_S = 5.0
+#: Serial links: baud rate when the URL gives none (SiK radios, ArduPilot TELEM ports).
+DEFAULT_BAUD = 57600
+#: A serial device that failed (unplugged USB radio) is reopened after this long.
+SERIAL_REOPEN_S = 1.0
 
 Peer = tuple[str, int] | None
 
@@ -65,22 +80,37 @@ class LinkStats:
     rx_bad_signature: int = 0
     rx_replayed: int = 0
     reconnects: int = 0
+    connect_failures: int = 0
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
-    """``(kind, host, port)`` of a link URL; ``kind`` is ``udpin``, ``udpout`` or ``tcp``.
+    """``(kind, host, port)`` of a link URL; ``kind`` is ``udpin``, ``udpout``, ``tcp`` or
+    ``serial`` (then ``host`` is the device and ``port`` the baud rate).
+
+    Serial links: ``serial:DEVICE:BAUD``, ``serial:DEVICE`` (57600 baud), or pymavlink's
+    plain device forms ``/dev/ttyUSB0``, ``/dev/ttyUSB0,921600``, ``COM3,57600``.
 
     Raises
     ------
     ValueError
-        For an unsupported scheme or a bad port.
+        For an unsupported scheme or a bad port or baud rate.
     """
+    if url.startswith("/dev/") or url.upper().startswith("COM"):
+        dev, sep, baud = url.partition(",")
+        return "serial", dev, _baud(baud, url) if sep else DEFAULT_BAUD
     scheme, sep, rest = url.partition(":")
     if not sep:
-        raise ValueError(f"link URL needs a scheme (udpin:, udpout:, tcp:): {url!r}")
+        raise ValueError(f"link URL needs a scheme (udpin:, udpout:, tcp:, serial:): {url!r}")
+    if scheme.lower() == "serial":
+        dev, sep, baud = rest.rpartition(":")
+        if not sep or not baud.isdigit():
+            dev, baud = rest, ""
+        if not dev:
+            raise ValueError(f"expected serial:DEVICE[:BAUD], got {url!r}")
+        return "serial", dev, _baud(baud, url) if baud else DEFAULT_BAUD
     kind = {"udp": "udpin", "udpin": "udpin", "udpout": "udpout", "tcp": "tcp"}.get(scheme.lower())
     if kind is None:
-        raise ValueError(f"unsupported link scheme {scheme!r} in {url!r} (use udpin:, udpout: or tcp:)")
+        raise ValueError(f"unsupported link scheme {scheme!r} in {url!r} (use udpin:, udpout:, tcp: or serial:)")
     host, sep, port = rest.rpartition(":")
     if not sep or not host:
         raise ValueError(f"expected {scheme}:HOST:PORT, got {url!r}")
@@ -91,6 +121,16 @@ def parse_url(url: str) -> tuple[str, str, int]:
     if not 0 < p <= 65535:
         raise ValueError(f"port out of range in {url!r}")
     return kind, host, p
+
+
+def _baud(text: str, url: str) -> int:
+    try:
+        b = int(text)
+    except ValueError:
+        raise ValueError(f"baud rate must be an integer in {url!r}") from None
+    if not 50 <= b <= 20_000_000:
+        raise ValueError(f"baud rate out of range in {url!r}")
+    return b
 
 
 class Link(ABC):
@@ -114,6 +154,9 @@ class Link(ABC):
         self.tx_packets = 0
         self.tx_errors = 0
         self.reconnects = 0
+        self.connect_failures = 0
+        #: Incremented whenever the link gets a new socket (the hub re-registers it).
+        self.socket_generation = 0
         self.is_open = True
 
     # -- encoding ------------------------------------------------------------------------
@@ -199,10 +242,14 @@ class Link(ABC):
                          rx_bad=self.rx_bad, tx_packets=self.tx_packets, tx_errors=self.tx_errors,
                          peers=self.n_peers(), open=self.is_open, rx_unsigned=self.rx_refused["unsigned"],
                          rx_bad_signature=self.rx_refused["bad_signature"],
-                         rx_replayed=self.rx_refused["replayed"], reconnects=self.reconnects)
+                         rx_replayed=self.rx_refused["replayed"], reconnects=self.reconnects,
+                         connect_failures=self.connect_failures)
 
     def n_peers(self) -> int:
         return 1
+
+    def tick(self, now: float) -> None:
+        """Periodic upkeep (reconnection), called by the hub's I/O thread at least every 50 ms."""
 
     @abstractmethod
     def close(self) -> None:
@@ -323,33 +370,117 @@ class UdpClientLink(Link):
 
 
 class TcpLink(Link):
-    """``tcp``: a pymavlink ``mavtcp`` client (one stream, one parser state kept across reads)."""
+    """``tcp``: a TCP client (one byte stream, one parser state kept across reads).
+
+    The first connection is made in the constructor (refused: ``OSError`` naming the URL, so
+    a wrong address fails at start). Once up, a connection that closes or fails is reopened
+    by :meth:`tick` with a back-off of ``min(0.5 s * 2**k, 10 s)`` after the ``k``-th
+    failure in a row, without blocking (a non-blocking connect checked on every tick, at
+    most :data:`TCP_CONNECT_TIMEOUT_S`); every attempt and its outcome is logged. While the
+    link is down, sends are dropped (counted in ``tx_errors``) and its vehicles go
+    link-lost in the hub as usual; the other links are not affected.
+    """
 
     def __init__(self, url: str, host: str, port: int, *, source_system: int, source_component: int,
-                 signer: LinkSigner | None = None) -> None:
+                 signer: LinkSigner | None = None, clock=time.monotonic) -> None:
         super().__init__(url, source_system=source_system, source_component=source_component, signer=signer)
-        self.conn = mavutil.mavlink_connection(f"tcp:{host}:{port}", source_system=source_system,
-                                               source_component=source_component, retries=1)
-        self.sock = self.conn.port
+        self.addr = (host, port)
+        self._clock = clock
+        self.sock: socket.socket | None = socket.create_connection(self.addr, timeout=TCP_CONNECT_TIMEOUT_S)
         self.sock.setblocking(False)
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._state = "up"
+        self._failures = 0
+        self._retry_at = math.inf
+        self._connect_deadline = math.inf
 
     def fileno(self) -> int:
-        return self.sock.fileno()
+        return -1 if self.sock is None else self.sock.fileno()
+
+    @property
+    def state(self) -> str:
+        """``up``, ``connecting`` or ``down`` (waiting for the next attempt)."""
+        return self._state
+
+    def _drop_socket(self) -> None:
+        if self.sock is not None:
+            try:
+                self.sock.close()
+            except OSError:
+                pass
+        self.sock = None
+
+    def _down(self, why: str) -> None:
+        """Lose the connection (or an attempt) and schedule the next attempt."""
+        was_up = self._state == "up"
+        self._drop_socket()
+        self.is_open = False
+        self._parser = new_parser()  # a new connection is a new byte stream
+        if not was_up:
+            self.connect_failures += 1
+        delay = min(TCP_BACKOFF_S * 2 ** self._failures, TCP_BACKOFF_MAX_S)
+        self._failures += 1
+        self._state = "down"
+        self._retry_at = self._clock() + delay
+        log.error("%s: %s; reconnecting in %.1f s", self.url, why, delay)
+
+    def tick(self, now: float) -> None:
+        if self._state == "down" and now >= self._retry_at:
+            self._connect(now)
+        elif self._state == "connecting":
+            self._check_connect(now)
+
+    def _connect(self, now: float) -> None:
+        log.info("%s: connecting", self.url)
+        try:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        except OSError as exc:
+            self._down(f"cannot make a socket ({exc})")
+            return
+        sock.setblocking(False)
+        self.sock = sock
+        self.socket_generation += 1
+        err = sock.connect_ex(self.addr)
+        if err in (0, errno.EINPROGRESS, errno.EALREADY, errno.EWOULDBLOCK):
+            self._state = "connecting"
+            self._connect_deadline = now + TCP_CONNECT_TIMEOUT_S
+            self._check_connect(now)
+        else:
+            self._down(f"connect failed: {os.strerror(err)}")
+
+    def _check_connect(self, now: float) -> None:
+        try:
+            _, writable, _ = select.select([], [self.sock], [], 0)
+        except (OSError, ValueError) as exc:
+            self._down(f"connect failed: {exc}")
+            return
+        if not writable:
+            if now >= self._connect_deadline:
+                self._down(f"connect timed out after {TCP_CONNECT_TIMEOUT_S:g} s")
+            return
+        err = self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
+        if err:
+            self._down(f"connect failed: {os.strerror(err)}")
+            return
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._state = "up"
+        self._failures = 0
+        self.is_open = True
+        self.reconnects += 1
+        log.warning("%s: reconnected", self.url)
 
     def receive(self) -> list[tuple[object, Peer]]:
-        if not self.is_open:
+        if self._state != "up":
             return []
         try:
             data = self.sock.recv(MAX_DATAGRAM)
         except (BlockingIOError, InterruptedError):
             return []
         except OSError as exc:
-            log.error("%s: connection error %s; link closed", self.url, exc)
-            self.is_open = False
+            self._down(f"connection error ({exc.strerror or exc})")
             return []
         if not data:
-            log.error("%s: connection closed by the peer", self.url)
-            self.is_open = False
+            self._down("connection closed by the peer")
             return []
         self.rx_datagrams += 1
         try:
@@ -361,14 +492,22 @@ class TcpLink(Link):
         return [(m, None) for m in self._accept(msgs)]
 
     def send(self, buf: bytes, peer: Peer) -> None:
-        if not self.is_open:
+        if self._state != "up":
             self.tx_errors += 1
             return
         try:
-            self.sock.sendall(buf)
-            self.tx_packets += 1
-        except OSError:
+            # Non-blocking: a full socket buffer drops the rest of this packet rather than
+            # stalling every link; MAVLink's CRC and framing resynchronise the peer.
+            n = self.sock.send(buf)
+            if n < len(buf):
+                self.tx_errors += 1
+            else:
+                self.tx_packets += 1
+        except (BlockingIOError, InterruptedError):
             self.tx_errors += 1
+        except OSError as exc:
+            self.tx_errors += 1
+            self._down(f"send failed ({exc.strerror or exc})")
 
     def broadcast(self, buf: bytes) -> list[Peer]:
         self.send(buf, None)
@@ -376,10 +515,114 @@ class TcpLink(Link):
 
     def close(self) -> None:
         self.is_open = False
+        self._state = "closed"
+        self._retry_at = math.inf
+        self._drop_socket()
+
+
+class SerialLink(Link):
+    """``serial:DEVICE:BAUD`` (or a plain ``/dev/...`` path): a telemetry radio or an
+    autopilot's USB/TELEM port, through pyserial, 8N1 without flow control.
+
+    A byte stream like TCP: one parser state kept across reads. A device that fails (a USB
+    radio unplugged) is closed, logged, and reopened every :data:`SERIAL_REOPEN_S` by
+    :meth:`tick` until it is back. Opening fails at start with the URL in the error.
+    """
+
+    def __init__(self, url: str, device: str, baud: int, *, source_system: int, source_component: int,
+                 signer: LinkSigner | None = None, clock=time.monotonic) -> None:
+        super().__init__(url, source_system=source_system, source_component=source_component, signer=signer)
+        self.device, self.baud = device, int(baud)
+        self._clock = clock
+        self._retry_at = math.inf
+        self.ser = None
+        self._open()
+
+    def _open(self) -> None:
+        import serial  # pyserial; imported here so UDP-only use does not need it loaded
+
         try:
-            self.conn.close()
-        except OSError:
+            self.ser = serial.Serial(self.device, baudrate=self.baud, timeout=0, write_timeout=0,
+                                     exclusive=True)
+        except (serial.SerialException, ValueError) as exc:
+            raise OSError(errno.EIO, f"cannot open {self.url}: {exc}") from None
+        self.socket_generation += 1
+        self.is_open = True
+
+    def fileno(self) -> int:
+        return -1 if self.ser is None else self.ser.fileno()
+
+    def _down(self, why: str) -> None:
+        log.error("%s: %s; reopening in %.1f s", self.url, why, SERIAL_REOPEN_S)
+        try:
+            if self.ser is not None:
+                self.ser.close()
+        except Exception:  # noqa: BLE001 - closing a failed device may fail too
             pass
+        self.ser = None
+        self.is_open = False
+        self._parser = new_parser()
+        self._retry_at = self._clock() + SERIAL_REOPEN_S
+
+    def tick(self, now: float) -> None:
+        if self.ser is None and now >= self._retry_at:
+            try:
+                self._open()
+            except OSError as exc:
+                self.connect_failures += 1
+                self._down(str(exc))
+                return
+            self.reconnects += 1
+            log.warning("%s: reopened", self.url)
+
+    def receive(self) -> list[tuple[object, Peer]]:
+        if self.ser is None:
+            return []
+        try:
+            data = self.ser.read(MAX_DATAGRAM)
+        except Exception as exc:  # noqa: BLE001 - serial.SerialException, OSError
+            self._down(f"read failed ({exc})")
+            return []
+        if not data:
+            return []
+        self.rx_datagrams += 1
+        try:
+            msgs = self._parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001
+            self.rx_bad += 1
+            self._parser = new_parser()
+            return []
+        return [(m, None) for m in self._accept(msgs)]
+
+    def send(self, buf: bytes, peer: Peer) -> None:
+        if self.ser is None:
+            self.tx_errors += 1
+            return
+        try:
+            n = self.ser.write(buf)
+        except Exception as exc:  # noqa: BLE001 - SerialTimeoutException when the buffer is full
+            self.tx_errors += 1
+            if not type(exc).__name__.endswith("TimeoutException"):
+                self._down(f"write failed ({exc})")
+            return
+        if n is not None and n < len(buf):
+            self.tx_errors += 1
+        else:
+            self.tx_packets += 1
+
+    def broadcast(self, buf: bytes) -> list[Peer]:
+        self.send(buf, None)
+        return [None]
+
+    def close(self) -> None:
+        self.is_open = False
+        self._retry_at = math.inf
+        if self.ser is not None:
+            try:
+                self.ser.close()
+            except Exception:  # noqa: BLE001
+                pass
+            self.ser = None
 
 
 def open_link(url: str, *, source_system: int, source_component: int, signer: LinkSigner | None = None) -> Link:
@@ -388,7 +631,7 @@ def open_link(url: str, *, source_system: int, source_component: int, signer: Li
     With ``signer`` everything sent is signed and only correctly signed, new packets are
     passed on (:mod:`gcs.mavlink.signing`)."""
     kind, host, port = parse_url(url)
-    cls = {"udpin": UdpServerLink, "udpout": UdpClientLink, "tcp": TcpLink}[kind]
+    cls = {"udpin": UdpServerLink, "udpout": UdpClientLink, "tcp": TcpLink, "serial": SerialLink}[kind]
     try:
         return cls(url, host, port, source_system=source_system, source_component=source_component, signer=signer)
     except OSError as exc:

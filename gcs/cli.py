@@ -47,6 +47,8 @@ def _parser() -> argparse.ArgumentParser:
     track.add_argument("feed", type=Path, help="feed v1 .jsonl file")
     track.add_argument("--scenario", type=Path, required=True)
     track.add_argument("--out", type=Path, metavar="TRACKS.jsonl", help="default: stdout")
+    track.add_argument("--journal", type=Path, metavar="brain.jsonl",
+                       help="a live run's brain journal: replay the run's brain and reproduce its tracks.jsonl exactly")
 
     run = sub.add_parser("run", help="fly the mission with whatever MAVLink vehicles answer (simulated or real)")
     run.add_argument("scenario", type=Path)
@@ -65,6 +67,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-start", action="store_true", help="upload missions but do not arm / AUTO / start")
     run.add_argument("--discover", type=float, default=15.0, help="seconds to wait for the vehicles (default 15)")
     run.add_argument("--position-source", choices=("both", "tracker", "telemetry"), default="both")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the run recorded in --out DIR (after the ground station was killed): rebuild "
+                          "the brain from its journal, download every mission before sending anything")
     _signing_options(run)
     _feed_key_option(run)
 
@@ -217,6 +222,8 @@ def _cmd_track(args) -> int:
     except OSError as exc:
         print(f"swarm-gcs: cannot read {args.feed}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.journal is not None:
+        return _track_journal(args, scenario, lines)
     validator = FeedValidator(frame=scenario.mission.area.origin)
     pair = TrackerPair(scenario.tracker_agents, scenario.tracker_targets, bounds=scenario.mission.area.bounds_m,
                        rng=np.random.default_rng(scenario.run.seed))
@@ -245,9 +252,38 @@ def _host_port(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
+def _track_journal(args, scenario, lines) -> int:
+    """``track --journal``: the live run's brain replayed, its tracker output per scan."""
+    import numpy as np
+
+    from .feed import FeedValidator
+    from .journal import JournalError, read_jsonl, replay_journal
+    from .offline import estimates_line
+
+    validator = FeedValidator(frame=scenario.mission.area.origin)
+    try:
+        # Bytes, split as the live run wrote them (str.splitlines would also split on U+2028).
+        feed_lines = args.feed.read_bytes().splitlines()
+        rep = replay_journal(scenario, read_jsonl(args.journal), feed_lines, decode=validator.accept,
+                             rng_factory=lambda: np.random.default_rng(scenario.run.seed))
+    except (JournalError, OSError) as exc:
+        print(f"swarm-gcs: journal: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = open(args.out, "w", encoding="utf-8") if args.out else sys.stdout
+    try:
+        for t, agents, targets in rep.estimates:
+            out.write(json.dumps(estimates_line(t, agents, targets)) + "\n")
+    finally:
+        if out is not sys.stdout:
+            out.close()
+    print(f"{rep.scans} scans replayed from the journal", file=sys.stderr)
+    return EXIT_OK
+
+
 def _cmd_run(args) -> int:
     from .brain import BrainConfig
     from .feed_sources import JsonlReplay, UdpFeed
+    from .journal import JournalError
     from .live import LiveOptions, run_live
     from .mavlink import MavlinkHub
     from .scenario import load_scenario
@@ -257,6 +293,9 @@ def _cmd_run(args) -> int:
         feed_key = _feed_key(args)
     except ValueError as exc:  # SigningKeyError too; never shows the key
         print(f"swarm-gcs: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.resume and args.out is None:
+        print("swarm-gcs: --resume needs --out DIR (the run folder to continue)", file=sys.stderr)
         return EXIT_USAGE
     scenario = load_scenario(args.scenario)
     n = len(scenario.mission.agents)
@@ -272,7 +311,8 @@ def _cmd_run(args) -> int:
     out = _run_dir(args.out)
     opts = LiveOptions(connect=tuple(urls), out=out, duration_s=args.duration, wall_timeout_s=args.wall_timeout,
                        discover_s=args.discover, verify=args.verify, start_vehicles=not args.no_start,
-                       brain=BrainConfig(position_source=args.position_source), feed_key=feed_key)
+                       brain=BrainConfig(position_source=args.position_source), feed_key=feed_key,
+                       resume=args.resume)
     try:
         hub = MavlinkHub(urls, tlog_dir=out, signing=signing)
     except ValueError as exc:  # a malformed --connect URL
@@ -289,7 +329,11 @@ def _cmd_run(args) -> int:
         except ValueError as exc:  # SigningStateError
             print(f"swarm-gcs: {exc}", file=sys.stderr)
             return EXIT_USAGE
-        run = run_live(scenario, args.scenario, feed, hub, opts)
+        try:
+            run = run_live(scenario, args.scenario, feed, hub, opts)
+        except JournalError as exc:
+            print(f"swarm-gcs: {exc}", file=sys.stderr)
+            return EXIT_USAGE
     finally:
         hub.close()
         feed.close()

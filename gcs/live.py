@@ -27,7 +27,8 @@ import numpy as np
 
 from .brain import Brain, BrainConfig, MissionOrder, VehicleState
 from .feed import FeedValidator
-from .mavlink.events import LinkLost, LinkRestored
+from .journal import JOURNAL_NAME, JournalError, JournalWriter, read_jsonl, replay_journal, trim_partial_line
+from .mavlink.events import LinkLost, LinkRestored, VehicleDiscovered
 from .reconcile import Reconciler
 from .mission_items import build_mission
 from .scenario import Scenario
@@ -58,6 +59,11 @@ class LiveOptions:
         Arm, switch to AUTO and start the mission on every vehicle after the first upload.
     feed_key : bytes, optional
         Shared feed key: scans without a valid ``mac`` are refused (``gcs.feed_auth``).
+    resume : bool
+        Continue the run recorded in ``out`` (a ground station killed mid-mission): the
+        brain is rebuilt from the run's journal and feed, every vehicle's mission is
+        downloaded and compared with the last one planned for it before anything is
+        sent, and vehicles already armed are not started again.
     status_period_s : float
         Status line period (wall s); 0 for none.
     """
@@ -72,6 +78,7 @@ class LiveOptions:
     status_period_s: float = 1.0
     brain: BrainConfig = field(default_factory=BrainConfig)
     feed_key: bytes | None = field(default=None, repr=False)
+    resume: bool = False
 
 
 class FeedClock:
@@ -119,12 +126,17 @@ class LiveRun:
 
 
 class _Recorder:
-    """Appends to ``events.jsonl`` and ``feed.jsonl`` as the run goes, so a crash loses nothing."""
+    """Appends to ``events.jsonl``, ``feed.jsonl`` and ``tracks.jsonl`` as the run goes,
+    flushed per line, so a crash loses nothing (a partial last line left by a kill is cut
+    off before appending)."""
 
     def __init__(self, out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
+        for name in ("events.jsonl", "feed.jsonl", "tracks.jsonl"):
+            trim_partial_line(out / name)
         self.events = open(out / "events.jsonl", "a", encoding="utf-8")
         self.feed = open(out / "feed.jsonl", "ab")
+        self.tracks = open(out / "tracks.jsonl", "a", encoding="utf-8")
 
     def event(self, kind: str, **fields) -> dict:
         e = {"kind": kind, "wall": round(time.time(), 3), **fields}
@@ -133,12 +145,19 @@ class _Recorder:
         return e
 
     def scan(self, data: bytes) -> None:
-        self.feed.write(data.rstrip(b"\n") + b"\n")
+        data = data.strip() if isinstance(data, bytes) else data.strip().encode("utf-8", errors="surrogatepass")
+        # JSON whitespace between tokens may include newlines; one scan must stay one line.
+        self.feed.write(data.replace(b"\r", b" ").replace(b"\n", b" ") + b"\n")
         self.feed.flush()
+
+    def track(self, line: dict) -> None:
+        self.tracks.write(json.dumps(line) + "\n")
+        self.tracks.flush()
 
     def close(self) -> None:
         self.events.close()
         self.feed.close()
+        self.tracks.close()
 
 
 def _jsonable(v):
@@ -169,14 +188,31 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
     LiveRun
     """
     out = Path(options.out)
-    rec = _Recorder(out)
-    (out / "scenario.toml").write_text(Path(scenario_path).read_text())
     mission = scenario.mission
     frame = mission.area.origin
     n = len(mission.agents)
     run = LiveRun()
     validator = FeedValidator(frame=frame, key=options.feed_key)
-    brain = Brain(scenario, rng=np.random.default_rng(scenario.run.seed), config=options.brain)
+    replay = None
+    if options.resume:
+        # Before the recorder opens (and appends to) anything: rebuild from what is on disk.
+        replay = _rebuild(scenario, out, validator)
+    rec = _Recorder(out)
+    if replay is None:
+        (out / "scenario.toml").write_text(Path(scenario_path).read_text())
+        brain = Brain(scenario, rng=np.random.default_rng(scenario.run.seed), config=options.brain)
+        journal = JournalWriter(out / JOURNAL_NAME)
+    else:
+        brain = replay.brain
+        journal = JournalWriter(out / JOURNAL_NAME, first_line=replay.feed_lines)
+        from .offline import estimates_line
+
+        # The report covers the whole run, both processes.
+        for (t, agents, targets), det in zip(replay.estimates, replay.detections):
+            run.scans.append((t, det.copy(), np.ones(len(det), dtype=bool)))
+            run.estimates.append(estimates_line(t, agents, targets))
+        rec.event("resume", scans=replay.scans, feed_lines=replay.feed_lines, feed_time_s=brain.t,
+                  assignment={str(a + 1): tid for a, tid in sorted(brain.assignment.items())})
     fclock = FeedClock()
     duration = scenario.run.duration_s if options.duration_s is None else options.duration_s
     wall0 = clock()
@@ -188,13 +224,30 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
     started: set[int] = set()
     say = (lambda text: print(text, file=out_stream, flush=True)) if out_stream is not None else (lambda text: None)
 
+    def items_of(order: MissionOrder) -> tuple:
+        return build_mission(frame, order.waypoints, alt_m=mission.agents[order.agent].alt,
+                             acceptance_radius_m=scenario.planner.acceptance_radius_m)
+
+    def link(agent: int, *, ok: bool, mission_intact: bool = True) -> None:
+        brain.on_link(agent, ok=ok, mission_intact=mission_intact)
+        journal.link(agent, ok=ok, t=brain.t, mission_intact=mission_intact)
+
+    def step_scan(scan, data) -> list:
+        rec.scan(data)
+        orders = brain.on_scan(scan)
+        journal.scan()
+        line = _estimates_line(scan.t, brain)
+        rec.track(line)
+        run.scans.append((scan.t, scan.detections.copy(), np.ones(len(scan.detections), dtype=bool)))
+        run.estimates.append(line)
+        return orders
+
     def submit(order: MissionOrder) -> None:
         sysid = order.agent + 1
         if sysid in in_flight or sysid in reconciler:
             pending[sysid] = order   # never stack uploads: the newest order waits for the link
             return
-        items = build_mission(frame, order.waypoints, alt_m=mission.agents[order.agent].alt,
-                              acceptance_radius_m=scenario.planner.acceptance_radius_m)
+        items = items_of(order)
         fut = hub.upload_mission(sysid, list(items), set_current=1, verify=options.verify)
         in_flight[sysid] = fut
         in_flight_items[sysid] = items
@@ -242,14 +295,16 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
         if sysid is None or not 1 <= sysid <= n:
             return
         if isinstance(e, LinkLost):
-            brain.on_link(sysid - 1, ok=False)
+            link(sysid - 1, ok=False)
             reconciler.cancel(sysid)
             if pending.pop(sysid, None) is not None:
                 rec.event("order-dropped", sysid=sysid, why="link lost")
             say(f"vehicle {sysid}: link lost; it keeps its mission, no uploads until it is back")
-        elif isinstance(e, LinkRestored):
+        elif isinstance(e, LinkRestored) or (isinstance(e, VehicleDiscovered) and heard_at_start is not None
+                                             and sysid not in heard_at_start):
             reconciler.start(sysid, sent.get(sysid))
-            say(f"vehicle {sysid}: link back; downloading its mission before deciding")
+            say(f"vehicle {sysid}: link {'back' if isinstance(e, LinkRestored) else 'up'}; "
+                "downloading its mission before deciding")
 
     def reconcile() -> None:
         for check in reconciler.done():
@@ -258,10 +313,23 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             run.reconciliations.append(check)
             say(f"vehicle {check.sysid}: mission {'intact' if check.intact else 'differs'}"
                 f" (current item {check.current_seq}){': ' + check.detail if check.detail else ''}")
-            brain.on_link(check.sysid - 1, ok=True, mission_intact=check.intact)
+            link(check.sysid - 1, ok=True, mission_intact=check.intact)
+            v = hub.vehicle(check.sysid)
+            if not check.intact and not (v is not None and v.armed and _flies_mission(v.mode)):
+                started.discard(check.sysid)   # e.g. rebooted: arm, AUTO and start after the next upload
             if check.sysid in pending and check.sysid not in in_flight:
                 submit(pending.pop(check.sysid))
 
+    heard_at_start: set[int] | None = None   # None while discovering
+    replans_written = [len(brain.replans)]   # a resumed brain's replans are in the events already
+
+    def record_replans() -> None:
+        """Replans go to events.jsonl as they happen (a killed run keeps them)."""
+        for r in brain.replans[replans_written[0]:]:
+            rec.event("replan", t=round(r.t, 3), plan=r.plan_index, reasons=list(r.reasons),
+                      assignments=[[a, tid] for a, tid in r.assignments], kept=r.kept_previous,
+                      compute_ms=round(r.compute_s * 1e3, 2))
+        replans_written[0] = len(brain.replans)
     try:
         # Discovery: wait until every scenario vehicle answered, or the deadline.
         deadline = clock() + options.discover_s
@@ -272,7 +340,28 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
         heard = _heard(hub, n)
         say(f"vehicles heard: {sorted(heard)} of {list(range(1, n + 1))}")
         rec.event("discovery", heard=sorted(heard), expected=n)
-        for o in brain.start(0.0):
+        for e in hub.events():
+            on_event(e)
+        heard_at_start = set(heard)
+        if replay is None:
+            journal.start(0.0, options.brain)
+            initial = brain.start(0.0)
+        else:
+            # Resumed: nothing is sent before each vehicle's mission has been downloaded and
+            # compared with the last one planned for it (a leg already flown is not flown again).
+            initial = []
+            for agent, order in replay.last_orders.items():
+                sent[agent + 1] = items_of(order)
+            for sysid in sorted(heard):
+                v = hub.vehicle(sysid)
+                if v is not None and v.armed:
+                    started.add(sysid)
+                reconciler.start(sysid, sent.get(sysid))
+        for agent in range(n):
+            if agent + 1 not in heard:
+                link(agent, ok=False)   # not heard: offline until it is (then reconciled)
+        record_replans()
+        for o in initial:
             if o.agent + 1 in heard:
                 submit(o)
         next_tel = next_status = clock()
@@ -290,13 +379,10 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
                         rec.event("feed-rejected", reason=validator.last_error, count=n_bad)
                         say(f"feed: refused a datagram ({validator.last_error}); {n_bad} refused so far")
                     continue
-                rec.scan(data)
                 fclock.on_scan(scan.t, clock())
-                orders = brain.on_scan(scan)
-                run.scans.append((scan.t, scan.detections.copy(), np.ones(len(scan.detections), dtype=bool)))
-                run.estimates.append(_estimates_line(scan.t, brain))
-                for o in orders:
+                for o in step_scan(scan, data):
                     submit(o)
+                record_replans()
             now = clock()
             if now >= next_tel:
                 next_tel = now + 0.25
@@ -305,8 +391,10 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
                         xy = frame.latlon_to_xy(np.array([v.lat, v.lon]))
                         # Stamped when the vehicle was last heard (position reports are its most
                         # frequent message), mapped onto feed time.
-                        brain.on_vehicle_state(VehicleState(sysid - 1, fclock.now(v.last_heard), float(xy[0]),
-                                                            float(xy[1]), math.radians(v.heading_deg or 0.0)))
+                        state = VehicleState(sysid - 1, fclock.now(v.last_heard), float(xy[0]), float(xy[1]),
+                                             math.radians(v.heading_deg or 0.0))
+                        brain.on_vehicle_state(state)
+                        journal.telemetry(state)
                 for e in hub.events():
                     on_event(e)
                 reconcile()
@@ -333,10 +421,7 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
         while in_flight and clock() < end:
             reap(clock())
             time.sleep(0.05)
-        for r in brain.replans:
-            rec.event("replan", t=round(r.t, 3), plan=r.plan_index, reasons=list(r.reasons),
-                      assignments=[[a, tid] for a, tid in r.assignments], kept=r.kept_previous,
-                      compute_ms=round(r.compute_s * 1e3, 2))
+        record_replans()
         run.metrics = {
             "ended_by": run.ended_by,
             "completed": run.completed,
@@ -359,11 +444,39 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
         }
         rec.event("end", **run.metrics)
         rec.close()
+        journal.close()
         from .report import write_live_report
 
         write_live_report(run, brain, scenario, out)
         say(f"run ended ({run.ended_by}); report: {out / 'report.md'}")
     return run
+
+
+def _flies_mission(mode: str | None) -> bool:
+    """ArduPilot's ``AUTO`` or PX4's ``MISSION``."""
+    return bool(mode) and mode.upper() in ("AUTO", "MISSION")
+
+
+def _rebuild(scenario, out: Path, validator: FeedValidator):
+    """The brain of the run recorded in ``out``, rebuilt from its journal and feed.
+
+    The validator is fed every recorded scan, so its order state (last ``seq`` per sensor)
+    refuses anything the killed process already accepted.
+
+    Raises
+    ------
+    JournalError
+        No journal in ``out``, or one that does not fit the feed.
+    """
+    path = out / JOURNAL_NAME
+    if not path.exists():
+        raise JournalError(f"--resume: no {JOURNAL_NAME} in {out}")
+    trim_partial_line(out / "feed.jsonl")
+    feed_path = out / "feed.jsonl"
+    lines = [x for x in feed_path.read_bytes().splitlines()] if feed_path.exists() else []
+    seed = scenario.run.seed
+    return replay_journal(scenario, read_jsonl(path), lines, decode=validator.accept,
+                          rng_factory=lambda: np.random.default_rng(seed))
 
 
 def _heard(hub, n: int) -> set[int]:

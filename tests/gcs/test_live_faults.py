@@ -46,3 +46,15 @@ def test_link_outage_is_detected_reconciled_by_download_and_causes_no_upload_sto
     uploads = [e for e in events if e["kind"] == "upload"]
     assert uploads and all(u["ok"] and u["verified"] for u in uploads)
     assert "link lost; it keeps its mission" in proc.stdout and "mission intact" in proc.stdout
+    # The journal reproduces the live trackers exactly, link changes included.
+    assert_track_reproduces(out, tmp_path / "replayed.jsonl")
+
+
+def assert_track_reproduces(out, dest):
+    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "track", str(out / "feed.jsonl"), "--scenario",
+                           str(out / "scenario.toml"), "--journal", str(out / "brain.jsonl"), "--out", str(dest)],
+                          capture_output=True, text=True, timeout=240, cwd=ROOT, env=dict(os.environ, MAVLINK20="1"))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    live = (out / "tracks.jsonl").read_text().splitlines()
+    replayed = dest.read_text().splitlines()
+    assert len(live) > 20 and replayed == live

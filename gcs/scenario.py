@@ -6,7 +6,9 @@ The whole file is validated before anything runs, so nothing is half-applied:
 * ``[tracker.agents]`` and ``[tracker.targets]`` here, into :mod:`tracker.config` types;
 * ``[sensor]`` and ``[faults]`` belong to the simulator; the ground station never acts on
   them (a real sensor and real faults are not configured by a file) and only checks that
-  they are tables. ``swarm-sim`` validates their values.
+  they are tables. ``swarm-sim`` validates their values. The one exception is a radar
+  (``[sensor] kind = "radar"``): its site, noise and data source are what the ground
+  station needs to place ASTERIX plots, so it reads those keys (:mod:`planner.radar`).
 
 Any problem raises :class:`planner.schema.ScenarioError` naming the dotted key; the
 command line turns it into one message and exit code 2.
@@ -20,6 +22,7 @@ from typing import Any
 
 from planner.mission import (Mission, PlannerConfig, RunConfig, parse_mission,
                              parse_planner_config, parse_run_config)
+from planner.radar import RadarConfig, parse_radar
 from planner.schema import SECTIONS, ScenarioError, Table, load_toml
 from tracker.config import BirthComponent, GLMBConfig
 
@@ -40,6 +43,8 @@ class Scenario:
         to the targets' nominal start positions.
     source : dict
         The parsed document, kept to write the resolved scenario into a run folder.
+    radar : RadarConfig, optional
+        The radar of ``[sensor] kind = "radar"`` (None for any other sensor).
     """
 
     mission: Mission
@@ -48,6 +53,7 @@ class Scenario:
     tracker_agents: GLMBConfig
     tracker_targets: GLMBConfig
     source: dict
+    radar: RadarConfig | None = None
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -70,10 +76,13 @@ def parse_scenario(doc: dict[str, Any]) -> Scenario:
     tracker_agents = _parse_glmb(tracker.table("agents"), default_births=agents_births)
     tracker_targets = _parse_glmb(tracker.table("targets"), default_births=targets_births)
     tracker.done()
-    for name in ("sensor", "faults"):
-        root.table(name)  # checks it is a table; its values are the simulator's to validate
+    # [sensor] and [faults]: checked to be tables; their values are the simulator's to
+    # validate, except a radar's site and noise, which place its plots.
+    sensor = root.table("sensor")
+    radar = parse_radar(sensor) if sensor.string("kind", "position") == "radar" else None
+    root.table("faults")
     root.done()
-    return Scenario(mission, planner, run, tracker_agents, tracker_targets, doc)
+    return Scenario(mission, planner, run, tracker_agents, tracker_targets, doc, radar)
 
 
 def _parse_glmb(t: Table, *, default_births: tuple[BirthComponent, ...]) -> GLMBConfig:

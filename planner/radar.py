@@ -49,7 +49,8 @@ class RadarConfig:
     sac, sic : int
         ASTERIX data source identifier (System Area Code, System Identification Code), 0-255.
     sectors : int
-        CAT034 sector crossings per rotation (the simulator's; a real radar has its own).
+        Sectors per rotation, a power of two up to 256 (CAT034 I020 counts azimuth in
+        steps of 360/256 degrees): the simulator sends a sector crossing at each boundary.
     target_alt_m : float
         Altitude above the mission origin (m) taken for plots that carry none (primary
         radar plots: no Mode C), for the slant-to-ground range correction.
@@ -81,8 +82,8 @@ class RadarConfig:
         for name in ("sac", "sic"):
             if not 0 <= getattr(self, name) <= 255:
                 raise ValueError(f"{name} must be in [0, 255]")
-        if not 1 <= self.sectors <= 256:
-            raise ValueError("sectors must be in [1, 256]")
+        if not (1 <= self.sectors <= 256 and self.sectors & (self.sectors - 1) == 0):
+            raise ValueError(f"sectors must be a power of two in [1, 256], got {self.sectors}")
 
     @property
     def sigma_azimuth_rad(self) -> float:
@@ -115,13 +116,20 @@ def parse_radar(t: Table) -> RadarConfig:
             sigma_azimuth_deg=t.number("sigma_azimuth_deg", d.sigma_azimuth_deg, gt=0.0, max=45.0),
             sac=t.integer("sac", d.sac, min=0, max=255),
             sic=t.integer("sic", d.sic, min=0, max=255),
-            sectors=t.integer("sectors", d.sectors, min=1, max=256),
+            sectors=_sectors(t, d.sectors),
             target_alt_m=t.number("target_alt_m", d.target_alt_m, min=-500.0, max=30000.0),
         )
     except ValueError as exc:  # a cross-field rule of RadarConfig's own validation
         if isinstance(exc, ScenarioError):
             raise
         raise ScenarioError(t.path, str(exc)) from None
+
+
+def _sectors(t: Table, default: int) -> int:
+    n = t.integer("sectors", default, min=1, max=256)
+    if n & (n - 1):
+        raise ScenarioError(t.key("sectors"), f"must be a power of two (CAT034 sectors are 360/256 degree steps), got {n}")
+    return n
 
 
 class RadarGeometry:

@@ -3,8 +3,8 @@
 ::
 
     swarm-sim SCENARIO [--speedup K] [--port-base 14550] [--single-port HOST:PORT]
-              [--feed HOST:PORT] [--out DIR] [--duration S] [--seed N]
-              [--signing-key FILE [--signing-state FILE]]
+              [--feed HOST:PORT] [--feed-format json|asterix] [--feed-interface ADDR]
+              [--out DIR] [--duration S] [--seed N] [--signing-key FILE [--signing-state FILE]]
 
 Exit codes: 0 finished (duration reached or SIGINT/SIGTERM), 2 bad usage or scenario
 (one message naming the key), 1 anything else.
@@ -65,7 +65,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="vehicle i sends to 127.0.0.1:PORT_BASE+10*i (default 14550)")
     p.add_argument("--single-port", type=_host_port, metavar="HOST:PORT",
                    help="all vehicles on one destination, routed by sysid")
-    p.add_argument("--feed", type=_host_port, metavar="HOST:PORT", help="send feed v1 datagrams here")
+    p.add_argument("--feed", type=_host_port, metavar="HOST:PORT",
+                   help="send the feed here (a unicast address or a multicast group)")
+    p.add_argument("--feed-format", choices=("json", "asterix"), default="json",
+                   help="feed v1 JSON (default), or the radar's ASTERIX CAT034 + CAT048 "
+                        "(needs [sensor] kind = \"radar\")")
+    p.add_argument("--feed-interface", metavar="ADDR",
+                   help="IPv4 address of the interface a multicast feed leaves by (e.g. 127.0.0.1)")
+    p.add_argument("--asterix-tod", type=float, metavar="S",
+                   help="the radar's UTC time of day (s) at simulated time 0 (default: now)")
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="run folder for feed.jsonl, truth.jsonl, safety.json (default runs/<UTC time>)")
     p.add_argument("--duration", type=_positive, metavar="S", help="simulated seconds (default [run].duration_s)")
@@ -126,6 +134,15 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         print(f"swarm-sim: {exc}", file=sys.stderr)
         return 2
+    if args.feed_format == "asterix" and scenario.sensor.radar is None:
+        print('swarm-sim: --feed-format asterix needs a radar scenario ([sensor] kind = "radar")', file=sys.stderr)
+        return 2
+    now = _dt.datetime.now(_dt.UTC)
+    tod = args.asterix_tod if args.asterix_tod is not None else (
+        now.hour * 3600 + now.minute * 60 + now.second + now.microsecond * 1e-6)
+    if not 0.0 <= tod < 86400.0:
+        print("swarm-sim: --asterix-tod must be in [0, 86400)", file=sys.stderr)
+        return 2
     n = len(scenario.mission.agents)
     if args.single_port is None and args.port_base + 10 * (n - 1) > 65535:
         print(f"swarm-sim: --port-base {args.port_base} leaves no port for vehicle {n - 1}", file=sys.stderr)
@@ -136,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
         world = World(scenario, seed=args.seed)
         opts = RuntimeOptions(speedup=args.speedup, port_base=args.port_base, single_port=args.single_port,
                               feed=args.feed, out_dir=out, telemetry=not args.no_telemetry,
-                              signing_key=key, signing_state=state_path, feed_key=feed_key)
+                              signing_key=key, signing_state=state_path, feed_key=feed_key,
+                              feed_format=args.feed_format, feed_interface=args.feed_interface, asterix_tod_s=tod)
         try:
             runtime = SimRuntime(world, opts)
         except SigningStateError as exc:

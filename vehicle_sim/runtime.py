@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from .asterix import AsterixEncoder, AsterixWriter
 from .feed import FeedWriter
 from .mav.link import UdpLink
 from .mav.signing import LinkSigner, SigningState
@@ -75,6 +76,14 @@ class RuntimeOptions:
         The signing timestamp state file (None: in memory only).
     feed_key : bytes, optional
         Shared feed key: every scan carries an HMAC-SHA256 ``mac`` member. Not in ``repr``.
+    feed_format : {"json", "asterix"}
+        What goes to ``feed``: feed v1 JSON, or the radar's ASTERIX CAT034/CAT048
+        (:mod:`vehicle_sim.asterix`; needs ``[sensor] kind = "radar"``). ``feed.jsonl`` is
+        written in both cases; ``asterix`` adds ``feed.ast`` (raw datablocks).
+    feed_interface : str, optional
+        IPv4 address of the interface multicast feed datagrams leave by.
+    asterix_tod_s : float
+        The radar's time of day (s, UTC) at simulated time 0.
     """
 
     speedup: float = 1.0
@@ -87,8 +96,13 @@ class RuntimeOptions:
     signing_key: bytes | None = field(default=None, repr=False)
     signing_state: str | Path | None = None
     feed_key: bytes | None = field(default=None, repr=False)
+    feed_format: str = "json"
+    feed_interface: str | None = None
+    asterix_tod_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.feed_format not in ("json", "asterix"):
+            raise ValueError("feed_format must be 'json' or 'asterix'")
         if self.signing_key is not None and len(self.signing_key) != 32:
             raise ValueError("signing_key must be 32 bytes")
         if not self.speedup > 0:
@@ -171,7 +185,14 @@ class SimRuntime:
         self.out_dir = out
         if out is not None:
             out.mkdir(parents=True, exist_ok=True)
-        self.feed = FeedWriter(sensor=world.scenario.sensor.name, udp=options.feed,
+        self.asterix = None
+        if options.feed_format == "asterix":
+            if world.scenario.sensor.radar is None:
+                raise ValueError('the ASTERIX feed needs a radar: [sensor] kind = "radar"')
+            self.asterix = AsterixWriter(AsterixEncoder(world.scenario.sensor.radar, tod_start_s=options.asterix_tod_s),
+                                         udp=options.feed, interface=options.feed_interface,
+                                         raw_path=(out / "feed.ast") if out is not None else None)
+        self.feed = FeedWriter(sensor=world.scenario.sensor.name, udp=options.feed if self.asterix is None else None,
                                jsonl=(out / "feed.jsonl") if out is not None else None, key=options.feed_key)
         self._truth = open(out / "truth.jsonl", "a", encoding="utf-8") if out is not None else None
         if options.position_hz != 4.0:
@@ -295,6 +316,8 @@ class SimRuntime:
                 self.vehicles[ev.agent].on_reached(ev.seq)
         for s in w.drain_scans():
             self.feed.write(s)
+            if self.asterix is not None:
+                self.asterix.write(s)
         for rec in w.drain_truth():
             if self._truth is not None:
                 self._truth.write(json.dumps(rec, separators=(",", ":")) + "\n")
@@ -353,6 +376,9 @@ class SimRuntime:
             summary["signing"] = {"rejected": [v.signing_rejects for v in self.vehicles]}
         summary["feed"] = {"sent": self.feed.sent, "send_errors": self.feed.send_errors,
                            "truncated": self.feed.truncated}
+        if self.asterix is not None:
+            summary["feed"]["asterix"] = {"datagrams": self.asterix.sent, "send_errors": self.asterix.send_errors,
+                                          "plots_out_of_range": self.asterix.dropped_plots}
         (self.out_dir / "safety.json").write_text(json.dumps(summary, indent=1))
 
     def close(self) -> None:
@@ -362,6 +388,8 @@ class SimRuntime:
         for link in self.links:
             link.close()
         self.feed.close()
+        if self.asterix is not None:
+            self.asterix.close()
         if self._truth is not None:
             self._truth.close()
             self._truth = None

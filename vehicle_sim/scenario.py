@@ -17,12 +17,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from planner.mission import Mission, PlannerConfig, RunConfig, parse_mission, parse_run_config
+from planner.radar import RadarConfig, parse_radar
 from planner.schema import SECTIONS, ScenarioError, Table, load_toml
 
 __all__ = [
     "FaultConfig",
     "KillEvent",
     "LinkLossWindow",
+    "SENSOR_KINDS",
     "SensorConfig",
     "SimScenario",
     "load_sim_scenario",
@@ -30,6 +32,10 @@ __all__ = [
     "parse_sensor",
     "parse_sim_scenario",
 ]
+
+
+#: ``[sensor] kind`` values.
+SENSOR_KINDS = ("position", "radar")
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,12 @@ class SensorConfig:
         (default 20).
     name : str
         The ``sensor`` field of every feed scan (default ``"central-1"``).
+    kind : {"position", "radar"}
+        ``position``: noisy ENU positions (the paper's sensor); ``radar``: a rotating
+        radar measuring slant range and azimuth from its site (``radar``), one scan per
+        rotation (``rate_hz`` is ``1 / rotation_period_s``; ``sigma_m`` is not used).
+    radar : RadarConfig, optional
+        The radar, when ``kind = "radar"``.
     """
 
     rate_hz: float = 1.0
@@ -56,8 +68,14 @@ class SensorConfig:
     sigma_m: float = 10.0
     clutter_rate: float = 20.0
     name: str = "central-1"
+    kind: str = "position"
+    radar: RadarConfig | None = None
 
     def __post_init__(self) -> None:
+        if self.kind not in SENSOR_KINDS:
+            raise ValueError(f"kind must be one of {SENSOR_KINDS}")
+        if (self.kind == "radar") != (self.radar is not None):
+            raise ValueError("a radar sensor needs its radar, and only a radar sensor has one")
         if not 0.0 < self.rate_hz <= 100.0:
             raise ValueError("rate_hz must be in (0, 100]")
         if not 0.0 <= self.p_detect <= 1.0:
@@ -168,9 +186,27 @@ FAULT_KINDS = ("kill", "link_loss")
 
 
 def parse_sensor(root: Table) -> SensorConfig:
-    """Validate ``[sensor]`` (all keys optional, defaults as :class:`SensorConfig`)."""
+    """Validate ``[sensor]`` (all keys optional, defaults as :class:`SensorConfig`).
+
+    ``kind = "radar"`` takes the radar's keys (:func:`planner.radar.parse_radar`) instead
+    of ``rate_hz`` and ``sigma_m``.
+    """
     t = root.table("sensor")
     d = SensorConfig()
+    kind = t.string("kind", d.kind, choices=SENSOR_KINDS)
+    if kind == "radar":
+        for key, instead in (("rate_hz", "rotation_period_s"), ("sigma_m", "sigma_range_m and sigma_azimuth_deg")):
+            if t.has(key):
+                raise ScenarioError(t.key(key), f"a radar sensor takes {instead} instead")
+        radar = parse_radar(t)
+        cfg = SensorConfig(rate_hz=1.0 / radar.rotation_period_s,
+                           p_detect=t.number("p_detect", d.p_detect, min=0.0, max=1.0),
+                           clutter_rate=t.number("clutter_rate", d.clutter_rate, min=0.0, max=1000.0),
+                           name=t.string("name", d.name), kind=kind, radar=radar)
+        if not cfg.name:
+            raise ScenarioError(t.key("name"), "must not be empty")
+        t.done()
+        return cfg
     cfg = SensorConfig(
         rate_hz=t.number("rate_hz", d.rate_hz, gt=0.0, max=100.0),
         p_detect=t.number("p_detect", d.p_detect, min=0.0, max=1.0),

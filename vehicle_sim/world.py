@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from planner.grid import build_occupancy
+from planner.radar import RadarGeometry
 
 from .aircraft import Fleet
 from .guidance import DEFAULT_LOITER_RADIUS_M
@@ -25,7 +26,7 @@ from .lqr import HeadingLoop
 from .navigator import HOLD, LOITER, ROUTE, NavPoint, Navigator, Reached
 from .safety import SafetyMonitor
 from .scenario import SimScenario
-from .sensor import Scan, scan
+from .sensor import Scan, radar_scan, scan
 from .targets import TargetSet
 
 __all__ = ["BASE_DT", "World"]
@@ -81,6 +82,8 @@ class World:
         self.n_steps = 0
         self.sensor_on = sensor
         self._scan_period_steps = 1.0 / (scenario.sensor.rate_hz * BASE_DT)
+        self.radar = (RadarGeometry(scenario.sensor.radar, m.area.origin) if scenario.sensor.kind == "radar"
+                      else None)
         self._next_scan = 0
         self._scans: list[Scan] = []
         self._truths: list[dict] = []
@@ -150,8 +153,15 @@ class World:
             k = self._next_scan
             self._next_scan += 1
             t = self.t
-            objs = np.concatenate([self.fleet.xy[self.fleet.alive], self.targets.xy[self.targets.alive(t)]])
-            self._scans.append(scan(objs, self.scenario.sensor, self.bounds, rng=self.rng_sensor, seq=k, t=t))
+            alive_t = self.targets.alive(t)
+            objs = np.concatenate([self.fleet.xy[self.fleet.alive], self.targets.xy[alive_t]])
+            if self.radar is None:
+                self._scans.append(scan(objs, self.scenario.sensor, self.bounds, rng=self.rng_sensor, seq=k, t=t))
+            else:
+                # Targets move on the mission plane; agents fly at their altitude.
+                z = np.concatenate([self.fleet.alt[self.fleet.alive], np.zeros(int(np.sum(alive_t)))])
+                self._scans.append(radar_scan(np.column_stack([objs, z]), self.scenario.sensor, self.bounds,
+                                              self.radar, rng=self.rng_sensor, seq=k, t=t))
             # The truth at the instant of the scan, for evaluation beside the feed.
             self._truths.append(self._snapshot())
 

@@ -81,3 +81,11 @@ def test_mission_polar_is_about_the_radar_in_the_mission_frame():
     d = xy - g.xy
     np.testing.assert_allclose(rng, np.hypot(d[:, 0], d[:, 1]))
     np.testing.assert_allclose(g.xy + np.column_stack([rng * np.sin(az), rng * np.cos(az)]), xy, atol=1e-9)
+
+
+def test_sectors_must_be_a_power_of_two():
+    with pytest.raises(ScenarioError, match=r"^sensor.sectors: must be a power of two"):
+        parse_radar(Table({"position": {"lat": 1.0, "lon": 0.0}, "sectors": 12}, "sensor"))
+    with pytest.raises(ValueError, match="power of two"):
+        RadarConfig(0.0, 0.0, sectors=6)
+    assert parse_radar(Table({"position": {"lat": 1.0, "lon": 0.0}, "sectors": 32}, "sensor")).sectors == 32

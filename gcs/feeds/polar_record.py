@@ -1,0 +1,96 @@
+"""The ``polar-scan`` record: one radar scan as the trackers consumed it, one JSON line.
+
+A live run records every accepted scan in ``feed.jsonl``; for ASTERIX plots the line is::
+
+    {"type": "polar-scan", "v": 1, "sensor": "asterix:0/1", "seq": 17, "t": 17.0,
+     "tod": 43217.0, "radar_xy": [-6000.026, -8000.034],
+     "sigma_range_m": 10.0, "sigma_azimuth_rad": 0.0026179938779914945,
+     "plots": [[11715.417, 0.6947], [13312.443, 0.7322]]}
+
+``radar_xy`` is the radar in the mission's ENU frame (m); each plot is ``[ground range (m),
+azimuth (rad, clockwise from the mission frame's north)]`` about it, after the slant-range
+correction and the change of frame (``docs/asterix.md``). Numbers are written with full
+precision (``repr``), so a replay (``swarm-gcs track``, ``swarm-gcs run --feed-replay``)
+hands the trackers bit for bit the scans of the live run. ``tod`` (the radar's time of day
+of the scan, s) is informative.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from ..brain.events import PolarPlots, ScanInput
+from ..feed import MAX_DATAGRAM, MAX_DETECTIONS, FeedRejected
+
+__all__ = ["decode_polar_record", "encode_polar_record"]
+
+
+def encode_polar_record(scan: ScanInput, *, sensor: str, tod: float | None = None) -> bytes:
+    """The ``polar-scan`` line (UTF-8, no newline) of a scan that carries polar plots."""
+    p = scan.polar
+    if p is None:
+        raise ValueError("the scan has no polar plots")
+    obj = {"type": "polar-scan", "v": 1, "sensor": sensor, "seq": int(scan.seq), "t": float(scan.t)}
+    if tod is not None:
+        obj["tod"] = float(tod)
+    obj.update({"radar_xy": [float(v) for v in p.sensor_xy], "sigma_range_m": p.sigma_range_m,
+                "sigma_azimuth_rad": p.sigma_azimuth_rad,
+                "plots": [[float(r), float(a)] for r, a in zip(p.range_m, p.azimuth_rad)]})
+    return json.dumps(obj, separators=(",", ":")).encode("utf-8")
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def decode_polar_record(data: bytes | str) -> tuple[str, ScanInput]:
+    """Validate one ``polar-scan`` object; returns ``(sensor, scan)``.
+
+    Raises
+    ------
+    FeedRejected
+        With reasons of the feed v1 kind (``json``, ``version``, ``field-...``).
+    """
+    if isinstance(data, str):
+        data = data.encode("utf-8", errors="surrogatepass")
+    if len(data) > MAX_DATAGRAM:
+        raise FeedRejected("oversize", f"{len(data)} bytes > {MAX_DATAGRAM}")
+    try:
+        obj = json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise FeedRejected("utf8", str(exc)) from None
+    except (ValueError, RecursionError) as exc:
+        raise FeedRejected("json", str(exc)[:120]) from None
+    if not isinstance(obj, dict) or obj.get("type") != "polar-scan":
+        raise FeedRejected("type", "not a polar-scan object")
+    if obj.get("v") != 1 or isinstance(obj.get("v"), bool):
+        raise FeedRejected("version", f"v is {obj.get('v')!r}; this ground station reads polar-scan v1")
+    sensor = obj.get("sensor")
+    if not isinstance(sensor, str) or not 0 < len(sensor) <= 64:
+        raise FeedRejected("field-sensor", "sensor must be a string of 1-64 characters")
+    seq = obj.get("seq")
+    if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq < 2**63:
+        raise FeedRejected("field-seq", f"seq must be a non-negative integer, got {seq!r}")
+    t = obj.get("t")
+    if not _finite(t):
+        raise FeedRejected("field-t", f"t must be a finite number, got {t!r}")
+    xy = obj.get("radar_xy")
+    if not (isinstance(xy, list) and len(xy) == 2 and all(_finite(v) for v in xy)):
+        raise FeedRejected("field-radar_xy", "radar_xy must be [x, y] with finite numbers")
+    sr, sa = obj.get("sigma_range_m"), obj.get("sigma_azimuth_rad")
+    if not (_finite(sr) and sr > 0 and _finite(sa) and sa > 0):
+        raise FeedRejected("field-sigma", "sigma_range_m and sigma_azimuth_rad must be finite and > 0")
+    plots = obj.get("plots")
+    if not isinstance(plots, list):
+        raise FeedRejected("field-plots", "plots must be an array")
+    if len(plots) > MAX_DETECTIONS:
+        raise FeedRejected("too-many-detections", f"{len(plots)} > {MAX_DETECTIONS}")
+    for p in plots:
+        if not (isinstance(p, list) and len(p) == 2 and _finite(p[0]) and _finite(p[1]) and p[0] >= 0):
+            raise FeedRejected("plot", f"each plot must be [range_m >= 0, azimuth_rad], got {str(p)[:40]}")
+    arr = np.array(plots, dtype=float).reshape(-1, 2)
+    polar = PolarPlots(np.array(xy, dtype=float), arr[:, 0], arr[:, 1], float(sr), float(sa))
+    return sensor, ScanInput(float(t), int(seq), polar.cartesian(), polar=polar)

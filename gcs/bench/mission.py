@@ -102,7 +102,7 @@ def _missions(n: int, n_items: int):
 
 
 def run_once(*, vehicles: int = 50, items: int = 50, loss: float = 0.0, single_port: bool = False,
-             window: int = 1, timeout_s: float = 120.0, sim_item_timeout_s: float | None = None) -> dict:
+             window: int | None = None, timeout_s: float = 120.0, sim_item_timeout_s: float | None = None) -> dict:
     """One measurement; returns a dict of the figures (see :func:`main` for the table)."""
     from gcs.mavlink import MavlinkHub, MissionTimeouts
 
@@ -145,10 +145,14 @@ def run_once(*, vehicles: int = 50, items: int = 50, loss: float = 0.0, single_p
                     proc.kill()
                     proc.wait(timeout=5.0)
     durations = [r.duration_s for r in results.values()]
+    uploads = [r.upload_s for r in results.values() if r.upload_s is not None]
     return {
         "loss": loss, "vehicles": vehicles, "items": items, "wall_s": wall,
         "ok": sum(r.ok for r in results.values()), "verified": sum(bool(r.verified) for r in results.values()),
         "median_s": statistics.median(durations), "max_s": max(durations),
+        "median_upload_s": statistics.median(uploads) if uploads else float("nan"),
+        "max_upload_s": max(uploads) if uploads else float("nan"),
+        "no_final_ack": sum(r.result == "NO_FINAL_ACK" for r in results.values()),
         "retries": sum(r.retries for r in results.values()),
         "rerequests": sum(r.rerequests for r in results.values()),
         "failures": sorted({r.result for r in results.values() if not r.ok}),
@@ -162,18 +166,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--items", type=int, default=50, help="items per mission, home included")
     p.add_argument("--loss", type=float, nargs="+", default=[0.0, 0.2], help="packet loss rates (each direction)")
     p.add_argument("--single-port", action="store_true", help="all vehicles on one GCS port, routed by sysid")
-    p.add_argument("--window", type=int, default=1, help="download requests in flight per vehicle (default 1)")
+    p.add_argument("--window", type=int, default=None,
+                   help="download requests in flight per vehicle (default: the hub's choice, 8 for ArduPilot-type "
+                        "vehicles such as the simulator, 1 otherwise)")
     p.add_argument("--sim-item-timeout", type=float, metavar="S",
-                   help="what-if: the simulator re-requests a lost upload item after S s (its default is 1.5)")
+                   help="what-if: the simulator re-requests a lost upload item after S s (its default is 0.25)")
     args = p.parse_args(argv)
     if args.vehicles < 1 or args.items < 2 or any(not 0 <= x < 1 for x in args.loss):
         p.error("need >= 1 vehicle, >= 2 items, loss in [0, 1)")
     mode = "one shared port" if args.single_port else "one port per vehicle"
     print(f"mission upload: {args.vehicles} vehicles x {args.items} items at once, each verified by download "
-          f"({mode}, download window {args.window}); swarm-sim child process, loopback"
+          f"({mode}, download window {args.window or 'auto'}); swarm-sim child process, loopback"
           + (f"; what-if: simulator re-requests after {args.sim_item_timeout:g} s" if args.sim_item_timeout else ""))
-    hdr = f"{'loss':>5} {'verified':>9} {'wall s':>7} {'median s':>9} {'max s':>6} {'retries':>8} " \
-          f"{'vehicle re-req':>15} {'target':>7} {'met':>4}"
+    hdr = f"{'loss':>5} {'verified':>9} {'wall s':>7} {'median s':>9} {'max s':>6} {'upload med/max s':>17} " \
+          f"{'retries':>8} {'vehicle re-req':>15} {'no ACK':>7} {'target':>7} {'met':>4}"
     print(hdr)
     all_ok = True
     for loss in args.loss:
@@ -182,8 +188,9 @@ def main(argv: list[str] | None = None) -> int:
         target = TARGETS_S.get(round(loss, 3))
         met = "-" if target is None else ("yes" if r["wall_s"] < target and r["verified"] == r["vehicles"] else "NO")
         all_ok &= r["verified"] == r["vehicles"]
+        updown = f"{r['median_upload_s']:.2f}/{r['max_upload_s']:.2f}"
         print(f"{100 * loss:>4.0f}% {r['verified']:>4}/{r['vehicles']:<4} {r['wall_s']:>7.2f} {r['median_s']:>9.2f} "
-              f"{r['max_s']:>6.2f} {r['retries']:>8} {r['rerequests']:>15} "
+              f"{r['max_s']:>6.2f} {updown:>17} {r['retries']:>8} {r['rerequests']:>15} {r['no_final_ack']:>7} "
               f"{('< %g s' % target) if target else '-':>7} {met:>4}"
               + (f"  failures: {', '.join(r['failures'])}" if r["failures"] else ""))
     return 0 if all_ok else 1

@@ -113,6 +113,8 @@ class UploadStep(Step):
         self.rerequests = 0
         self._streak = 0
         self._best = 0
+        self._count_tries = 0
+        self._count_wait = timeouts.transfer_s
         self.phase = "count"
         self.restarted = False
         self.sent: set[int] = set()
@@ -124,14 +126,15 @@ class UploadStep(Step):
         io.send(mavlink.MAVLink_mission_count_message(io.sysid, io.compid, self.count, self.mission_type))
         self.phase = "count"
         self.sent = set()
-        self.deadline = now + self.t.transfer_s
+        self._count_wait = self.t.first_answer_s(self._count_tries)
+        self.deadline = now + self._count_wait
 
     def _finish(self, ok: bool, result: str, error: str | None = None) -> None:
         self.ok, self.result, self.error = ok, result, error
         self.finished = True
         self.deadline = math.inf
 
-    def _retry(self, io: VehicleIO, now: float, result: str, why: str) -> None:
+    def _retry(self, io: VehicleIO, now: float, result: str, why: str, *, backoff: bool = True) -> None:
         # The budget is max_retries restarts in a row *without progress*: a pass that got
         # further than every earlier one (on a very lossy link) earns a fresh budget, so a
         # long transfer is not lost to a few rare stalls; the total stays bounded (at most
@@ -145,7 +148,9 @@ class UploadStep(Step):
             return
         self._streak += 1
         self.retries += 1
-        delay = self.t.backoff(self._streak)
+        # A lost answer is re-sent at once (the wait itself grew); DENIED, a cancel or a
+        # stall wait a back-off first.
+        delay = self.t.backoff(self._streak) if backoff else 0.0
         log.warning("vehicle %d: mission upload: %s; retry %d/%d in %.2f s", io.sysid, why, self._streak,
                     self.t.max_retries, delay)
         self.phase = "backoff"
@@ -168,10 +173,14 @@ class UploadStep(Step):
             if seq in self.sent:
                 self.rerequests += 1
             self.phase = "items"
+            self._count_tries = 0
             # Legacy MISSION_REQUEST is answered with MISSION_ITEM_INT too (ArduPilot, PX4 accept it).
             io.send(item_message(self.items[seq], io.sysid, io.compid, self.mission_type))
             self.sent.add(seq)
-            self.deadline = now + self.t.transfer_s * self.t.stall_factor
+            if self.settle_by_download and len(self.sent) == self.count:
+                self.deadline = now + self.t.final_ack_s
+            else:
+                self.deadline = now + self.t.transfer_s * self.t.stall_factor
         elif t == "MISSION_ACK":
             if _mtype(msg) != self.mission_type or self.phase == "backoff":
                 return
@@ -196,7 +205,9 @@ class UploadStep(Step):
             self._send_count(io, now)
             return
         if self.phase == "count":
-            self._retry(io, now, "TIMEOUT", f"no answer to MISSION_COUNT within {self.t.transfer_s:g} s")
+            self._count_tries += 1
+            self._retry(io, now, "TIMEOUT", f"no answer to MISSION_COUNT within {self._count_wait:g} s",
+                        backoff=False)
             return
         if len(self.sent) == self.count and self.settle_by_download:
             log.warning("vehicle %d: no final MISSION_ACK; checking the mission by download", io.sysid)
@@ -224,6 +235,10 @@ class DownloadStep(Step):
         self.tries: dict[int, int] = {}
         self._next = 0
         self._list_retries = 0
+        self._list_total = 0
+        self._list_timeouts = 0
+        self._list_wait = timeouts.transfer_s
+        self.window = timeouts.download_window or 1
         self.ok = False
         self.result = ""
         self.error: str | None = None
@@ -236,36 +251,41 @@ class DownloadStep(Step):
     def _send_list(self, io: VehicleIO, now: float) -> None:
         io.send(mavlink.MAVLink_mission_request_list_message(io.sysid, io.compid, self.mission_type))
         self.phase = "list"
-        self.deadline = now + self.t.transfer_s
+        self._list_wait = self.t.first_answer_s(self._list_timeouts)
+        self.deadline = now + self._list_wait
 
     def _request(self, io: VehicleIO, seq: int, now: float) -> None:
         io.send(mavlink.MAVLink_mission_request_int_message(io.sysid, io.compid, seq, self.mission_type))
         self.pending[seq] = now + self.t.item_s
 
     def _fill(self, io: VehicleIO, now: float) -> None:
-        while len(self.pending) < self.t.download_window and self._next < self.count:
+        while len(self.pending) < self.window and self._next < self.count:
             if self.wire[self._next] is None:
                 self._request(io, self._next, now)
             self._next += 1
         self.deadline = min(self.pending.values(), default=now + self.t.transfer_s)
 
-    def _retry_list(self, io: VehicleIO, now: float, result: str, why: str) -> None:
-        if self._list_retries >= self.t.max_retries:
+    def _retry_list(self, io: VehicleIO, now: float, result: str, why: str, *, backoff: bool = True) -> None:
+        # In a row (reset when the vehicle answers), and at most 4x that in total, so a
+        # vehicle that never serves one item cannot keep the download going forever.
+        if self._list_retries >= self.t.max_retries or self._list_total >= 4 * self.t.max_retries:
             log.error("vehicle %d: mission download failed: %s", io.sysid, why)
             self._finish(False, result, why)
             return
         self._list_retries += 1
+        self._list_total += 1
         self.retries += 1
         log.warning("vehicle %d: mission download: %s; retry %d/%d", io.sysid, why, self._list_retries,
                     self.t.max_retries)
         self.phase = "backoff"
-        self.deadline = now + self.t.backoff(self._list_retries)
+        self.deadline = now + (self.t.backoff(self._list_retries) if backoff else 0.0)
 
     def _done(self, io: VehicleIO) -> None:
         io.send(mavlink.MAVLink_mission_ack_message(io.sysid, io.compid, ACCEPTED, self.mission_type))
         self._finish(True, mission_result_name(ACCEPTED))
 
     def start(self, io: VehicleIO, now: float) -> None:
+        self.window = self.t.window_for(io.autopilot)
         self._send_list(io, now)
 
     def on_message(self, io: VehicleIO, msg, now: float) -> None:
@@ -276,6 +296,9 @@ class DownloadStep(Step):
             if self.phase != "list":
                 return  # the answer to a repeated MISSION_REQUEST_LIST
             n = int(msg.count)
+            # The vehicle answered: the list budget counts failures in a row, not in total.
+            self._list_retries = 0
+            self._list_timeouts = 0
             if not (n == self.count and self.wire):  # a resumed download keeps what it has
                 self.wire = [None] * n
                 self.items = [None] * n
@@ -326,7 +349,8 @@ class DownloadStep(Step):
             self._send_list(io, now)
             return
         if self.phase == "list":
-            self._retry_list(io, now, "TIMEOUT", f"no MISSION_COUNT within {self.t.transfer_s:g} s")
+            self._list_timeouts += 1
+            self._retry_list(io, now, "TIMEOUT", f"no MISSION_COUNT within {self._list_wait:g} s", backoff=False)
             return
         for seq, due in sorted(self.pending.items()):
             if now < due:
@@ -477,6 +501,7 @@ class UploadMission(Transaction):
         self.verified: bool | None = None
         self.upload_result = ""
         self.verify_tries = 0
+        self.upload_end: float | None = None
         self.plan: deque[str] = deque()
 
     def next_deadline(self) -> float:
@@ -485,7 +510,8 @@ class UploadMission(Transaction):
     def _result(self, ok: bool, result: str, now: float, error: str | None = None) -> TransferResult:
         return TransferResult(ok=ok, result=result, duration_s=now - self.t0, retries=self.retries,
                               verified=self.verified, error=error, sysid=self.sysid, operation="upload",
-                              count=len(self.items), rerequests=self.rerequests)
+                              count=len(self.items), rerequests=self.rerequests,
+                              upload_s=None if self.upload_end is None else self.upload_end - self.t0)
 
     def abandon(self, result: str, error: str) -> None:
         self.resolve(TransferResult(ok=False, result=result, duration_s=0.0, retries=self.retries, error=error,
@@ -519,6 +545,7 @@ class UploadMission(Transaction):
             if isinstance(s, UploadStep):
                 self.rerequests += s.rerequests
                 self.upload_result = s.result
+                self.upload_end = now
                 if s.ok:
                     log.info("vehicle %d: mission of %d items accepted in %.2f s (%d retries, %d re-requests)",
                              self.sysid, len(self.items), now - self.t0, s.retries, s.rerequests)

@@ -38,6 +38,9 @@ class TransferResult:
         Items in the mission.
     rerequests : int
         Upload: requests the vehicle repeated (it re-requests lost items itself).
+    upload_s : float or None
+        Upload: time from the first ``MISSION_COUNT`` to the end of the (last) upload pass,
+        before set-current and verify; ``duration_s - upload_s`` is what they took.
     """
 
     ok: bool
@@ -50,6 +53,7 @@ class TransferResult:
     operation: str = "upload"
     count: int = 0
     rerequests: int = 0
+    upload_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -104,7 +108,7 @@ class MissionTimeouts:
         Re-sends per wait (per item on download) before the operation fails.
     stall_factor : float
         Upload in progress: the vehicle paces the transfer and re-requests lost items itself
-        (ArduPilot after 1 s, the simulator after 1.5 s); the GCS re-sends ``MISSION_COUNT``
+        (ArduPilot after 1 s, the simulator and PX4 after 0.25 s); the GCS re-sends ``MISSION_COUNT``
         (which restarts the transfer from item 0) only after ``stall_factor * transfer_s``
         without a request, so a few lost re-requests in a row do not throw away the items
         already accepted.
@@ -114,9 +118,17 @@ class MissionTimeouts:
     verify_attempts : int
         Downloads tried when verifying an upload (a verify download can time out on a very
         lossy link although the mission is intact).
-    download_window : int
-        Download requests in flight at once. 1 (the spec's sequential order, which PX4
-        requires); ArduPilot and the simulator answer any request, so more is allowed there.
+    download_window : int or None
+        Download requests in flight at once. ``None`` (default): 8 for ArduPilot (it answers
+        every ``MISSION_REQUEST_INT`` on its own, so lost items are re-requested in parallel
+        instead of one after another; the simulator behaves the same), 1 for every other
+        autopilot (the spec's sequential order, which PX4 requires).
+    final_ack_s : float
+        Upload with verify: after the last item was sent, how long without a new request
+        before the missing final ``MISSION_ACK`` is settled by the verify download (a
+        vehicle still waiting for the last item re-requests it well within this: the
+        simulator and PX4 after 0.25 s, ArduPilot after 1 s). Without verify the upload
+        waits ``stall_factor * transfer_s`` and restarts.
     """
 
     transfer_s: float = 1.5
@@ -125,14 +137,30 @@ class MissionTimeouts:
     stall_factor: float = 4.0
     backoff_s: float = 0.25
     backoff_max_s: float = 2.0
-    verify_attempts: int = 2
-    download_window: int = 1
+    verify_attempts: int = 3
+    download_window: int | None = None
+    final_ack_s: float = 1.5
 
     def __post_init__(self) -> None:
-        if not (self.transfer_s > 0 and self.item_s > 0 and self.stall_factor >= 1 and self.backoff_s >= 0):
+        if not (self.transfer_s > 0 and self.item_s > 0 and self.stall_factor >= 1 and self.backoff_s >= 0
+                and self.final_ack_s > 0):
             raise ValueError("mission timeouts must be positive (stall_factor >= 1)")
-        if self.max_retries < 0 or self.download_window < 1 or self.verify_attempts < 1:
+        if self.max_retries < 0 or (self.download_window is not None and self.download_window < 1) \
+                or self.verify_attempts < 1:
             raise ValueError("max_retries must be >= 0, download_window and verify_attempts >= 1")
+
+    def window_for(self, autopilot: int) -> int:
+        """Download requests in flight for a vehicle of this ``MAV_AUTOPILOT``."""
+        if self.download_window is not None:
+            return self.download_window
+        return 8 if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA else 1
+
+    def first_answer_s(self, k: int) -> float:
+        """Wait for the vehicle's answer to ``MISSION_COUNT`` / ``MISSION_REQUEST_LIST`` on
+        try ``k`` (0-based): ``min(item_s * 2**k, transfer_s)``. The answer is immediate on
+        the vehicle, so a lost one is re-sent after one item timeout; the wait doubles up to
+        ``transfer_s`` so a slow radio link still gets its answer in."""
+        return min(self.item_s * 2 ** max(0, k), self.transfer_s)
 
     def backoff(self, k: int) -> float:
         """Delay before retry ``k`` (1-based)."""

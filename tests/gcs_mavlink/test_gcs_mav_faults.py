@@ -18,7 +18,7 @@ from planner.geodesy import LocalFrame
 
 FRAME = LocalFrame(ORIGIN["lat"], ORIGIN["lon"], 0.0)
 #: Short timeouts keep the timeout tests quick; the counts and ratios are what is checked.
-FAST = MissionTimeouts(transfer_s=0.3, item_s=0.1, backoff_s=0.05, backoff_max_s=0.2)
+FAST = MissionTimeouts(transfer_s=0.3, item_s=0.1, backoff_s=0.05, backoff_max_s=0.2, download_window=1)
 
 
 def _items(n=5):
@@ -87,9 +87,12 @@ def test_vehicle_that_never_answers_times_out_after_bounded_retries():
         c = _counts(fake)
         assert len(c) == 1 + FAST.max_retries
         gaps = [b - a for a, b in zip(c, c[1:])]
-        expect = [FAST.transfer_s + FAST.backoff(k) for k in range(1, FAST.max_retries + 1)]
+        # A lost answer is re-sent at once after a wait that doubles from item_s up to
+        # transfer_s (0.1, 0.2, 0.3, 0.3, 0.3 s here); no back-off on top (that is for DENIED).
+        expect = [FAST.first_answer_s(k) for k in range(FAST.max_retries)]
+        assert expect == [0.1, 0.2, 0.3, 0.3, 0.3]
         assert all(e - 0.02 <= g <= e + 0.25 for g, e in zip(gaps, expect)), (gaps, expect)
-        assert r.duration_s == pytest.approx(sum(expect) + FAST.transfer_s, abs=0.5)
+        assert r.duration_s == pytest.approx(sum(expect) + FAST.first_answer_s(FAST.max_retries), abs=0.5)
         time.sleep(0.6)
         assert len(_counts(fake)) == 1 + FAST.max_retries  # and then it stops
 
@@ -129,7 +132,8 @@ def test_ack_for_another_gcs_is_ignored():
 def test_download_re_requests_a_lost_item_after_the_item_timeout():
     port = free_port_base(1)
     items = _items(4)
-    with _hub(port) as hub, FakeVehicle(port, drop_requests={2}) as fake:
+    with _hub(port, mission_timeouts=MissionTimeouts(download_window=1)) as hub, \
+            FakeVehicle(port, drop_requests={2}) as fake:
         assert 7 in hub.wait_for_vehicles([7], timeout_s=3.0)
         assert hub.upload_mission(7, items).result(timeout=5.0).ok
         t0 = time.monotonic()
@@ -142,6 +146,28 @@ def test_download_re_requests_a_lost_item_after_the_item_timeout():
         assert 0.25 <= reqs[3][0] - reqs[2][0] < 0.4 and dt < 0.6
         acks = wait_until(lambda: fake.of_type("MISSION_ACK"), timeout_s=1.0)
         assert acks and acks[-1][1].type == m.MAV_MISSION_ACCEPTED
+
+
+@pytest.mark.parametrize("autopilot, window", [(m.MAV_AUTOPILOT_ARDUPILOTMEGA, 8), (m.MAV_AUTOPILOT_PX4, 1)])
+def test_download_window_follows_the_autopilot(autopilot, window):
+    """ArduPilot-type vehicles answer every request on its own: 8 in flight, a lost item is
+    re-requested while the others arrive. PX4 needs them in order: one at a time."""
+    port = free_port_base(1)
+    items = _items(12)
+    with _hub(port) as hub, FakeVehicle(port, drop_requests={2}, autopilot=autopilot) as fake:
+        assert 7 in hub.wait_for_vehicles([7], timeout_s=3.0)
+        assert hub.upload_mission(7, items).result(timeout=5.0).ok
+        t0 = time.monotonic()
+        got = hub.download_mission(7).result(timeout=5.0)
+        dt = time.monotonic() - t0
+        assert [to_wire(i).key() for i in got] == [to_wire(i).key() for i in items]
+        seqs = [x.seq for _, x in fake.of_type("MISSION_REQUEST_INT")]
+        assert sorted(seqs) == sorted(list(range(12)) + [2])
+        if window == 8:
+            assert seqs[:8] == list(range(8)) and seqs.index(2, 3) > 8  # 8 asked before any answer
+        else:
+            assert seqs == [0, 1, 2, 2] + list(range(3, 12))
+        assert 0.25 <= dt < 1.5
 
 
 def test_download_resumes_after_an_item_exhausts_its_retries():

@@ -80,7 +80,8 @@ def test_upload_step_ignores_stale_requests_after_a_restart_and_early_accepts():
     io = _IO()
     s = UploadStep(w, mission_type=0, timeouts=t)
     s.start(io, 0.0)
-    assert io.sent[-1].get_type() == "MISSION_COUNT" and io.sent[-1].count == 3 and s.deadline == t.transfer_s
+    # the answer to MISSION_COUNT is immediate on the vehicle: waited for one item timeout first
+    assert io.sent[-1].get_type() == "MISSION_COUNT" and io.sent[-1].count == 3 and s.deadline == t.item_s
     s.on_message(io, _vehicle("req", seq=0), 0.1)
     assert io.sent[-1].get_type() == "MISSION_ITEM_INT" and io.sent[-1].seq == 0
     s.on_message(io, _vehicle("ack", code=m.MAV_MISSION_ACCEPTED), 0.15)  # stale: items 1, 2 not sent
@@ -103,15 +104,17 @@ def test_upload_step_ignores_stale_requests_after_a_restart_and_early_accepts():
 
 
 def test_upload_with_lost_final_ack_is_settled_by_the_verify_download():
-    t = MissionTimeouts()
+    t = MissionTimeouts(download_window=1)
     items = _items(2)
     io = _IO()
     tx = UploadMission(3, items, verify=True, timeouts=t)
     tx.start(io, 0.0)
     tx.on_message(io, _vehicle("req", seq=0), 0.01)
     tx.on_message(io, _vehicle("req", seq=1), 0.02)
-    # the final ACK never comes: after the stall wait the mission is downloaded
-    tx.on_timer(io, 0.02 + t.transfer_s * t.stall_factor)
+    # the final ACK never comes: after final_ack_s without a new request, the mission is downloaded
+    tx.on_timer(io, 0.02 + t.final_ack_s - 0.01)
+    assert io.sent[-1].get_type() == "MISSION_ITEM_INT"
+    tx.on_timer(io, 0.02 + t.final_ack_s)
     assert io.sent[-1].get_type() == "MISSION_REQUEST_LIST"
     tx.on_message(io, m.MAVLink_mission_count_message(255, 190, 2, 0), 7.0)
     for seq in (0, 1):

@@ -11,6 +11,8 @@ import pytest
 
 from vehicle_sim.scenario import load_sim_scenario
 
+from vehicle_sim.mav.mission_server import ITEM_TIMEOUT_S
+
 from sim_mavpeer import (SimThread, command, download, free_port_base, gcs, mavlink, make_loader, upload, wait_msg,
                       wait_vehicle)
 
@@ -109,7 +111,7 @@ def test_mavwp_upload_download_clear_and_rerequest(scenario):
             ack, requested = upload(g, 1, loader2, skip_first_request=True)
             assert ack.type == mavlink.MAV_MISSION_ACCEPTED
             assert requested[:2] == [0, 0] and requested == [0, 0, 1]
-            assert time.monotonic() - t0 >= 1.4
+            assert time.monotonic() - t0 >= 0.9 * ITEM_TIMEOUT_S
             _items_equal(download(g, 1), loader2)
             # clear: back to the home item only (ArduPilot)
             g.mav.mission_clear_all_send(1, 1, 0)

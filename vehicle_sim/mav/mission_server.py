@@ -6,9 +6,9 @@ Upload (vehicle driven)
     ``MISSION_COUNT`` -> the vehicle sends ``MISSION_REQUEST_INT`` for seq 0, 1, ...;
     each ``MISSION_ITEM_INT`` (or legacy ``MISSION_ITEM``) is checked and stored; after
     the last one ``MISSION_ACK(ACCEPTED)`` and the new list replaces the old atomically.
-    No answer within :data:`ITEM_TIMEOUT_S` (wall clock): the request is re-sent, up to
-    :data:`MAX_RETRIES` times, then the upload is abandoned with
-    ``MISSION_ACK(OPERATION_CANCELLED)`` and the old list kept.
+    No answer within :data:`ITEM_TIMEOUT_S` (250 ms, wall clock): the request is re-sent,
+    up to :data:`MAX_RETRIES` (20) times for one item, i.e. 5 s without progress, then the
+    upload is abandoned with ``MISSION_ACK(OPERATION_CANCELLED)`` and the old list kept.
 Errors (ACK codes)
     ``NO_SPACE`` (count over capacity), ``INVALID_SEQUENCE`` (an item other than the one
     requested; the transfer goes on and the right one is re-requested), ``DENIED``
@@ -40,8 +40,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 __all__ = ["ITEM_TIMEOUT_S", "MAX_RETRIES", "MissionItem", "MissionServer"]
 
-ITEM_TIMEOUT_S = 1.5
-MAX_RETRIES = 5
+#: Re-request a missing upload item after this long (wall clock): the mission protocol's
+#: default item timeout (PX4's MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT, 250 ms).
+ITEM_TIMEOUT_S = 0.25
+#: Re-requests of one item before the upload is cancelled: 20 x 0.25 s = 5 s without
+#: progress, the protocol's overall transfer timeout (PX4's 5 s).
+MAX_RETRIES = 20
 
 MISSION, FENCE, RALLY, ALL = 0, 1, 2, 255
 TYPES = (MISSION, FENCE, RALLY)

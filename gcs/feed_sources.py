@@ -1,6 +1,6 @@
 """Where scans come from in a live run: a UDP socket, or a recorded ``.jsonl`` file.
 
-Both hand out raw datagrams (bytes); :class:`gcs.feed.FeedValidator` decides what is a scan.
+Both hand out raw datagrams (bytes); a feed adapter (:mod:`gcs.feeds`) decides what is a scan.
 """
 
 from __future__ import annotations
@@ -16,19 +16,44 @@ __all__ = ["JsonlReplay", "UdpFeed"]
 
 
 class UdpFeed:
-    """A UDP server for feed v1 datagrams.
+    """A UDP server for feed datagrams (feed v1 JSON or ASTERIX).
 
     Parameters
     ----------
     host, port : str, int
         Where to listen; loopback by default in the CLI (a sensor on another machine
-        needs an explicit address).
+        needs an explicit address). With ``multicast_group``, ``host`` is the address of
+        the interface to join the group on (``0.0.0.0``: the one the OS picks).
+    multicast_group : str, optional
+        An IPv4 multicast group (224.0.0.0/4) to join, as radar distribution networks
+        send ASTERIX; the socket is bound to the group's port.
     """
 
-    def __init__(self, host: str, port: int) -> None:
+    def __init__(self, host: str, port: int, *, multicast_group: str | None = None) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        # No SO_REUSEADDR: a second process on the same port must fail loudly, not share it.
-        self.sock.bind((host, port))
+        if multicast_group is None:
+            # No SO_REUSEADDR: a second process on the same port must fail loudly, not share it.
+            self.sock.bind((host, port))
+        else:
+            try:
+                group = socket.inet_aton(multicast_group)
+                iface = socket.inet_aton(host)
+            except OSError:
+                self.sock.close()
+                raise ValueError(f"not an IPv4 address: {multicast_group!r} / {host!r}") from None
+            if not 224 <= group[0] <= 239:
+                self.sock.close()
+                raise ValueError(f"{multicast_group} is not a multicast group (224.0.0.0/4)")
+            # Several receivers of one group on one machine is what multicast is for.
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                # Bound to the group's address, the socket gets that group's datagrams only.
+                self.sock.bind((multicast_group, port))
+                self.sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, group + iface)
+            except OSError:
+                self.sock.close()
+                raise
+        self.multicast_group = multicast_group
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()
         self._sel = selectors.DefaultSelector()

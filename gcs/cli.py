@@ -67,6 +67,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-start", action="store_true", help="upload missions but do not arm / AUTO / start")
     run.add_argument("--discover", type=float, default=15.0, help="seconds to wait for the vehicles (default 15)")
     run.add_argument("--position-source", choices=("both", "tracker", "telemetry"), default="both")
+    run.add_argument("--keep-going", action="store_true",
+                     help="do not stop when the mission is complete; fly on until --duration")
     run.add_argument("--resume", action="store_true",
                      help="continue the run recorded in --out DIR (after the ground station was killed): rebuild "
                           "the brain from its journal, download every mission before sending anything")
@@ -80,11 +82,13 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, metavar="DIR")
     demo.add_argument("--duration", type=float, help="feed seconds (default [run] duration_s)")
     demo.add_argument("--verify", action="store_true", help="verify every upload by downloading it back")
+    demo.add_argument("--keep-going", action="store_true",
+                      help="do not stop when the mission is complete; fly on until --duration")
     _signing_options(demo)
     _feed_key_option(demo)
 
     bench = sub.add_parser("bench", help="benchmark tables, peers side by side")
-    bench.add_argument("which", nargs="?", default="all", choices=("all", "planner", "tracker", "sim", "mission"))
+    bench.add_argument("which", nargs="?", default="all", choices=("all", "planner", "tracker", "sim", "mission", "soak"))
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="options passed to the benchmark")
     return p
 
@@ -312,7 +316,7 @@ def _cmd_run(args) -> int:
     opts = LiveOptions(connect=tuple(urls), out=out, duration_s=args.duration, wall_timeout_s=args.wall_timeout,
                        discover_s=args.discover, verify=args.verify, start_vehicles=not args.no_start,
                        brain=BrainConfig(position_source=args.position_source), feed_key=feed_key,
-                       resume=args.resume)
+                       resume=args.resume, stop_on_complete=not args.keep_going)
     try:
         hub = MavlinkHub(urls, tlog_dir=out, signing=signing)
     except ValueError as exc:  # a malformed --connect URL
@@ -352,7 +356,7 @@ def _cmd_demo(args) -> int:
     scenario = args.scenario or BUNDLED / "paper-horizontal.toml"
     return run_demo(scenario, speedup=args.speedup, out=_run_dir(args.out), duration_s=args.duration,
                     verify=args.verify, signing=signing, signing_key_path=args.signing_key,
-                    feed_key=feed_key, feed_key_path=args.feed_key)
+                    feed_key=feed_key, feed_key_path=args.feed_key, keep_going=args.keep_going)
 
 
 def _cmd_bench(args) -> int:

@@ -52,7 +52,7 @@ def free_port_base(n: int, *, start: int = 24550, stop: int = 60000, step: int =
 
 def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s: float | None = None,
              verify: bool = False, out_stream=sys.stdout, signing=None, signing_key_path: Path | None = None,
-             feed_key: bytes | None = None, feed_key_path: Path | None = None) -> int:
+             feed_key: bytes | None = None, feed_key_path: Path | None = None, keep_going: bool = False) -> int:
     """Run the demo; returns the exit code of ``swarm-gcs run``'s part (0 on success).
 
     With ``signing`` (a ``gcs.mavlink.SigningConfig``) the hub signs, and the simulator
@@ -94,7 +94,7 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
         child = subprocess.Popen(cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=dict(os.environ, MAVLINK20="1"))
         opts = LiveOptions(connect=tuple(urls), out=out, duration_s=duration,
                            wall_timeout_s=duration / speedup + 60.0, discover_s=20.0, verify=verify,
-                           brain=BrainConfig(), feed_key=feed_key)
+                           brain=BrainConfig(), feed_key=feed_key, stop_on_complete=not keep_going)
         run = run_live(scenario, scenario_path, feed, hub, opts, out_stream=out_stream)
         rc = 0 if run.completed else 1
         print(f"demo: {'mission complete' if run.completed else 'mission NOT complete'} "

@@ -21,6 +21,8 @@ One JSON object per line (``brain.jsonl`` in the run folder), flushed as written
     ``Brain.on_vehicle_state`` (agent index, feed time, ENU m, heading rad).
 ``{"k": "link", "a": 0, "ok": false, "t": 30.0, "intact": true}``
     ``Brain.on_link``.
+``{"k": "failed", "a": 0, "why": "TIMEOUT"}``
+    ``Brain.on_upload_failed``.
 
 Floats are written with ``repr`` precision (``json`` does), so they read back bit for bit.
 A run killed mid-write leaves at most one partial last line, which readers skip.
@@ -114,6 +116,9 @@ class JournalWriter:
     def link(self, agent: int, *, ok: bool, t: float | None, mission_intact: bool = True) -> None:
         self._write({"k": "link", "a": int(agent), "ok": bool(ok), "t": None if t is None else float(t),
                      "intact": bool(mission_intact)})
+
+    def upload_failed(self, agent: int, why: str) -> None:
+        self._write({"k": "failed", "a": int(agent), "why": str(why)})
 
     def close(self) -> None:
         self._f.close()
@@ -221,6 +226,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
                                                 float(rec["h"])))
         elif k == "link":
             brain.on_link(int(rec["a"]), ok=bool(rec["ok"]), t=rec.get("t"), mission_intact=bool(rec.get("intact", True)))
+        elif k == "failed":
+            brain.on_upload_failed(int(rec["a"]), str(rec.get("why", "")))
     if brain is None:
         raise JournalError("journal has no start record")
     for j in range(decoded_upto + 1, len(feed_lines)):

@@ -64,6 +64,11 @@ class LiveOptions:
         brain is rebuilt from the run's journal and feed, every vehicle's mission is
         downloaded and compared with the last one planned for it before anything is
         sent, and vehicles already armed are not started again.
+    stop_on_complete : bool
+        End the run when the mission is complete (off: fly on until ``duration_s``, for
+        long missions and soak tests).
+    health_period_s : float
+        Period (wall s) of the ``health`` events: memory, threads, counters.
     status_period_s : float
         Status line period (wall s); 0 for none.
     """
@@ -79,6 +84,8 @@ class LiveOptions:
     brain: BrainConfig = field(default_factory=BrainConfig)
     feed_key: bytes | None = field(default=None, repr=False)
     resume: bool = False
+    stop_on_complete: bool = True
+    health_period_s: float = 10.0
 
 
 class FeedClock:
@@ -205,12 +212,7 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
     else:
         brain = replay.brain
         journal = JournalWriter(out / JOURNAL_NAME, first_line=replay.feed_lines)
-        from .offline import estimates_line
 
-        # The report covers the whole run, both processes.
-        for (t, agents, targets), det in zip(replay.estimates, replay.detections):
-            run.scans.append((t, det.copy(), np.ones(len(det), dtype=bool)))
-            run.estimates.append(estimates_line(t, agents, targets))
         rec.event("resume", scans=replay.scans, feed_lines=replay.feed_lines, feed_time_s=brain.t,
                   assignment={str(a + 1): tid for a, tid in sorted(brain.assignment.items())})
     fclock = FeedClock()
@@ -236,10 +238,9 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
         rec.scan(data)
         orders = brain.on_scan(scan)
         journal.scan()
-        line = _estimates_line(scan.t, brain)
-        rec.track(line)
-        run.scans.append((scan.t, scan.detections.copy(), np.ones(len(scan.detections), dtype=bool)))
-        run.estimates.append(line)
+        # The history stays on disk (feed.jsonl, tracks.jsonl), not in memory: a long run's
+        # memory stays flat. The report reads it back at the end.
+        rec.track(_estimates_line(scan.t, brain))
         return orders
 
     def submit(order: MissionOrder) -> None:
@@ -274,6 +275,10 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             rec.event("upload", sysid=sysid, **info)
             if not info["ok"]:
                 say(f"upload to vehicle {sysid} failed: {info.get('result')} {info.get('error') or ''}".rstrip())
+                if sysid not in pending and sysid - 1 not in brain.offline:
+                    # Nothing newer is waiting: the brain plans this vehicle again at its next check.
+                    brain.on_upload_failed(sysid - 1, str(info.get("result")))
+                    journal.upload_failed(sysid - 1, str(info.get("result")))
             if info["ok"] and options.start_vehicles and sysid not in started:
                 started.add(sysid)
                 for name, call in (("arm", hub.arm), ("mode AUTO", lambda s: hub.set_mode(s, "AUTO")),
@@ -364,7 +369,7 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
         for o in initial:
             if o.agent + 1 in heard:
                 submit(o)
-        next_tel = next_status = clock()
+        next_tel = next_status = next_health = clock()
         while True:
             now = clock()
             if options.wall_timeout_s is not None and now - wall0 > options.wall_timeout_s:
@@ -402,11 +407,19 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             if options.status_period_s and now >= next_status:
                 next_status = now + options.status_period_s
                 say(_status_line(brain, hub, validator, fclock, n, len(run.uploads), len(in_flight)))
-            if brain.mission_complete:
+            if options.health_period_s and now >= next_health:
+                next_health = now + options.health_period_s
+                rec.event("health", **_health(), t=brain.t, scans=validator.accepted,
+                          rejected=sum(validator.rejected.values()), uploads=len(run.uploads),
+                          in_flight=len(in_flight), pending=len(pending))
+            if brain.mission_complete and not run.completed:
                 run.completed = True
                 run.t_complete = brain.t
-                run.ended_by = "mission complete"
-                break
+                if options.stop_on_complete:
+                    run.ended_by = "mission complete"
+                    break
+                rec.event("mission-complete", t=brain.t)
+                say(f"mission complete at t={brain.t:.1f}s; flying on (--keep-going)")
             if brain.t is not None and brain.t >= duration:
                 run.ended_by = "duration"
                 break
@@ -428,6 +441,7 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             "t_complete_s": run.t_complete,
             "feed_time_s": brain.t,
             "wall_s": round(clock() - wall0, 3),
+            **{f"end_{k}": v for k, v in _health().items()},
             "scans_accepted": validator.accepted,
             "scans_rejected": dict(validator.rejected),
             "replans": max(0, len(brain.replans) - 1),
@@ -447,9 +461,43 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
         journal.close()
         from .report import write_live_report
 
+        run.scans, run.estimates = _history(out, frame)
         write_live_report(run, brain, scenario, out)
         say(f"run ended ({run.ended_by}); report: {out / 'report.md'}")
     return run
+
+
+def _history(out: Path, frame) -> tuple[list, list]:
+    """The run's scans ``(t, detections, all-True mask)`` and tracker lines, from its files
+    (both processes of a resumed run)."""
+    from .feed import FeedRejected, decode_scan
+
+    scans, estimates = [], []
+    for raw in (out / "feed.jsonl").read_bytes().splitlines() if (out / "feed.jsonl").exists() else []:
+        try:
+            sc = decode_scan(raw, frame=frame).scan
+        except FeedRejected:
+            continue
+        scans.append((sc.t, sc.detections, np.ones(len(sc.detections), dtype=bool)))
+    if (out / "tracks.jsonl").exists():
+        estimates = read_jsonl(out / "tracks.jsonl")
+    return scans, estimates
+
+
+def _health() -> dict:
+    """This process's memory (MB: resident now, peak) and thread count."""
+    import resource
+    import threading
+
+    rss = None
+    try:
+        with open("/proc/self/statm") as f:
+            rss = int(f.read().split()[1]) * resource.getpagesize() / 2**20
+    except (OSError, ValueError, IndexError):
+        pass
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0   # KiB on Linux
+    return {"rss_mb": None if rss is None else round(rss, 2), "peak_rss_mb": round(peak, 2),
+            "threads": threading.active_count()}
 
 
 def _flies_mission(mode: str | None) -> bool:

@@ -142,6 +142,12 @@ class Brain:
         if not mission_intact:
             self._redo[agent] = "its mission on the vehicle differs from the plan"
 
+    def on_upload_failed(self, agent: int, why: str) -> None:
+        """An order did not reach its vehicle (timeouts, refusals): the agent is planned
+        again at the next check, once per check at most (no retry storm)."""
+        if 0 <= agent < self._n:
+            self._redo[agent] = f"its last mission did not reach it ({why})"
+
     def on_scan(self, scan: ScanInput) -> list[MissionOrder]:
         """Step both trackers on a scan; replan when a check is due and the trigger fires."""
         if self.agents is None:

@@ -107,3 +107,19 @@ def test_link_back_with_a_different_mission_is_replanned_at_the_next_check(write
     assert len(redo) == 1 and redo[0].target_id == 0
     assert redo[0].t == 10.0     # the first replan check (period 5 s) after the link came back
     assert "differs from the plan" in redo[0].reason
+
+
+def test_failed_upload_is_planned_again_at_the_next_check_only(write_scenario):
+    brain = make_brain(write_scenario)
+    brain.start(0.0)
+    targets = np.array([[1700.0, 300.0], [1700.0, 900.0]])
+    orders = []
+    for k in range(1, 21):
+        t = float(k)
+        if k == 6:
+            brain.on_upload_failed(1, "TIMEOUT")
+        orders += step(brain, t, agents_at(t), targets)
+    again = [o for o in orders if o.agent == 1]
+    assert len(again) == 1 and again[0].t == 10.0 and again[0].target_id == 1
+    assert "did not reach it (TIMEOUT)" in again[0].reason
+    assert all(o.agent == 1 for o in orders)

@@ -46,6 +46,9 @@ def test_link_outage_is_detected_reconciled_by_download_and_causes_no_upload_sto
     uploads = [e for e in events if e["kind"] == "upload"]
     assert uploads and all(u["ok"] and u["verified"] for u in uploads)
     assert "link lost; it keeps its mission" in proc.stdout and "mission intact" in proc.stdout
+    health = [e for e in events if e["kind"] == "health"]
+    assert health and all(e["rss_mb"] > 20.0 and e["threads"] >= 2 for e in health)
+    assert end["end_peak_rss_mb"] >= max(e["rss_mb"] for e in health)
     # The journal reproduces the live trackers exactly, link changes included.
     assert_track_reproduces(out, tmp_path / "replayed.jsonl")
 

@@ -7,8 +7,9 @@ reason); :class:`JsonFeedAdapter` reads feed v1 JSON (and recorded ``polar-scan`
 
 from .asterix import AsterixFeedAdapter, AsterixOptions
 from .base import FeedAdapter, FeedScan
+from .factory import FEED_FORMATS, make_adapter, recorded_chunks
 from .json_feed import JsonFeedAdapter
 from .polar_record import decode_polar_record, encode_polar_record
 
-__all__ = ["AsterixFeedAdapter", "AsterixOptions", "FeedAdapter", "FeedScan", "JsonFeedAdapter",
-           "decode_polar_record", "encode_polar_record"]
+__all__ = ["AsterixFeedAdapter", "AsterixOptions", "FEED_FORMATS", "FeedAdapter", "FeedScan", "JsonFeedAdapter",
+           "decode_polar_record", "encode_polar_record", "make_adapter", "recorded_chunks"]

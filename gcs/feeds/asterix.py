@@ -159,6 +159,29 @@ class AsterixFeedAdapter(FeedAdapter):
                 out.extend(self._plot(msg, t))
         return out
 
+    def continue_after(self, record: bytes | str) -> None:
+        """Carry on the numbering and the clock of a recorded run (``swarm-gcs run --resume``):
+        the next scan follows the ``polar-scan`` line ``record`` (the run's last), in ``seq``
+        and on the same feed clock (its ``tod`` and ``t`` fix the time origin).
+
+        Raises
+        ------
+        ValueError
+            ``record`` is not a polar-scan line of this radar with a ``tod``.
+        """
+        import json
+
+        obj = json.loads(record)
+        if not isinstance(obj, dict) or obj.get("type") != "polar-scan" or obj.get("sensor") != self.radar.source:
+            raise ValueError(f"not a polar-scan record of {self.radar.source}")
+        t, tod, seq = obj.get("t"), obj.get("tod"), obj.get("seq")
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in (t, tod, seq)):
+            raise ValueError("the record needs finite t, tod and seq")
+        self._origin = float(tod) - float(t)
+        self._last_abs = float(tod)
+        self._last_t = float(t)
+        self._seq = int(seq) + 1
+
     def flush(self) -> list[FeedScan]:
         """The scan being assembled, if it has plots (end of a recording or of a run)."""
         if not self._pending:

@@ -2,6 +2,7 @@
 time of day to feed time, radar geometry, and the recorded polar-scan lines replayed."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -183,3 +184,36 @@ def test_polar_records_are_validated():
     v1 = {"type": "scan", "v": 1, "sensor": "c", "seq": 0, "t": 0.0, "frame": "enu", "detections": [[1.0, 2.0]]}
     out = ad.accept(json.dumps(v1).encode())
     assert len(out) == 1 and out[0].record == json.dumps(v1).encode() and out[0].scan.polar is None
+
+
+def test_a_resumed_adapter_continues_the_recorded_numbering_and_clock():
+    ad = AsterixFeedAdapter(RADAR, FRAME)
+    live = feed(ad, [north(86390.0), north(86399.0), north(5.0)])
+    assert [o.scan.t for o in live] == pytest.approx([0.0, 9.0, 15.0])
+    again = AsterixFeedAdapter(RADAR, FRAME)
+    again.continue_after(live[-1].record)
+    out = feed(again, [north(7.5)])
+    assert [(o.scan.seq, o.scan.t) for o in out] == [(3, pytest.approx(17.5))]
+    with pytest.raises(ValueError, match="polar-scan record of asterix:3/9"):
+        again.continue_after(b'{"type": "scan"}')
+
+
+def test_make_adapter_and_recordings_of_either_kind(tmp_path):
+    from gcs.feeds import make_adapter, recorded_chunks
+    from gcs.scenario import parse_scenario
+    from planner.schema import load_toml
+
+    doc = load_toml(Path(__file__).parents[2] / "scenarios" / "radar-horizontal.toml")
+    sc = parse_scenario(doc)
+    assert isinstance(make_adapter(sc, feed_format="asterix"), AsterixFeedAdapter)
+    assert isinstance(make_adapter(sc), JsonFeedAdapter)
+    plain = parse_scenario(load_toml(Path(__file__).parents[2] / "scenarios" / "paper-horizontal.toml"))
+    with pytest.raises(ValueError, match='no \\[sensor\\] kind = "radar"'):
+        make_adapter(plain, feed_format="asterix")
+    with pytest.raises(ValueError, match="feed format"):
+        make_adapter(sc, feed_format="xml")
+    raw = north(1.0) + plot(1.2, 9000.0, 30.0) + north(2.0)
+    kind, chunks = recorded_chunks(raw + b"\x30\x00")
+    assert kind == "asterix" and chunks == [north(1.0), plot(1.2, 9000.0, 30.0), north(2.0), b"\x30\x00"]
+    kind, chunks = recorded_chunks(b'\n{"a": 1}\n\n{"b": 2}\n')
+    assert kind == "json" and chunks == [b'{"a": 1}', b'{"b": 2}']

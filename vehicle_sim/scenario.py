@@ -199,23 +199,25 @@ def parse_sensor(root: Table) -> SensorConfig:
             if t.has(key):
                 raise ScenarioError(t.key(key), f"a radar sensor takes {instead} instead")
         radar = parse_radar(t)
+        name = t.string("name", d.name)
+        if not name:   # before SensorConfig, whose own check would raise a bare ValueError
+            raise ScenarioError(t.key("name"), "must not be empty")
         cfg = SensorConfig(rate_hz=1.0 / radar.rotation_period_s,
                            p_detect=t.number("p_detect", d.p_detect, min=0.0, max=1.0),
                            clutter_rate=t.number("clutter_rate", d.clutter_rate, min=0.0, max=1000.0),
-                           name=t.string("name", d.name), kind=kind, radar=radar)
-        if not cfg.name:
-            raise ScenarioError(t.key("name"), "must not be empty")
+                           name=name, kind=kind, radar=radar)
         t.done()
         return cfg
+    name = t.string("name", d.name)
+    if not name:
+        raise ScenarioError(t.key("name"), "must not be empty")
     cfg = SensorConfig(
         rate_hz=t.number("rate_hz", d.rate_hz, gt=0.0, max=100.0),
         p_detect=t.number("p_detect", d.p_detect, min=0.0, max=1.0),
         sigma_m=t.number("sigma_m", d.sigma_m, min=0.0, max=10000.0),
         clutter_rate=t.number("clutter_rate", d.clutter_rate, min=0.0, max=1000.0),
-        name=t.string("name", d.name),
+        name=name,
     )
-    if not cfg.name:
-        raise ScenarioError(t.key("name"), "must not be empty")
     t.done()
     return cfg
 

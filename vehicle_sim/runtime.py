@@ -15,7 +15,8 @@ Link modes
 
 Faults: killed agents send and answer nothing; link-loss windows drop every datagram of
 the agent's link, both directions; ``packet_loss`` drops each datagram with that
-probability, drawn from the world's seeded ``rng_links``.
+probability, drawn from the world's seeded ``rng_links``; a rebooting autopilot sends and
+answers nothing until it is back, then starts with fresh MAVLink state (``Vehicle.reboot``).
 """
 
 from __future__ import annotations
@@ -214,6 +215,8 @@ class SimRuntime:
             return True
         if self.faults.link_loss and self.faults.link_down(i, w.t):
             return True
+        if self.faults.reboots and self.faults.autopilot_down(i, w.t):
+            return True
         if self.faults.packet_loss > 0 and w.rng_links.random() < self.faults.packet_loss:
             return True
         return False
@@ -311,6 +314,9 @@ class SimRuntime:
     # -- outputs -------------------------------------------------------------------------
     def _emit(self) -> None:
         w = self.world
+        for i in w.drain_booted():
+            if self.vehicles:
+                self.vehicles[i].reboot()
         for ev in w.drain_reached():
             if self.vehicles:
                 self.vehicles[ev.agent].on_reached(ev.seq)

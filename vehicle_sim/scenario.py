@@ -24,6 +24,7 @@ __all__ = [
     "FaultConfig",
     "KillEvent",
     "LinkLossWindow",
+    "RebootEvent",
     "SENSOR_KINDS",
     "SensorConfig",
     "SimScenario",
@@ -124,6 +125,29 @@ class LinkLossWindow:
 
 
 @dataclass(frozen=True)
+class RebootEvent:
+    """At simulated time ``t`` the autopilot of agent ``agent`` (0-based) restarts in flight:
+    for ``down_s`` seconds it sends and answers nothing and the aircraft holds its heading
+    and speed; then it comes back with fresh MAVLink state (see ``docs/vehicle_sim.md``)."""
+
+    t: float
+    agent: int
+    down_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not self.t >= 0.0:
+            raise ValueError("t must be >= 0")
+        if self.agent < 0:
+            raise ValueError("agent must be >= 0")
+        if not 0.0 < self.down_s <= 3600.0:
+            raise ValueError("down_s must be in (0, 3600]")
+
+    def down(self, agent: int, time: float) -> bool:
+        """Whether ``agent``'s autopilot is off at simulated ``time`` (s)."""
+        return agent == self.agent and self.t <= time < self.t + self.down_s
+
+
+@dataclass(frozen=True)
 class FaultConfig:
     """Section ``[faults]``.
 
@@ -134,11 +158,13 @@ class FaultConfig:
     packet_loss : float
         Probability in ``[0, 1)`` that any one MAVLink packet (either direction) is
         dropped; drawn from the run's seeded generator.
+    reboots : tuple of RebootEvent
     """
 
     kills: tuple[KillEvent, ...] = ()
     link_loss: tuple[LinkLossWindow, ...] = ()
     packet_loss: float = 0.0
+    reboots: tuple[RebootEvent, ...] = ()
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.packet_loss < 1.0:
@@ -147,6 +173,10 @@ class FaultConfig:
     def link_down(self, agent: int, time: float) -> bool:
         """Whether a link-loss window covers ``agent`` at simulated ``time``."""
         return any(w.covers(agent, time) for w in self.link_loss)
+
+    def autopilot_down(self, agent: int, time: float) -> bool:
+        """Whether ``agent``'s autopilot is rebooting at simulated ``time``."""
+        return any(r.down(agent, time) for r in self.reboots)
 
 
 @dataclass(frozen=True)
@@ -180,9 +210,12 @@ class SimScenario:
         for w in self.faults.link_loss:
             if w.agent is not None and w.agent >= n:
                 raise ValueError(f"link loss names agent {w.agent}, the scenario has {n}")
+        for r in self.faults.reboots:
+            if r.agent >= n:
+                raise ValueError(f"reboot event names agent {r.agent}, the scenario has {n}")
 
 
-FAULT_KINDS = ("kill", "link_loss")
+FAULT_KINDS = ("kill", "link_loss", "reboot")
 
 
 def parse_sensor(root: Table) -> SensorConfig:
@@ -229,19 +262,26 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
 
     - ``kind = "kill"``: ``agent`` (0-based index, required);
     - ``kind = "link_loss"``: ``t_end`` (s, > t) and optional ``agent`` (all agents
-      when absent).
+      when absent);
+    - ``kind = "reboot"``: ``agent`` (required) and optional ``down_s`` (s, in (0, 3600],
+      default 10).
 
     ``packet_loss`` (probability per packet, default 0) applies to every link.
     """
     t = root.table("faults")
     kills: list[KillEvent] = []
     windows: list[LinkLossWindow] = []
+    reboots: list[RebootEvent] = []
     for ev in t.tables("events"):
         kind = ev.string("kind", choices=FAULT_KINDS)
         start = ev.number("t", min=0.0)
         if kind == "kill":
             agent = ev.integer("agent", min=0, max=n_agents - 1)
             kills.append(KillEvent(t=start, agent=agent))
+        elif kind == "reboot":
+            agent = ev.integer("agent", min=0, max=n_agents - 1)
+            down = ev.number("down_s", RebootEvent.down_s, gt=0.0, max=3600.0)
+            reboots.append(RebootEvent(t=start, agent=agent, down_s=down))
         else:
             t_end = ev.number("t_end")
             if not t_end > start:
@@ -250,7 +290,7 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
             windows.append(LinkLossWindow(t=start, t_end=t_end, agent=agent))
         ev.done()
     cfg = FaultConfig(kills=tuple(kills), link_loss=tuple(windows),
-                      packet_loss=t.number("packet_loss", 0.0, min=0.0, lt=1.0))
+                      packet_loss=t.number("packet_loss", 0.0, min=0.0, lt=1.0), reboots=tuple(reboots))
     t.done()
     return cfg
 

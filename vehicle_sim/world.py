@@ -90,6 +90,10 @@ class World:
         self._reached: list[Reached] = []
         self._kills = sorted(scenario.faults.kills, key=lambda k: k.t)
         self.killed_at: dict[int, float] = {}
+        # Autopilot reboots: (time, agent, "off" | "on"), in time order.
+        self._reboots = sorted([(r.t, r.agent, "off") for r in scenario.faults.reboots]
+                               + [(r.t + r.down_s, r.agent, "on") for r in scenario.faults.reboots])
+        self._booted: list[int] = []
         self._lag = self.fleet.loop.ramp_lag_s
         self._apply_kills()
         self._maybe_scan()
@@ -138,6 +142,8 @@ class World:
             self.safety.update(t, f.xy, f.alive, self.targets.xy, self.targets.alive(t))
             if self._kills:
                 self._apply_kills()
+            if self._reboots:
+                self._apply_reboots()
             self._maybe_scan()
         self._reached.extend(events)
         return events
@@ -145,6 +151,24 @@ class World:
     def _apply_kills(self) -> None:
         while self._kills and self._kills[0].t <= self.t + 1e-9:
             self.kill(self._kills.pop(0).agent)
+
+    def _apply_reboots(self) -> None:
+        # Off: no guidance, the aircraft keeps its heading and speed. On: the fresh
+        # autopilot circles where it is (LOITER); the MAVLink layer drains drain_booted().
+        while self._reboots and self._reboots[0][0] <= self.t + 1e-9:
+            _, i, what = self._reboots.pop(0)
+            if not self.fleet.alive[i]:
+                continue
+            if what == "off":
+                self.hold_heading(i)
+            else:
+                self.loiter(i)
+                self._booted.append(i)
+
+    def drain_booted(self) -> list[int]:
+        """Agents whose autopilot came back from a reboot since the last call, in order."""
+        out, self._booted = self._booted, []
+        return out
 
     def _maybe_scan(self) -> None:
         if not self.sensor_on:

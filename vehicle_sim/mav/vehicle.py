@@ -24,6 +24,15 @@ Current item rules (ArduPilot's)
     ``MAV_CMD_DO_SET_MISSION_CURRENT``. After the last item the vehicle circles it and the
     current index stays on it.
 
+Reboot (``[faults]`` ``kind = "reboot"``, :meth:`Vehicle.reboot`)
+    While the autopilot is off the runtime drops everything it would send or receive. It
+    comes back as ArduPlane does after a reboot that reset its storage: the mission is
+    cleared (home only), current item 0, LOITER where it is, ``time_boot_ms`` from 0,
+    sequence numbers from 0, no upload in progress. It stays **armed** (a simplification: a
+    real autopilot boots disarmed and cannot be rebooted in flight safely; here the aircraft
+    keeps flying so the ground station's recovery can be tested). Home, stream intervals and
+    the signing state are kept (they live in parameters and storage).
+
 Targeting: messages with ``target_system``/``target_component`` are handled when they name
 this vehicle or broadcast (0). Any exception while handling one message is counted and
 the message dropped, so no datagram can stop the vehicle.
@@ -110,17 +119,19 @@ class Vehicle:
         self.world = world
         self.frame = frame
         self._send_bytes = send
-        self.mav = mavlink.MAVLink(_Writer(self._write), srcSystem=self.sysid, srcComponent=self.compid)
         self.signer = signer
-        if signer is not None:
-            signer.attach(self.mav)
+        self.mav = self._new_encoder()
         self.mode = AUTO
         self.armed = True
         self.current = 0
         self.errors = 0
         self.handled = 0
+        self.reboots = 0
+        #: Simulated time (s) of the last boot: ``time_boot_ms`` counts from it.
+        self.boot_t = 0.0
         self.last_gcs_heartbeat: float | None = None
         self._clock = clock
+        self._capacity = capacity
         home_xy = world.start_xy[index]
         lat, lon, _ = frame.enu_to_geodetic(float(home_xy[0]), float(home_xy[1]), 0.0)
         self.home_latlon = (float(lat), float(lon))
@@ -132,6 +143,31 @@ class Vehicle:
         #: message id -> interval in world steps (0: off); and the step each is next due.
         self.interval_steps = {k: max(1, int(round(v / STEP_S))) for k, v in DEFAULT_INTERVALS_S.items()}
         self.next_due = {k: 0 for k in DEFAULT_INTERVALS_S}
+
+    def _new_encoder(self):
+        mav = mavlink.MAVLink(_Writer(self._write), srcSystem=self.sysid, srcComponent=self.compid)
+        if self.signer is not None:
+            self.signer.attach(mav)
+        return mav
+
+    def reboot(self) -> None:
+        """The autopilot is back from a restart: fresh MAVLink state (module docstring).
+
+        The aircraft's guidance (LOITER where it is) is set by the world, which also held
+        its heading while the autopilot was off.
+        """
+        self.mav = self._new_encoder()
+        self.missions = MissionServer(self.mav, self._send_msg, home=self._home_item,
+                                      on_change=self._mission_changed, capacity=self._capacity, clock=self._clock)
+        self.mode = LOITER
+        self.armed = True
+        self.current = 0
+        self._nav_seqs = []
+        self._after_ack = []
+        self.last_gcs_heartbeat = None
+        self.boot_t = self.world.t
+        self.reboots += 1
+        self.send_heartbeat()
 
     # -- transmit ------------------------------------------------------------------------
     def _write(self, buf) -> None:
@@ -150,7 +186,7 @@ class Vehicle:
 
     @property
     def t_boot_ms(self) -> int:
-        return int(round(self.world.t * 1000.0))
+        return int(round((self.world.t - self.boot_t) * 1000.0))
 
     # -- state helpers -------------------------------------------------------------------
     def _home_item(self) -> MissionItem:

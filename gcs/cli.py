@@ -44,7 +44,8 @@ def _parser() -> argparse.ArgumentParser:
     off.add_argument("--duration", type=float, default=None, help="override [run] duration_s")
 
     track = sub.add_parser("track", help="run both trackers over a recorded feed")
-    track.add_argument("feed", type=Path, help="feed v1 .jsonl file")
+    track.add_argument("feed", type=Path,
+                       help="a recorded feed: feed.jsonl (feed v1 and polar-scan lines), or raw ASTERIX datablocks")
     track.add_argument("--scenario", type=Path, required=True)
     track.add_argument("--out", type=Path, metavar="TRACKS.jsonl", help="default: stdout")
     track.add_argument("--journal", type=Path, metavar="brain.jsonl",
@@ -57,6 +58,12 @@ def _parser() -> argparse.ArgumentParser:
                           "udpout:HOST:PORT, tcp:HOST:PORT; default udpin:127.0.0.1:14550+10i per vehicle")
     run.add_argument("--feed-listen", default=f"127.0.0.1:{DEFAULT_FEED_PORT}", metavar="HOST:PORT",
                      help=f"UDP address of the feed (default 127.0.0.1:{DEFAULT_FEED_PORT}, loopback only)")
+    run.add_argument("--feed-format", choices=("json", "asterix"), default="json",
+                     help="feed v1 JSON (default), or a radar's ASTERIX CAT034/CAT048 (needs [sensor] kind = "
+                          "\"radar\"; docs/asterix.md)")
+    run.add_argument("--feed-multicast", metavar="GROUP",
+                     help="join this IPv4 multicast group; the HOST of --feed-listen is the interface to join on")
+    _asterix_options(run)
     run.add_argument("--feed-replay", type=Path, metavar="FEED.jsonl", help="replay a recorded feed instead")
     run.add_argument("--replay-speedup", type=float, default=1.0, metavar="K",
                      help="feed seconds per wall second of --feed-replay (default 1; inf: as fast as read)")
@@ -84,13 +91,38 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--verify", action="store_true", help="verify every upload by downloading it back")
     demo.add_argument("--keep-going", action="store_true",
                       help="do not stop when the mission is complete; fly on until --duration")
+    demo.add_argument("--feed-format", choices=("json", "asterix"), default=None,
+                      help="the simulator's feed (default: asterix for a radar scenario, else json)")
+    demo.add_argument("--feed-multicast", metavar="GROUP",
+                      help="send the feed to this multicast group on the loopback interface (e.g. 239.255.48.1)")
     _signing_options(demo)
     _feed_key_option(demo)
 
     bench = sub.add_parser("bench", help="benchmark tables, peers side by side")
-    bench.add_argument("which", nargs="?", default="all", choices=("all", "planner", "tracker", "sim", "mission", "soak"))
+    bench.add_argument("which", nargs="?", default="all",
+                       choices=("all", "planner", "tracker", "sim", "mission", "soak", "radar"))
     bench.add_argument("rest", nargs=argparse.REMAINDER, help="options passed to the benchmark")
     return p
+
+
+def _asterix_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scan-grouping", choices=("auto", "north-marker", "window"), default="auto",
+                   help="ASTERIX plots into scans: by CAT034 north markers, by time windows, or auto (windows until "
+                        "the first north marker)")
+    p.add_argument("--scan-window", type=float, metavar="S",
+                   help="window of --scan-grouping window (default: the radar's rotation_period_s)")
+    p.add_argument("--cat048-edition", default=None, metavar="X.Y", help="pinned CAT048 edition (default 1.32)")
+    p.add_argument("--cat034-edition", default=None, metavar="X.Y", help="pinned CAT034 edition (default 1.29)")
+
+
+def _asterix(args):
+    """AsterixOptions from the command line (ValueError on a bad value)."""
+    from .feeds import AsterixOptions
+
+    d = AsterixOptions()
+    return AsterixOptions(grouping=args.scan_grouping, window_s=args.scan_window,
+                          cat048_edition=args.cat048_edition or d.cat048_edition,
+                          cat034_edition=args.cat034_edition or d.cat034_edition)
 
 
 def _signing_options(p: argparse.ArgumentParser) -> None:
@@ -228,24 +260,29 @@ def _cmd_track(args) -> int:
         return EXIT_USAGE
     if args.journal is not None:
         return _track_journal(args, scenario, lines)
-    validator = FeedValidator(frame=scenario.mission.area.origin)
+    from .feeds import make_adapter, recorded_chunks
+
+    # feed.jsonl (feed v1 and polar-scan lines) or a raw ASTERIX recording (e.g. feed.ast).
+    kind, chunks = recorded_chunks(args.feed.read_bytes())
+    try:
+        adapter = make_adapter(scenario, feed_format=kind, validator=FeedValidator(frame=scenario.mission.area.origin))
+    except ValueError as exc:
+        print(f"swarm-gcs: {args.feed}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     pair = TrackerPair(scenario.tracker_agents, scenario.tracker_targets, bounds=scenario.mission.area.bounds_m,
                        rng=np.random.default_rng(scenario.run.seed))
     out = open(args.out, "w", encoding="utf-8") if args.out else sys.stdout
     try:
-        for text in lines:
-            if not text.strip():
-                continue
-            scan = validator.accept(text)
-            if scan is None:
-                continue
-            agents, targets = pair.step(scan.t, scan.detections)
-            out.write(json.dumps(estimates_line(scan.t, agents, targets)) + "\n")
+        for chunk in chunks + [None]:
+            for fs in (adapter.accept(chunk) if chunk is not None else adapter.flush()):
+                scan = fs.scan
+                agents, targets = pair.step(scan.t, scan.detections, polar=scan.polar)
+                out.write(json.dumps(estimates_line(scan.t, agents, targets)) + "\n")
     finally:
         if out is not sys.stdout:
             out.close()
-    rejected = ", ".join(f"{k} {v}" for k, v in sorted(validator.rejected.items())) or "none"
-    print(f"{validator.accepted} scans tracked; rejected: {rejected}", file=sys.stderr)
+    rejected = ", ".join(f"{k} {v}" for k, v in sorted(adapter.rejected.items())) or "none"
+    print(f"{adapter.accepted} scans tracked; rejected: {rejected}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -264,11 +301,19 @@ def _track_journal(args, scenario, lines) -> int:
     from .journal import JournalError, read_jsonl, replay_journal
     from .offline import estimates_line
 
-    validator = FeedValidator(frame=scenario.mission.area.origin)
+    from .feeds import JsonFeedAdapter
+
+    # feed v1 and polar-scan lines alike, with the order rule of the live run.
+    reader = JsonFeedAdapter(FeedValidator(frame=scenario.mission.area.origin))
+
+    def decode(line):
+        got = reader.accept(line)
+        return got[0].scan if got else None
+
     try:
         # Bytes, split as the live run wrote them (str.splitlines would also split on U+2028).
         feed_lines = args.feed.read_bytes().splitlines()
-        rep = replay_journal(scenario, read_jsonl(args.journal), feed_lines, decode=validator.accept,
+        rep = replay_journal(scenario, read_jsonl(args.journal), feed_lines, decode=decode,
                              rng_factory=lambda: np.random.default_rng(scenario.run.seed))
     except (JournalError, OSError) as exc:
         print(f"swarm-gcs: journal: {exc}", file=sys.stderr)
@@ -307,8 +352,15 @@ def _cmd_run(args) -> int:
     try:
         if not args.replay_speedup > 0:
             raise ValueError("--replay-speedup must be > 0")
+        asterix = _asterix(args)
+        if args.feed_format == "asterix":
+            if scenario.radar is None:
+                raise ValueError('--feed-format asterix needs the radar\'s site: [sensor] kind = "radar" in the scenario')
+            if args.feed_replay:
+                raise ValueError("--feed-replay reads feed.jsonl recordings (polar-scan lines included): "
+                                 "leave --feed-format at json")
         feed = (JsonlReplay(args.feed_replay, speedup=args.replay_speedup) if args.feed_replay
-                else UdpFeed(*_host_port(args.feed_listen)))
+                else UdpFeed(*_host_port(args.feed_listen), multicast_group=args.feed_multicast))
     except (ValueError, OSError) as exc:
         print(f"swarm-gcs: feed: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -316,7 +368,8 @@ def _cmd_run(args) -> int:
     opts = LiveOptions(connect=tuple(urls), out=out, duration_s=args.duration, wall_timeout_s=args.wall_timeout,
                        discover_s=args.discover, verify=args.verify, start_vehicles=not args.no_start,
                        brain=BrainConfig(position_source=args.position_source), feed_key=feed_key,
-                       resume=args.resume, stop_on_complete=not args.keep_going)
+                       resume=args.resume, stop_on_complete=not args.keep_going, feed_format=args.feed_format,
+                       asterix=asterix)
     try:
         hub = MavlinkHub(urls, tlog_dir=out, signing=signing)
     except ValueError as exc:  # a malformed --connect URL
@@ -356,7 +409,8 @@ def _cmd_demo(args) -> int:
     scenario = args.scenario or BUNDLED / "paper-horizontal.toml"
     return run_demo(scenario, speedup=args.speedup, out=_run_dir(args.out), duration_s=args.duration,
                     verify=args.verify, signing=signing, signing_key_path=args.signing_key,
-                    feed_key=feed_key, feed_key_path=args.feed_key, keep_going=args.keep_going)
+                    feed_key=feed_key, feed_key_path=args.feed_key, keep_going=args.keep_going,
+                    feed_format=args.feed_format, multicast_group=args.feed_multicast)
 
 
 def _cmd_bench(args) -> int:

@@ -52,8 +52,13 @@ def free_port_base(n: int, *, start: int = 24550, stop: int = 60000, step: int =
 
 def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s: float | None = None,
              verify: bool = False, out_stream=sys.stdout, signing=None, signing_key_path: Path | None = None,
-             feed_key: bytes | None = None, feed_key_path: Path | None = None, keep_going: bool = False) -> int:
+             feed_key: bytes | None = None, feed_key_path: Path | None = None, keep_going: bool = False,
+             feed_format: str | None = None, multicast_group: str | None = None) -> int:
     """Run the demo; returns the exit code of ``swarm-gcs run``'s part (0 on success).
+
+    ``feed_format`` is the simulator's feed (default: ``asterix`` for a scenario with a
+    radar, ``json`` otherwise); with ``multicast_group`` the feed goes to that group on the
+    loopback interface and the ground station joins it there.
 
     With ``signing`` (a ``gcs.mavlink.SigningConfig``) the hub signs, and the simulator
     child gets ``--signing-key signing_key_path`` (its state file beside the key). With
@@ -71,12 +76,16 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     base = free_port_base(n)
-    feed = UdpFeed("127.0.0.1", free_udp_port())
+    fmt = feed_format or ("asterix" if scenario.radar is not None else "json")
+    feed = UdpFeed("127.0.0.1", free_udp_port(), multicast_group=multicast_group)
+    dest = multicast_group or "127.0.0.1"
     urls = [f"udpin:127.0.0.1:{base + 10 * i}" for i in range(n)]
     hub = MavlinkHub(urls, tlog_dir=out, signing=signing)
     cmd = [sys.executable, "-m", "vehicle_sim.cli", str(scenario_path), "--speedup", str(speedup),
-           "--port-base", str(base), "--feed", f"127.0.0.1:{feed.address[1]}", "--out", str(out / "sim"),
-           "--duration", str(duration + 30.0)]
+           "--port-base", str(base), "--feed", f"{dest}:{feed.address[1]}", "--out", str(out / "sim"),
+           "--duration", str(duration + 30.0), "--feed-format", fmt]
+    if multicast_group:
+        cmd += ["--feed-interface", "127.0.0.1"]
     if signing is not None:
         if signing_key_path is None:
             raise ValueError("signing needs signing_key_path for the simulator")
@@ -85,8 +94,8 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
         if feed_key_path is None:
             raise ValueError("feed_key needs feed_key_path for the simulator")
         cmd += ["--feed-key", str(feed_key_path)]
-    print(f"demo: {scenario_path.name}, {n} vehicles on udp 127.0.0.1:{base}+10i, feed on "
-          f"127.0.0.1:{feed.address[1]}, speedup {speedup:g}", file=out_stream, flush=True)
+    print(f"demo: {scenario_path.name}, {n} vehicles on udp 127.0.0.1:{base}+10i, {fmt} feed on "
+          f"{dest}:{feed.address[1]}, speedup {speedup:g}", file=out_stream, flush=True)
     sim_log = open(out / "sim.log", "w")
     child = None
     try:
@@ -94,7 +103,8 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
         child = subprocess.Popen(cmd, stdout=sim_log, stderr=subprocess.STDOUT, env=dict(os.environ, MAVLINK20="1"))
         opts = LiveOptions(connect=tuple(urls), out=out, duration_s=duration,
                            wall_timeout_s=duration / speedup + 60.0, discover_s=20.0, verify=verify,
-                           brain=BrainConfig(), feed_key=feed_key, stop_on_complete=not keep_going)
+                           brain=BrainConfig(), feed_key=feed_key, stop_on_complete=not keep_going,
+                           feed_format=fmt)
         run = run_live(scenario, scenario_path, feed, hub, opts, out_stream=out_stream)
         rc = 0 if run.completed else 1
         print(f"demo: {'mission complete' if run.completed else 'mission NOT complete'} "

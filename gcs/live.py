@@ -27,6 +27,7 @@ import numpy as np
 
 from .brain import Brain, BrainConfig, MissionOrder, VehicleState
 from .feed import FeedValidator
+from .feeds import FeedAdapter, JsonFeedAdapter, make_adapter
 from .journal import JOURNAL_NAME, JournalError, JournalWriter, read_jsonl, replay_journal, trim_partial_line
 from .mavlink.events import LinkLost, LinkRestored, VehicleDiscovered
 from .reconcile import Reconciler
@@ -71,6 +72,11 @@ class LiveOptions:
         Period (wall s) of the ``health`` events: memory, threads, counters.
     status_period_s : float
         Status line period (wall s); 0 for none.
+    feed_format : {"json", "asterix"}
+        What the feed carries: feed v1 JSON (and recorded ``polar-scan`` lines), or a
+        radar's ASTERIX CAT034/CAT048 (the scenario's ``[sensor] kind = "radar"``).
+    asterix : gcs.feeds.AsterixOptions, optional
+        How ASTERIX plots are grouped and decoded (default options).
     """
 
     connect: tuple[str, ...]
@@ -86,6 +92,8 @@ class LiveOptions:
     resume: bool = False
     stop_on_complete: bool = True
     health_period_s: float = 10.0
+    feed_format: str = "json"
+    asterix: object | None = None
 
 
 class FeedClock:
@@ -200,10 +208,11 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
     n = len(mission.agents)
     run = LiveRun()
     validator = FeedValidator(frame=frame, key=options.feed_key)
+    adapter = make_adapter(scenario, feed_format=options.feed_format, validator=validator, asterix=options.asterix)
     replay = None
     if options.resume:
         # Before the recorder opens (and appends to) anything: rebuild from what is on disk.
-        replay = _rebuild(scenario, out, validator)
+        replay = _rebuild(scenario, out, adapter)
     rec = _Recorder(out)
     if replay is None:
         (out / "scenario.toml").write_text(Path(scenario_path).read_text())
@@ -375,19 +384,26 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             if options.wall_timeout_s is not None and now - wall0 > options.wall_timeout_s:
                 run.ended_by = "wall timeout"
                 break
-            for data in feed.poll(0.05):
-                scan = validator.accept(data)
-                if scan is None:
-                    n_bad = sum(validator.rejected.values())
-                    # Every refusal is counted; the first ones, then one in a hundred, are logged.
-                    if n_bad <= 5 or n_bad % 100 == 0:
-                        rec.event("feed-rejected", reason=validator.last_error, count=n_bad)
-                        say(f"feed: refused a datagram ({validator.last_error}); {n_bad} refused so far")
-                    continue
-                fclock.on_scan(scan.t, clock())
-                for o in step_scan(scan, data):
-                    submit(o)
-                record_replans()
+            datagrams = feed.poll(0.05)
+            for data in datagrams:
+                n_was = sum(adapter.rejected.values())
+                got = adapter.accept(data)
+                n_bad = sum(adapter.rejected.values())
+                # Every refusal is counted; the first ones, then one in a hundred, are logged.
+                if n_bad > n_was and (n_bad <= 5 or n_bad // 100 > n_was // 100):
+                    rec.event("feed-rejected", reason=adapter.last_error, count=n_bad)
+                    say(f"feed: refused a datagram ({adapter.last_error}); {n_bad} refused so far")
+                for fs in got:
+                    fclock.on_scan(fs.scan.t, clock())
+                    for o in step_scan(fs.scan, fs.record):
+                        submit(o)
+                    record_replans()
+            if not datagrams and getattr(feed, "finished", False):
+                # A recording ended: the scan being assembled (ASTERIX time windows) is complete.
+                for fs in adapter.flush():
+                    for o in step_scan(fs.scan, fs.record):
+                        submit(o)
+                    record_replans()
             now = clock()
             if now >= next_tel:
                 next_tel = now + 0.25
@@ -406,11 +422,11 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             reap(now)
             if options.status_period_s and now >= next_status:
                 next_status = now + options.status_period_s
-                say(_status_line(brain, hub, validator, fclock, n, len(run.uploads), len(in_flight)))
+                say(_status_line(brain, hub, adapter, fclock, n, len(run.uploads), len(in_flight)))
             if options.health_period_s and now >= next_health:
                 next_health = now + options.health_period_s
-                rec.event("health", **_health(), t=brain.t, scans=validator.accepted,
-                          rejected=sum(validator.rejected.values()), uploads=len(run.uploads),
+                rec.event("health", **_health(), t=brain.t, scans=adapter.accepted,
+                          rejected=sum(adapter.rejected.values()), uploads=len(run.uploads),
                           in_flight=len(in_flight), pending=len(pending))
             if brain.mission_complete and not run.completed:
                 run.completed = True
@@ -442,8 +458,7 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
             "feed_time_s": brain.t,
             "wall_s": round(clock() - wall0, 3),
             **{f"end_{k}": v for k, v in _health().items()},
-            "scans_accepted": validator.accepted,
-            "scans_rejected": dict(validator.rejected),
+            **adapter.status(),   # scans_accepted, scans_rejected (and the ASTERIX counters)
             "replans": max(0, len(brain.replans) - 1),
             "uploads": len(run.uploads),
             "uploads_failed": sum(1 for u in run.uploads if not u["ok"]),
@@ -471,11 +486,12 @@ def _history(out: Path, frame) -> tuple[list, list]:
     """The run's scans ``(t, detections, all-True mask)`` and tracker lines, from its files
     (both processes of a resumed run)."""
     from .feed import FeedRejected, decode_scan
+    from .feeds import decode_polar_record
 
     scans, estimates = [], []
     for raw in (out / "feed.jsonl").read_bytes().splitlines() if (out / "feed.jsonl").exists() else []:
         try:
-            sc = decode_scan(raw, frame=frame).scan
+            sc = decode_polar_record(raw)[1] if b'"polar-scan"' in raw else decode_scan(raw, frame=frame).scan
         except FeedRejected:
             continue
         scans.append((sc.t, sc.detections, np.ones(len(sc.detections), dtype=bool)))
@@ -505,11 +521,13 @@ def _flies_mission(mode: str | None) -> bool:
     return bool(mode) and mode.upper() in ("AUTO", "MISSION")
 
 
-def _rebuild(scenario, out: Path, validator: FeedValidator):
+def _rebuild(scenario, out: Path, adapter: FeedAdapter):
     """The brain of the run recorded in ``out``, rebuilt from its journal and feed.
 
-    The validator is fed every recorded scan, so its order state (last ``seq`` per sensor)
-    refuses anything the killed process already accepted.
+    The recorded scans go through a JSON adapter (feed v1 and ``polar-scan`` lines): the
+    live one itself for a JSON feed, so its order state (last ``seq`` per sensor) refuses
+    anything the killed process already accepted; an ASTERIX adapter carries on the
+    recorded numbering and clock (:meth:`gcs.feeds.AsterixFeedAdapter.continue_after`).
 
     Raises
     ------
@@ -523,8 +541,19 @@ def _rebuild(scenario, out: Path, validator: FeedValidator):
     feed_path = out / "feed.jsonl"
     lines = [x for x in feed_path.read_bytes().splitlines()] if feed_path.exists() else []
     seed = scenario.run.seed
-    return replay_journal(scenario, read_jsonl(path), lines, decode=validator.accept,
-                          rng_factory=lambda: np.random.default_rng(seed))
+    reader = adapter if isinstance(adapter, JsonFeedAdapter) else JsonFeedAdapter(FeedValidator(
+        frame=scenario.mission.area.origin))
+    rebuilt = replay_journal(scenario, read_jsonl(path), lines, decode=lambda line: _first_scan(reader, line),
+                             rng_factory=lambda: np.random.default_rng(seed))
+    last = next((x for x in reversed(lines) if b'"polar-scan"' in x), None)
+    if last is not None and hasattr(adapter, "continue_after"):
+        adapter.continue_after(last)
+    return rebuilt
+
+
+def _first_scan(adapter: FeedAdapter, line: bytes):
+    got = adapter.accept(line)
+    return got[0].scan if got else None
 
 
 def _heard(hub, n: int) -> set[int]:

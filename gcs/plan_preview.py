@@ -8,7 +8,7 @@ figure in the style of the paper's Figures 1-2 (``--plot``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,12 +41,25 @@ class InitialPlan:
 
 
 def initial_plan(scenario: Scenario, *, workers: int | None = None) -> InitialPlan:
-    """Plan from the launch points to the targets' nominal positions."""
+    """Plan from the launch points to the nominal positions of the targets present at the
+    start (``t_birth <= 0 < t_death``), as the ground station's first plan does; targets
+    born later are listed as unassigned. Target indices are the scenario's."""
     grid = build_occupancy(scenario.mission)
     planner = StatPlanner(grid, scenario.planner, workers=workers)
+    targets = scenario.mission.targets
     agent_xy = np.array([[a.x, a.y] for a in scenario.mission.agents], dtype=float)
-    target_xy = np.array([[t.x, t.y] for t in scenario.mission.targets], dtype=float)
-    return InitialPlan(scenario, grid, planner.plan(agent_xy, target_xy))
+    present = [k for k, t in enumerate(targets) if t.t_birth <= 0.0 < t.t_death]
+    target_xy = np.array([[targets[k].x, targets[k].y] for k in present], dtype=float).reshape(-1, 2)
+    plan = planner.plan(agent_xy, target_xy)
+    if len(present) == len(targets):
+        return InitialPlan(scenario, grid, plan)
+    cost = np.full((len(agent_xy), len(targets)), np.inf)
+    cost[:, present] = plan.cost
+    later = [k for k in range(len(targets)) if k not in present]
+    plan = replace(plan, assignments=tuple(replace(ap, target=present[ap.target]) for ap in plan.assignments),
+                   unassigned_targets=tuple(sorted([present[k] for k in plan.unassigned_targets] + later)),
+                   cost=cost)
+    return InitialPlan(scenario, grid, plan)
 
 
 def missions_of(ip: InitialPlan) -> dict[int, tuple[MissionItem, ...]]:

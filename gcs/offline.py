@@ -18,11 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.radar import RadarGeometry
 from vehicle_sim.feed import encode_scan
 from vehicle_sim.scenario import load_sim_scenario
 from vehicle_sim.world import World
 
 from .brain import Brain, BrainConfig, MissionOrder, ScanInput, VehicleState
+from .brain.events import PolarPlots
 from .evaluation import MissionJudge, TrackingScore, summarise
 from .scenario import Scenario, load_scenario
 
@@ -115,6 +117,9 @@ def run_offline(scenario_path, *, seed: int | None = None, truth_planning: bool 
 
     # The trackers' stream is separate from the world's, so truth planning and tracking
     # runs of the same seed see the same world.
+    # A radar's scans reach the brain as its plots (range, azimuth), as the live ground
+    # station's ASTERIX feed hands them over.
+    radar = RadarGeometry(sc.radar, sc.mission.area.origin) if sc.radar is not None else None
     brain = Brain(sc, rng=np.random.default_rng([seed, 0x6C4D]), config=brain_config, grid=world.grid,
                   truth_oracle=oracle if truth_planning else None)
     judge = MissionJudge(n, m, radius_m=sc.planner.acceptance_radius_m)
@@ -148,7 +153,7 @@ def run_offline(scenario_path, *, seed: int | None = None, truth_planning: bool 
         truths = world.drain_truth()  # the true state at each scan's instant, one per scan
         for s, snap in zip(scans, truths):
             t0 = time.perf_counter()
-            orders = brain.on_scan(ScanInput(s.t, s.seq, s.detections))
+            orders = brain.on_scan(_scan_input(s, radar))
             brain_s.append(time.perf_counter() - t0)
             apply(orders)
             truth_agents = {a["id"]: np.array([a["x"], a["y"]]) for a in snap["agents"] if a["alive"]}
@@ -216,6 +221,15 @@ def run_offline(scenario_path, *, seed: int | None = None, truth_planning: bool 
                                   "agents_card": [score_agents.n_est, score_agents.n_true],
                                   "targets_card": [score_targets.n_est, score_targets.n_true]}
     return run
+
+
+def _scan_input(s, radar: RadarGeometry | None) -> ScanInput:
+    """The brain's input of a simulated scan; with the radar's polar plots for a radar."""
+    if radar is None:
+        return ScanInput(s.t, s.seq, s.detections)
+    rng, az = radar.mission_polar(s.detections)
+    polar = PolarPlots(radar.xy, rng, az, radar.radar.sigma_range_m, radar.radar.sigma_azimuth_rad)
+    return ScanInput(s.t, s.seq, polar.cartesian(), polar=polar)
 
 
 def run_seeds(scenario_path, *, seeds, truth_planning: bool = False, brain_config: BrainConfig | None = None,

@@ -169,8 +169,8 @@ def test_seeded_corpus_flood_while_a_simulated_vehicle_talks_and_an_upload_verif
                         # Flow control: at most 64 of ours unread by the hub, so the kernel's
                         # receive buffer never overflows and the counts below are exact.
                         while time.monotonic() < t_end:
-                            got = hub.link_stats()[url].rx_datagrams - before.rx_datagrams
-                            if k - (got - (sim_link.tx_packets - sim_tx0)) < 64:
+                            got = hub.link_stats()[url].rx_datagrams - sim_link.tx_packets
+                            if k - got < 64:
                                 break
                             time.sleep(0.0005)
                         junk.sendto(d, ("127.0.0.1", port))
@@ -182,8 +182,8 @@ def test_seeded_corpus_flood_while_a_simulated_vehicle_talks_and_an_upload_verif
                 finally:
                     junk.close()
 
-            sim_tx0 = sim_link.tx_packets
-            rx0 = before.rx_datagrams
+            # The hub was up before the simulator: it has heard nothing but the vehicle and
+            # the corpus, so its totals are compared with the vehicle's own send count.
             flooder = threading.Thread(target=flood, daemon=True)
             flooder.start()
             assert wait_until(lambda: sent[0] >= len(corpus) // 4, timeout_s=30.0)
@@ -202,16 +202,16 @@ def test_seeded_corpus_flood_while_a_simulated_vehicle_talks_and_an_upload_verif
             assert [(it.x, it.y, it.z) for it in stored] == [(i.lat_e7, i.lon_e7, i.alt) for i in items]
             assert sent[0] == len(corpus)
             # Every datagram read (ours and the vehicle's): then the counts are exact.
-            assert wait_until(lambda: hub.link_stats()[url].rx_datagrams - rx0
-                              >= len(corpus) + sim_link.tx_packets - sim_tx0 - 50, timeout_s=10.0)
+            assert wait_until(lambda: hub.link_stats()[url].rx_datagrams
+                              >= len(corpus) + sim_link.tx_packets - 50, timeout_s=10.0)
             sim.stop()  # the vehicle falls silent: now every count can be compared exactly
-            sim_tx = sim_link.tx_packets - sim_tx0
-            assert wait_until(lambda: hub.link_stats()[url].rx_datagrams - rx0 == len(corpus) + sim_tx,
+            sim_tx = sim_link.tx_packets
+            assert wait_until(lambda: hub.link_stats()[url].rx_datagrams == len(corpus) + sim_tx,
                               timeout_s=5.0), (hub.link_stats()[url], len(corpus), sim_tx)
             after = hub.link_stats()[url]
-            assert after.rx_bad - before.rx_bad == ref_bad
+            assert after.rx_bad == ref_bad
             # every vehicle datagram is one message; the stray valid frames decode too
-            assert after.rx_messages - before.rx_messages == sim_tx + valid_frames
+            assert after.rx_messages == sim_tx + valid_frames
             # The hub kept its vehicle and only it; nothing raised, the thread is alive.
             assert hub.running and hub.errors == 0
             assert sorted(hub.vehicles()) == [1]

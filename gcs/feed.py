@@ -116,6 +116,21 @@ class FeedValidator:
         self._last: dict[str, tuple[int, float]] = {}
         self.last_error: str | None = None
 
+    def authenticate(self, raw: bytes) -> None:
+        """Raise :class:`FeedRejected` unless ``raw`` carries a valid ``mac`` (no-op without a key).
+
+        For other objects carried by the same feed (``gcs.feeds`` polar-scan lines), so a
+        keyed feed refuses them unsigned too.
+        """
+        if self._key is None:
+            return
+        if len(raw) > MAX_DATAGRAM:
+            raise FeedRejected("oversize", f"{len(raw)} bytes > {MAX_DATAGRAM}")
+        try:
+            verify_datagram(raw, self._key)
+        except MacError as exc:
+            raise FeedRejected(exc.reason, str(exc)) from None
+
     def accept(self, data: bytes | str) -> ScanInput | None:
         """The scan if it is well-formed and newer than the last one of its sensor; else None."""
         try:

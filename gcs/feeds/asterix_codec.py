@@ -37,6 +37,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 from asterix.base import Bits
 import asterix.generated as gen
@@ -60,6 +61,7 @@ DEFAULT_EDITIONS: dict[int, str] = {cat: eds[0] for cat, eds in SUPPORTED_EDITIO
 NORTH_MARKER, SECTOR_CROSSING = 1, 2
 
 
+@lru_cache(maxsize=None)
 def edition_class(category: int, edition: str):
     """The libasterix class of a supported ``category`` / ``edition`` (e.g. ``48, "1.32"``).
 

@@ -4,7 +4,7 @@ Feed v1 objects go through :class:`gcs.feed.FeedValidator` unchanged (same check
 reasons, same counts). Lines of ``type = "polar-scan"`` (what a run records for radar
 plots, :mod:`gcs.feeds.polar_record`) are validated here with the same order rule per
 sensor (``seq`` increasing, ``t`` not decreasing), so a recorded ASTERIX run replays
-through the same adapter as a JSON one.
+through the same adapter as a JSON one; with a feed key they need a valid ``mac`` too.
 """
 
 from __future__ import annotations
@@ -59,6 +59,8 @@ class JsonFeedAdapter(FeedAdapter):
 
     def _accept_polar(self, raw: bytes) -> list[FeedScan]:
         try:
+            # A keyed feed takes nothing unsigned, polar-scan lines included.
+            self.validator.authenticate(raw)
             sensor, scan = decode_polar_record(raw)
             last = self._last.get(sensor)
             if last is not None:

@@ -217,3 +217,16 @@ def test_make_adapter_and_recordings_of_either_kind(tmp_path):
     assert kind == "asterix" and chunks == [north(1.0), plot(1.2, 9000.0, 30.0), north(2.0), b"\x30\x00"]
     kind, chunks = recorded_chunks(b'\n{"a": 1}\n\n{"b": 2}\n')
     assert kind == "json" and chunks == [b'{"a": 1}', b'{"b": 2}']
+
+
+def test_a_keyed_json_feed_refuses_unsigned_polar_scans():
+    from gcs.feed_auth import sign_datagram
+
+    ad = AsterixFeedAdapter(RADAR, FRAME)
+    line = feed(ad, [north(3.0)])[0].record
+    key = bytes(range(32))
+    keyed = JsonFeedAdapter(FeedValidator(frame=FRAME, key=key))
+    assert keyed.accept(line) == [] and keyed.rejected == {"unauthenticated": 1}
+    tampered = sign_datagram(line, key).replace(b'"seq":0', b'"seq":7')
+    assert keyed.accept(tampered) == [] and keyed.rejected["bad-mac"] == 1
+    assert len(keyed.accept(sign_datagram(line, key))) == 1

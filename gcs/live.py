@@ -27,7 +27,7 @@ import numpy as np
 
 from .brain import Brain, BrainConfig, MissionOrder, VehicleState
 from .feed import FeedValidator
-from .feeds import FeedAdapter, JsonFeedAdapter, make_adapter
+from .feeds import AsterixOptions, FeedAdapter, JsonFeedAdapter, make_adapter
 from .journal import JOURNAL_NAME, JournalError, JournalWriter, read_jsonl, replay_journal, trim_partial_line
 from .mavlink.events import LinkLost, LinkRestored, VehicleDiscovered
 from .reconcile import Reconciler
@@ -93,7 +93,7 @@ class LiveOptions:
     stop_on_complete: bool = True
     health_period_s: float = 10.0
     feed_format: str = "json"
-    asterix: object | None = None
+    asterix: AsterixOptions | None = None
 
 
 class FeedClock:

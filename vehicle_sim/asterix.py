@@ -30,14 +30,14 @@ import socket
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import asterix.generated as gen
+import numpy as np
 
 from planner.radar import RadarConfig
 
 from .sensor import Scan
 
-__all__ = ["AsterixEncoder", "AsterixWriter", "MAX_DATAGRAM", "NM_M", "tod_of"]
+__all__ = ["MAX_DATAGRAM", "NM_M", "AsterixEncoder", "AsterixWriter", "tod_of"]
 
 Cat048 = gen.Cat_048_1_32
 Cat034 = gen.Cat_034_1_29

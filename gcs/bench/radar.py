@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         rows = [r["trackers"][name] for r in runs]
 
-        def mean(key, part="targets"):
+        def mean(key, part="targets", rows=rows):
             return statistics.fmean(r[part][key] for r in rows)
 
         print(f"{name:<20} {len(rows):>5} {mean('ospa_mean_m'):>13.1f} {mean('ospa2_mean_m'):>14.1f} "

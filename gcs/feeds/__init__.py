@@ -11,5 +11,15 @@ from .factory import FEED_FORMATS, make_adapter, recorded_chunks
 from .json_feed import JsonFeedAdapter
 from .polar_record import decode_polar_record, encode_polar_record
 
-__all__ = ["AsterixFeedAdapter", "AsterixOptions", "FEED_FORMATS", "FeedAdapter", "FeedScan", "JsonFeedAdapter",
-           "decode_polar_record", "encode_polar_record", "make_adapter", "recorded_chunks"]
+__all__ = [
+           "FEED_FORMATS",
+           "AsterixFeedAdapter",
+           "AsterixOptions",
+           "FeedAdapter",
+           "FeedScan",
+           "JsonFeedAdapter",
+           "decode_polar_record",
+           "encode_polar_record",
+           "make_adapter",
+           "recorded_chunks",
+]

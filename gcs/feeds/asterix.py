@@ -46,11 +46,17 @@ from planner.geodesy import LocalFrame
 from planner.radar import RadarConfig, RadarGeometry
 
 from ..brain.events import PolarPlots, ScanInput
-from .asterix_codec import DEFAULT_EDITIONS, Plot, ServiceMessage, decode_datagram, edition_class
+from .asterix_codec import (
+    DEFAULT_EDITIONS,
+    Plot,
+    ServiceMessage,
+    decode_datagram,
+    edition_class,
+)
 from .base import FeedAdapter, FeedScan
 from .polar_record import encode_polar_record
 
-__all__ = ["AsterixFeedAdapter", "AsterixOptions", "GROUPINGS"]
+__all__ = ["GROUPINGS", "AsterixFeedAdapter", "AsterixOptions"]
 
 GROUPINGS = ("auto", "north-marker", "window")
 DAY_S = 86400.0

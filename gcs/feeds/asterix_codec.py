@@ -37,13 +37,22 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache, lru_cache
 
-from asterix.base import Bits
 import asterix.generated as gen
+from asterix.base import Bits
 
-__all__ = ["DEFAULT_EDITIONS", "Decoded", "MAX_DATAGRAM", "NM_M", "Plot", "ServiceMessage",
-           "SUPPORTED_EDITIONS", "decode_datagram", "edition_class"]
+__all__ = [
+    "DEFAULT_EDITIONS",
+    "MAX_DATAGRAM",
+    "NM_M",
+    "SUPPORTED_EDITIONS",
+    "Decoded",
+    "Plot",
+    "ServiceMessage",
+    "decode_datagram",
+    "edition_class",
+]
 
 #: Metres per nautical mile (exact).
 NM_M = 1852.0
@@ -61,7 +70,7 @@ DEFAULT_EDITIONS: dict[int, str] = {cat: eds[0] for cat, eds in SUPPORTED_EDITIO
 NORTH_MARKER, SECTOR_CROSSING = 1, 2
 
 
-@lru_cache(maxsize=None)
+@cache
 def edition_class(category: int, edition: str):
     """The libasterix class of a supported ``category`` / ``edition`` (e.g. ``48, "1.32"``).
 

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from gcs.feed import FeedValidator
-from gcs.feeds import AsterixFeedAdapter, AsterixOptions, JsonFeedAdapter, decode_polar_record
+from gcs.feeds import (
+    AsterixFeedAdapter,
+    AsterixOptions,
+    JsonFeedAdapter,
+    decode_polar_record,
+)
 from planner.geodesy import LocalFrame
 from planner.radar import RadarConfig, RadarGeometry
 from vehicle_sim.asterix import AsterixEncoder, Cat034, Cat048

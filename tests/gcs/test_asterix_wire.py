@@ -6,9 +6,15 @@ simulator's encoder."""
 import numpy as np
 import pytest
 
-from gcs.feeds.asterix_codec import SUPPORTED_EDITIONS, Plot, ServiceMessage, decode_datagram, edition_class
+from gcs.feeds.asterix_codec import (
+    SUPPORTED_EDITIONS,
+    Plot,
+    ServiceMessage,
+    decode_datagram,
+    edition_class,
+)
 from planner.radar import RadarConfig
-from vehicle_sim.asterix import Cat034, Cat048, AsterixEncoder
+from vehicle_sim.asterix import AsterixEncoder, Cat034, Cat048
 from vehicle_sim.sensor import Scan
 
 # CAT048, one primary plot: SAC 7, SIC 21, 12:00:01.5 UTC, RHO 10.5 NM, THETA 45 deg.

@@ -1,11 +1,11 @@
 """The offline runner on a radar scenario: the brain gets the radar's plots as polar plots."""
 
 import numpy as np
+from test_asterix_loopback import radar_scenario_text
 
 from gcs.offline import _scan_input, run_offline
 from gcs.scenario import load_scenario
 from planner.radar import RadarGeometry
-from test_asterix_loopback import radar_scenario_text
 from vehicle_sim.scenario import load_sim_scenario
 from vehicle_sim.world import World
 

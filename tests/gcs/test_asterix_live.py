@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from test_asterix_loopback import radar_scenario_text
+from gcs_radar_helpers import radar_scenario_text
 
 ROOT = Path(__file__).parents[2]
 ENV = dict(os.environ, MAVLINK20="1")

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import small_scenario
+from gcs_radar_helpers import radar_scenario_text
 from scipy.optimize import linear_sum_assignment
 
 from gcs.demo import free_udp_port
@@ -19,27 +19,6 @@ from gcs.feeds.asterix_codec import decode_datagram
 from gcs.scenario import load_scenario
 
 ROOT = Path(__file__).parents[2]
-
-RADAR_SENSOR = """[sensor]
-kind = "radar"
-position = { lat = 33.1500, lon = -87.5900, alt = 30.0 }
-rotation_period_s = 1.0
-sigma_range_m = 10.0
-sigma_azimuth_deg = 0.15
-sac = 12
-sic = 34
-sectors = 8
-p_detect = 0.9
-clutter_rate = 6.0
-"""
-
-
-def radar_scenario_text(**kw) -> str:
-    text = small_scenario(**kw)
-    start = text.index("[sensor]")
-    end = text.index("[tracker.agents]")
-    return text[:start] + RADAR_SENSOR + "\n" + text[end:]
-
 
 def _run(tmp_path, *, dest, listen, group=None, interface=None):
     path = tmp_path / "radar.toml"

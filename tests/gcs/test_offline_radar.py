@@ -1,7 +1,7 @@
 """The offline runner on a radar scenario: the brain gets the radar's plots as polar plots."""
 
 import numpy as np
-from test_asterix_loopback import radar_scenario_text
+from gcs_radar_helpers import radar_scenario_text
 
 from gcs.offline import _scan_input, run_offline
 from gcs.scenario import load_scenario

@@ -59,7 +59,10 @@ def test_rebooted_vehicle_is_found_without_its_mission_planned_again_uploaded_an
     # It flies the new mission from its first item and reaches its target after the restart.
     reached = [e["seq"] for e in events[uploaded:] if e["kind"] == "vehicle" and e.get("event") == "ItemReached"
                and e.get("sysid") == 1]
-    assert reached[:2] == [1, 2] and reached == sorted(reached), reached
+    # MISSION_START after AUTO restarts at item 1: an aircraft already inside item 1's
+    # acceptance radius reports it twice (milliseconds apart); the order is what matters.
+    flown = [q for k, q in enumerate(reached) if k == 0 or q != reached[k - 1]]
+    assert flown[:2] == [1, 2] and flown == sorted(flown), reached
     assert end["captured"]["1"] > events[planned]["t"] > 50.0
     assert "mission differs" in proc.stdout
     assert end["offline_agents"] == [] and end["lost_agents"] == []

@@ -21,7 +21,7 @@ from planner.geodesy import LocalFrame
 from .brain.events import ScanInput
 from .feed_auth import MacError, verify_datagram
 
-__all__ = ["FeedRejected", "FeedValidator", "MAX_DATAGRAM", "decode_scan"]
+__all__ = ["FeedRejected", "FeedValidator", "MAX_DATAGRAM", "decode_header", "decode_scan"]
 
 MAX_DATAGRAM = 65536
 MAX_DETECTIONS = 5000
@@ -45,8 +45,9 @@ def _finite(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def decode_scan(data: bytes | str, *, frame: LocalFrame) -> DecodedScan:
-    """Validate one feed v1 object and convert its detections to ENU.
+def decode_header(data: bytes | str, *, kind: str) -> tuple[dict, str, int, float]:
+    """The checks every scan object shares: size, JSON, ``type == kind``, ``v == 1``,
+    ``sensor``, ``seq`` and ``t``. Returns ``(object, sensor, seq, t)``.
 
     Raises
     ------
@@ -64,10 +65,10 @@ def decode_scan(data: bytes | str, *, frame: LocalFrame) -> DecodedScan:
         raise FeedRejected("json", str(exc)[:120]) from None
     if not isinstance(obj, dict):
         raise FeedRejected("not-object", f"top level is {type(obj).__name__}")
-    if obj.get("type") != "scan":
-        raise FeedRejected("type", f"type is {obj.get('type')!r}, not 'scan'")
+    if obj.get("type") != kind:
+        raise FeedRejected("type", f"type is {obj.get('type')!r}, not {kind!r}")
     if obj.get("v") != 1 or isinstance(obj.get("v"), bool):
-        raise FeedRejected("version", f"v is {obj.get('v')!r}; this ground station reads feed v1")
+        raise FeedRejected("version", f"v is {obj.get('v')!r}; this ground station reads {kind} v1")
     sensor = obj.get("sensor")
     if not isinstance(sensor, str) or not 0 < len(sensor) <= 64:
         raise FeedRejected("field-sensor", "sensor must be a string of 1-64 characters")
@@ -77,6 +78,17 @@ def decode_scan(data: bytes | str, *, frame: LocalFrame) -> DecodedScan:
     t = obj.get("t")
     if not _finite(t):
         raise FeedRejected("field-t", f"t must be a finite number, got {t!r}")
+    return obj, sensor, seq, float(t)
+
+
+def decode_scan(data: bytes | str, *, frame: LocalFrame) -> DecodedScan:
+    """Validate one feed v1 object and convert its detections to ENU.
+
+    Raises
+    ------
+    FeedRejected
+    """
+    obj, sensor, seq, t = decode_header(data, kind="scan")
     fr = obj.get("frame")
     if fr not in ("enu", "wgs84"):
         raise FeedRejected("field-frame", f"frame must be 'enu' or 'wgs84', got {fr!r}")

@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from ..brain.events import PolarPlots, ScanInput
-from ..feed import MAX_DATAGRAM, MAX_DETECTIONS, FeedRejected
+from ..feed import MAX_DETECTIONS, FeedRejected, decode_header
 
 __all__ = ["decode_polar_record", "encode_polar_record"]
 
@@ -54,29 +54,7 @@ def decode_polar_record(data: bytes | str) -> tuple[str, ScanInput]:
     FeedRejected
         With reasons of the feed v1 kind (``json``, ``version``, ``field-...``).
     """
-    if isinstance(data, str):
-        data = data.encode("utf-8", errors="surrogatepass")
-    if len(data) > MAX_DATAGRAM:
-        raise FeedRejected("oversize", f"{len(data)} bytes > {MAX_DATAGRAM}")
-    try:
-        obj = json.loads(data.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise FeedRejected("utf8", str(exc)) from None
-    except (ValueError, RecursionError) as exc:
-        raise FeedRejected("json", str(exc)[:120]) from None
-    if not isinstance(obj, dict) or obj.get("type") != "polar-scan":
-        raise FeedRejected("type", "not a polar-scan object")
-    if obj.get("v") != 1 or isinstance(obj.get("v"), bool):
-        raise FeedRejected("version", f"v is {obj.get('v')!r}; this ground station reads polar-scan v1")
-    sensor = obj.get("sensor")
-    if not isinstance(sensor, str) or not 0 < len(sensor) <= 64:
-        raise FeedRejected("field-sensor", "sensor must be a string of 1-64 characters")
-    seq = obj.get("seq")
-    if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq < 2**63:
-        raise FeedRejected("field-seq", f"seq must be a non-negative integer, got {seq!r}")
-    t = obj.get("t")
-    if not _finite(t):
-        raise FeedRejected("field-t", f"t must be a finite number, got {t!r}")
+    obj, sensor, seq, t = decode_header(data, kind="polar-scan")
     xy = obj.get("radar_xy")
     if not (isinstance(xy, list) and len(xy) == 2 and all(_finite(v) for v in xy)):
         raise FeedRejected("field-radar_xy", "radar_xy must be [x, y] with finite numbers")

@@ -26,7 +26,6 @@ wrapping (a THETA of 359.999 degrees is 0, not 65536) are explicit.
 
 from __future__ import annotations
 
-import socket
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,6 +34,7 @@ import numpy as np
 
 from planner.radar import RadarConfig
 
+from .feed import UdpSender
 from .sensor import Scan
 
 __all__ = ["MAX_DATAGRAM", "NM_M", "AsterixEncoder", "AsterixWriter", "tod_of"]
@@ -176,18 +176,9 @@ class AsterixWriter:
     def __init__(self, encoder: AsterixEncoder, *, udp: tuple[str, int] | None = None, interface: str | None = None,
                  raw_path: str | Path | None = None, multicast_ttl: int = 1) -> None:
         self.encoder = encoder
-        self.sent = 0
-        self.send_errors = 0
         self.dropped_plots = 0
-        self._dest = udp
-        self._sock = None
-        if udp is not None:
-            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            if _is_multicast(udp[0]):
-                self._sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, int(multicast_ttl))
-                self._sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
-                if interface:
-                    self._sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(interface))
+        self._udp = (UdpSender(udp, interface=interface, multicast_ttl=multicast_ttl) if udp is not None
+                     else None)
         self._file = open(raw_path, "ab") if raw_path is not None else None
 
     def write(self, scan: Scan) -> list[bytes]:
@@ -196,34 +187,29 @@ class AsterixWriter:
         fits = scan.plots[:, 0] / NM_M * 256.0 < _RHO_MAX + 0.5
         self.dropped_plots += int(np.sum(~fits))
         for g in grams:
-            if self._sock is not None:
-                try:
-                    self._sock.sendto(g, self._dest)
-                    self.sent += 1
-                except OSError:
-                    # Nobody listening (ICMP refused) must not stop the simulation.
-                    self.send_errors += 1
+            if self._udp is not None:
+                self._udp.send(g)
             if self._file is not None:
                 self._file.write(g)
         if self._file is not None:
             self._file.flush()
         return grams
 
+    @property
+    def sent(self) -> int:
+        return self._udp.sent if self._udp is not None else 0
+
+    @property
+    def send_errors(self) -> int:
+        return self._udp.send_errors if self._udp is not None else 0
+
     def close(self) -> None:
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+        if self._udp is not None:
+            self._udp.close()
+            self._udp = None
         if self._file is not None:
             self._file.close()
             self._file = None
-
-
-def _is_multicast(host: str) -> bool:
-    try:
-        first = int(socket.inet_aton(host)[0])
-    except OSError:
-        return False
-    return 224 <= first <= 239
 
 
 def tod_of(encoder: AsterixEncoder, t: float) -> float:

@@ -23,7 +23,7 @@ import numpy as np
 
 from .sensor import Scan
 
-__all__ = ["FeedWriter", "MAX_DATAGRAM", "encode_scan"]
+__all__ = ["FeedWriter", "MAX_DATAGRAM", "UdpSender", "encode_scan"]
 
 #: 64 KiB, the feed's limit; also below the IPv4 UDP payload limit (65507) on purpose.
 MAX_DATAGRAM = 65507
@@ -54,6 +54,48 @@ def encode_scan(s: Scan, *, sensor: str, key: bytes | None = None) -> bytes:
     return data
 
 
+class UdpSender:
+    """Datagrams to one destination, unicast or multicast, counted; a send never raises.
+
+    Parameters
+    ----------
+    dest : (host, port)
+        A multicast group (224.0.0.0/4) is sent to with TTL ``multicast_ttl``, looped back
+        to this host, out of ``interface`` when given (an IPv4 address, e.g. ``127.0.0.1``).
+    """
+
+    def __init__(self, dest: tuple[str, int], *, interface: str | None = None, multicast_ttl: int = 1) -> None:
+        self.dest = (dest[0], int(dest[1]))
+        self.sent = 0
+        self.send_errors = 0
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        if is_multicast(self.dest[0]):
+            self._sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, int(multicast_ttl))
+            self._sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            if interface:
+                self._sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(interface))
+
+    def send(self, data: bytes) -> None:
+        try:
+            self._sock.sendto(data, self.dest)
+            self.sent += 1
+        except OSError:
+            # Nobody listening (ICMP refused) must not stop the simulation.
+            self.send_errors += 1
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+def is_multicast(host: str) -> bool:
+    """Whether ``host`` is an IPv4 multicast address (224.0.0.0/4)."""
+    try:
+        first = int(socket.inet_aton(host)[0])
+    except OSError:
+        return False
+    return 224 <= first <= 239
+
+
 class FeedWriter:
     """Sends scans to ``udp=(host, port)`` and appends them to ``jsonl`` (either optional).
 
@@ -73,13 +115,8 @@ class FeedWriter:
                  key: bytes | None = None) -> None:
         self.sensor = sensor
         self._key = key
-        self.sent = 0
-        self.send_errors = 0
         self.truncated = 0
-        self._sock = None
-        self._dest = udp
-        if udp is not None:
-            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._udp = UdpSender(udp) if udp is not None else None
         self._file = open(jsonl, "a", encoding="utf-8") if jsonl is not None else None
 
     def write(self, s: Scan) -> bytes:
@@ -87,22 +124,25 @@ class FeedWriter:
         data = encode_scan(s, sensor=self.sensor, key=self._key)
         if len(json.loads(data)["detections"]) < len(s.detections):
             self.truncated += 1
-        if self._sock is not None:
-            try:
-                self._sock.sendto(data, self._dest)
-                self.sent += 1
-            except OSError:
-                # Nobody listening (ICMP refused) must not stop the simulation.
-                self.send_errors += 1
+        if self._udp is not None:
+            self._udp.send(data)
         if self._file is not None:
             self._file.write(data.decode("utf-8") + "\n")
             self._file.flush()
         return data
 
+    @property
+    def sent(self) -> int:
+        return self._udp.sent if self._udp is not None else 0
+
+    @property
+    def send_errors(self) -> int:
+        return self._udp.send_errors if self._udp is not None else 0
+
     def close(self) -> None:
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
+        if self._udp is not None:
+            self._udp.close()
+            self._udp = None
         if self._file is not None:
             self._file.close()
             self._file = None

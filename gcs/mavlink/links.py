@@ -184,6 +184,18 @@ class Link(ABC):
             self._parser = new_parser()
         return self._accept(msgs)
 
+    def _parse_stream(self, data: bytes) -> list:
+        """Messages completed by one read of a byte stream (TCP, serial): a packet split
+        across reads stays in the parser for the next one; a parser error resets it."""
+        self.rx_datagrams += 1
+        try:
+            msgs = self._parser.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - malformed input from the network must not escape
+            self.rx_bad += 1
+            self._parser = new_parser()
+            return []
+        return self._accept(msgs)
+
     def _accept(self, msgs: list) -> list:
         """The decodable messages of ``msgs`` that pass the signature check (others counted)."""
         good = []
@@ -482,14 +494,7 @@ class TcpLink(Link):
         if not data:
             self._down("connection closed by the peer")
             return []
-        self.rx_datagrams += 1
-        try:
-            msgs = self._parser.parse_buffer(data) or []
-        except Exception:  # noqa: BLE001
-            self.rx_bad += 1
-            self._parser = new_parser()
-            return []
-        return [(m, None) for m in self._accept(msgs)]
+        return [(m, None) for m in self._parse_stream(data)]
 
     def send(self, buf: bytes, peer: Peer) -> None:
         if self._state != "up":
@@ -585,14 +590,7 @@ class SerialLink(Link):
             return []
         if not data:
             return []
-        self.rx_datagrams += 1
-        try:
-            msgs = self._parser.parse_buffer(data) or []
-        except Exception:  # noqa: BLE001
-            self.rx_bad += 1
-            self._parser = new_parser()
-            return []
-        return [(m, None) for m in self._accept(msgs)]
+        return [(m, None) for m in self._parse_stream(data)]
 
     def send(self, buf: bytes, peer: Peer) -> None:
         if self.ser is None:

@@ -314,7 +314,7 @@ def _track_journal(args, scenario, lines) -> int:
         # Bytes, split as the live run wrote them (str.splitlines would also split on U+2028).
         feed_lines = args.feed.read_bytes().splitlines()
         rep = replay_journal(scenario, read_jsonl(args.journal), feed_lines, decode=decode,
-                             rng_factory=lambda: np.random.default_rng(scenario.run.seed))
+                             rng_factory=lambda: np.random.default_rng(scenario.run.seed), keep_estimates=True)
     except (JournalError, OSError) as exc:
         print(f"swarm-gcs: journal: {exc}", file=sys.stderr)
         return EXIT_USAGE

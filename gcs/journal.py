@@ -138,9 +138,8 @@ class Replay:
     last_orders : dict of int to MissionOrder
         The newest order per agent (what the ground station last meant each vehicle to fly).
     estimates : list of (float, list, list)
-        ``(t, agent estimates, target estimates)`` after each scan.
-    detections : list of ndarray of shape (K, 2)
-        Each stepped scan's detections (ENU m), for the report.
+        ``(t, agent estimates, target estimates)`` after each scan (with
+        ``keep_estimates``; empty otherwise).
     feed_lines : int
         Complete lines in the feed (the next one recorded gets this index).
     """
@@ -151,7 +150,6 @@ class Replay:
     last_orders: dict[int, MissionOrder]
     estimates: list
     feed_lines: int
-    detections: list
 
 
 def _config(table: dict) -> BrainConfig:
@@ -164,7 +162,7 @@ def _config(table: dict) -> BrainConfig:
 
 def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *,
                    decode: Callable[[bytes], ScanInput | None], rng_factory,
-                   brain_factory: Callable[..., Brain] = Brain) -> Replay:
+                   brain_factory: Callable[..., Brain] = Brain, keep_estimates: bool = False) -> Replay:
     """Feed a new brain the journal's inputs, in order.
 
     Parameters
@@ -179,6 +177,9 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
         (a fresh ``FeedValidator.accept``); it also rebuilds the validator's order state.
     rng_factory : callable
         ``rng_factory() -> numpy.random.Generator``, seeded as the live run's was.
+    keep_estimates : bool, keyword-only
+        Keep every scan's estimates in :attr:`Replay.estimates` (``track --journal``); a
+        resume needs only the final brain.
 
     Raises
     ------
@@ -189,7 +190,6 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
     config = None
     last: dict[int, MissionOrder] = {}
     estimates = []
-    detections = []
     n = 0
     decoded_upto = -1
     for rec in journal:
@@ -218,8 +218,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
                 raise JournalError(f"feed line {i} was stepped on live but is refused now")
             for o in brain.on_scan(scan):
                 last[o.agent] = o
-            estimates.append((scan.t, list(brain.agent_estimates), list(brain.target_estimates)))
-            detections.append(scan.detections)
+            if keep_estimates:
+                estimates.append((scan.t, list(brain.agent_estimates), list(brain.target_estimates)))
             n += 1
         elif k == "tel":
             brain.on_vehicle_state(VehicleState(int(rec["a"]), float(rec["t"]), float(rec["x"]), float(rec["y"]),
@@ -233,4 +233,4 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
     for j in range(decoded_upto + 1, len(feed_lines)):
         decode(feed_lines[j])
     return Replay(brain=brain, config=config, scans=n, last_orders=last, estimates=estimates,
-                  feed_lines=len(feed_lines), detections=detections)
+                  feed_lines=len(feed_lines))

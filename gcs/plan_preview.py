@@ -2,7 +2,7 @@
 
 Builds the obstacle grid, solves STAT from the agents' launch points to the targets'
 nominal positions, and offers the three outputs of the command: a JSON object
-(DESIGN.md's ``plan --json``), one QGC WPL 110 file per agent (``--export``), and a
+(``plan --json``, docs/run.md), one QGC WPL 110 file per agent (``--export``), and a
 figure in the style of the paper's Figures 1-2 (``--plot``).
 """
 
@@ -16,9 +16,9 @@ import numpy as np
 from planner.grid import OccupancyGrid, build_occupancy
 from planner.stat import Plan, StatPlanner
 
-from .mission_items import MissionItem, build_mission
+from .missions.items import MissionItem, build_mission
+from .missions.wpl import write_wpl
 from .scenario import Scenario
-from .wpl import write_wpl
 
 __all__ = ["InitialPlan", "export_missions", "initial_plan", "missions_of", "plot_plan"]
 
@@ -99,7 +99,7 @@ def plot_plan(ip: InitialPlan, path: str | Path, *, title: str | None = None) ->
         cells_xy = geom.cell_to_world(ap.path.cells)
         ax.plot(cells_xy[:, 0], cells_xy[:, 1], ":", color=color, lw=1.0, alpha=0.7)
         ax.plot(ap.waypoints[:, 0], ap.waypoints[:, 1], "-", color=color, lw=2.0,
-                label=f"agent {ap.agent + 1} -> target {ap.target} ({ap.path_m:.0f} m)")
+                label=f"v{ap.agent + 1} -> T{ap.target} ({ap.path_m:.0f} m)")
         ax.plot(ap.waypoints[1:-1, 0], ap.waypoints[1:-1, 1], ".", color=color, ms=6)
     a_xy, t_xy = ip.agent_xy, ip.target_xy
     ax.plot(a_xy[:, 0], a_xy[:, 1], "o", mfc="none", mec="red", ms=10, mew=2, label="agent start")

@@ -15,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_report"]
+from .runfolder import RunRecord
+
+__all__ = ["write_failed_report", "write_live_report", "write_report"]
 
 
 def _plt():
@@ -127,7 +129,7 @@ def _plans_figure(run, path: Path):
         ax.plot(o.waypoints[:, 0], o.waypoints[:, 1], "-", color=cmap(o.agent % 10), lw=0.9,
                 alpha=0.25 + 0.75 * age)
     for i, a in enumerate(run.scenario.mission.agents):
-        ax.plot(a.x, a.y, "o", mfc="none", mec=cmap(i % 10), ms=9, mew=2, label=f"agent {i + 1}")
+        ax.plot(a.x, a.y, "o", mfc="none", mec=cmap(i % 10), ms=9, mew=2, label=f"v{i + 1}")
     _area_axes(ax, run)
     ax.set_title(f"Planned paths over {n_plans} plans (darker: later)")
     ax.legend(loc="upper right", fontsize=8)
@@ -144,8 +146,10 @@ def _fmt(v, unit=""):
     return f"{v}{unit}"
 
 
-def write_report(run, out_dir: Path, *, seeds_summary: dict | None = None, title: str = "Mission report") -> Path:
-    """Write the figures and ``report.md`` of one run into ``out_dir``; returns the report's path."""
+def write_report(run: RunRecord, out_dir: Path, *, seeds_summary: dict | None = None,
+                 title: str = "Mission report") -> Path:
+    """Write the figures and ``report.md`` of one offline run into ``out_dir``; returns the
+    report's path."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     figures = {}
@@ -198,18 +202,15 @@ def write_report(run, out_dir: Path, *, seeds_summary: dict | None = None, title
     return report
 
 
-def write_live_report(run, brain, scenario, out_dir: Path) -> Path:
+def write_live_report(run: RunRecord, out_dir: Path) -> Path:
     """Report of a live run: what the ground station saw and did (there is no truth).
 
     Writes ``estimates.png`` (all detections as grey triangles: a live feed does not say
     which are clutter), ``plans.png``, ``metrics.json`` and ``report.md``.
     """
-    from types import SimpleNamespace
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    view = SimpleNamespace(scans=run.scans, estimates=run.estimates, orders=run.orders, grid=brain.grid,
-                           scenario=scenario)
+    view = run
     figures = []
     if run.scans:
         _estimates_figure(view, out_dir / "estimates.png")
@@ -218,7 +219,10 @@ def write_live_report(run, brain, scenario, out_dir: Path) -> Path:
         _plans_figure(view, out_dir / "plans.png")
         figures.append("plans")
     m = run.metrics
-    lines = ["# Live run report", "",
+    lines = ["# Live run report", ""]
+    for w in m.get("warnings", ()):
+        lines += [f"**Warning: {w}.**", ""]
+    lines += [
              "| metric | value |", "|---|---|",
              f"| ended by | {m['ended_by']} |",
              f"| mission complete (ground station's estimate) | {m['completed']} |",
@@ -236,4 +240,14 @@ def write_live_report(run, brain, scenario, out_dir: Path) -> Path:
     report = out_dir / "report.md"
     report.write_text("\n".join(lines))
     (out_dir / "metrics.json").write_text(json.dumps({"live": m}, indent=1))
+    return report
+
+
+def write_failed_report(out_dir: Path, *, ended_by: str, error: str) -> Path:
+    """Report of a run that could not start (e.g. a MAVLink link that would not open)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    report = out_dir / "report.md"
+    report.write_text(f"# Live run report\n\nThe run did not start ({ended_by}): {error}\n")
+    (out_dir / "metrics.json").write_text(json.dumps({"live": {"ended_by": ended_by, "error": error}}, indent=1))
     return report

@@ -20,8 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from planner.mission import (Mission, PlannerConfig, RunConfig, parse_mission,
-                             parse_planner_config, parse_run_config)
+from planner.mission import Mission, PlannerConfig, RunConfig, parse_mission, parse_planner_config, parse_run_config
 from planner.radar import RadarConfig, parse_radar
 from planner.schema import SECTIONS, ScenarioError, Table, load_toml
 from tracker.config import BirthComponent, GLMBConfig

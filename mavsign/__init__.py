@@ -2,7 +2,7 @@
 
 Its own package because both ``gcs`` and ``vehicle_sim`` need the same rules (key file,
 timestamps that never go back across restarts, per-stream replay protection) and neither
-may import the other (DESIGN.md, "Packages and who may import whom"). See
+may import the other (docs/architecture.md). See
 :mod:`mavsign.signing`.
 """
 

@@ -69,7 +69,7 @@ class Plan:
     cost: np.ndarray
 
     def to_json(self) -> dict:
-        """The ``plan --json`` object of DESIGN.md."""
+        """The ``plan --json`` object (docs/run.md)."""
         return {
             "assignments": [
                 {"agent": a.agent, "target": a.target, "path_m": round(a.path_m, 3),

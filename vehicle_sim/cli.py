@@ -56,8 +56,18 @@ def _positive(text: str) -> float:
     return v
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("swarm-gcs")
+    except PackageNotFoundError:   # run from a source tree that was never installed
+        return "unknown"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="swarm-sim", description="Simulated fixed-wing swarm: MAVLink 2 vehicles and a sensor feed.")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--speedup", type=_positive, default=1.0,
                    help="simulated seconds per wall second (default 1; 'inf' = as fast as possible)")
@@ -75,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--asterix-tod", type=float, metavar="S",
                    help="the radar's UTC time of day (s) at simulated time 0 (default: now)")
     p.add_argument("--out", type=Path, metavar="DIR",
-                   help="run folder for feed.jsonl, truth.jsonl, safety.json (default runs/<UTC time>)")
+                   help="run folder for feed.jsonl, truth.jsonl, safety.json (default runs/<UTC time>-sim)")
     p.add_argument("--duration", type=_positive, metavar="S", help="simulated seconds (default [run].duration_s)")
     p.add_argument("--seed", type=int, metavar="N", help="overrides [run].seed")
     p.add_argument("--no-telemetry", action="store_true", help="no MAVLink at all (feed only)")
@@ -90,63 +100,96 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the simulator; see the module docstring for the exit codes."""
-    try:
-        args = build_parser().parse_args(argv)
-    except _UsageError as exc:
-        print(f"swarm-sim: {exc}", file=sys.stderr)
-        return 2
-    except SystemExit as exc:  # --help
-        return int(exc.code or 0)
-    if args.seed is not None and args.seed < 0:
-        print("swarm-sim: --seed must be >= 0", file=sys.stderr)
-        return 2
-    if not 1 <= args.port_base <= 65535:
-        print("swarm-sim: --port-base out of range", file=sys.stderr)
-        return 2
-    from .mav.signing import SigningKeyError, SigningStateError, load_key
-    from .runtime import RuntimeOptions, SimRuntime
-    from .scenario import load_sim_scenario
-    from .world import World
+def _keys(args) -> tuple:
+    """``(signing key, signing state path, feed key)`` from the options (_UsageError)."""
+    from .mav.signing import SigningKeyError, load_key
 
-    key = state_path = None
+    key = state_path = feed_key = None
     if args.signing_key is not None:
         try:
             key = load_key(args.signing_key)
         except SigningKeyError as exc:
-            print(f"swarm-sim: {exc}", file=sys.stderr)
-            return 2
+            raise _UsageError(str(exc)) from None
         state_path = args.signing_state or args.signing_key.with_name(args.signing_key.name + ".sim-state.json")
     elif args.signing_state is not None:
-        print("swarm-sim: --signing-state needs --signing-key", file=sys.stderr)
-        return 2
-    feed_key = None
+        raise _UsageError("--signing-state needs --signing-key")
     if args.feed_key is not None:
         try:
             feed_key = load_key(args.feed_key)
         except SigningKeyError as exc:
-            print(f"swarm-sim: feed key: {exc}", file=sys.stderr)
-            return 2
+            raise _UsageError(f"feed key: {exc}") from None
+    return key, state_path, feed_key
 
+
+def _checked(args):
+    """The scenario and the radar's time of day, after every check of the options (_UsageError)."""
+    from .scenario import load_sim_scenario
+
+    if args.seed is not None and args.seed < 0:
+        raise _UsageError("--seed must be >= 0")
+    if not 1 <= args.port_base <= 65535:
+        raise _UsageError("--port-base out of range")
     try:
         scenario = load_sim_scenario(args.scenario)
     except ScenarioError as exc:
-        print(f"swarm-sim: {exc}", file=sys.stderr)
-        return 2
+        raise _UsageError(str(exc)) from None
     if args.feed_format == "asterix" and scenario.sensor.radar is None:
-        print('swarm-sim: --feed-format asterix needs a radar scenario ([sensor] kind = "radar")', file=sys.stderr)
-        return 2
+        raise _UsageError('--feed-format asterix needs a radar scenario ([sensor] kind = "radar")')
     now = _dt.datetime.now(_dt.UTC)
     tod = args.asterix_tod if args.asterix_tod is not None else (
         now.hour * 3600 + now.minute * 60 + now.second + now.microsecond * 1e-6)
     if not 0.0 <= tod < 86400.0:
-        print("swarm-sim: --asterix-tod must be in [0, 86400)", file=sys.stderr)
-        return 2
+        raise _UsageError("--asterix-tod must be in [0, 86400)")
     n = len(scenario.mission.agents)
     if args.single_port is None and args.port_base + 10 * (n - 1) > 65535:
-        print(f"swarm-sim: --port-base {args.port_base} leaves no port for vehicle {n - 1}", file=sys.stderr)
+        raise _UsageError(f"--port-base {args.port_base} leaves no port for vehicle {n - 1}")
+    return scenario, tod
+
+
+def _mode(args, n: int) -> str:
+    """How the vehicles are reached, for the start line."""
+    if args.no_telemetry:
+        return "no MAVLink telemetry"
+    if args.single_port:
+        return f"single port {args.single_port[0]}:{args.single_port[1]}"
+    return f"ports {args.port_base}..{args.port_base + 10 * (n - 1)}"
+
+
+def _fly(args, runtime, world, scenario, out: Path) -> None:
+    """Run the world until its duration or a signal; SIGINT and SIGTERM stop it cleanly."""
+    def _on_signal(signum, frame):
+        runtime.stop()
+
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        duration = args.duration if args.duration is not None else scenario.run.duration_s
+        n = len(scenario.mission.agents)
+        print(f"swarm-sim: {n} vehicles ({_mode(args, n)}), {len(scenario.mission.targets)} targets, "
+              f"speedup {args.speedup:g}, {duration:g} s, run folder {out}", flush=True)
+        wall = runtime.run(duration)
+        runtime.write_summary()
+        rate = world.t / wall if wall > 0 else math.inf
+        print(f"swarm-sim: stopped at t={world.t:.2f} s after {wall:.1f} s wall ({rate:.1f}x)", flush=True)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the simulator; see the module docstring for the exit codes."""
+    try:
+        args = build_parser().parse_args(argv)
+        key, state_path, feed_key = _keys(args)
+        scenario, tod = _checked(args)
+    except _UsageError as exc:
+        print(f"swarm-sim: {exc}", file=sys.stderr)
         return 2
+    except SystemExit as exc:  # --help, --version
+        return int(exc.code or 0)
+    from .mav.signing import SigningStateError
+    from .runtime import RuntimeOptions, SimRuntime
+    from .world import World
+
     out = args.out or Path("runs") / _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ-sim")
     runtime = None
     try:
@@ -161,24 +204,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"swarm-sim: {exc}", file=sys.stderr)
             return 2
         (Path(out) / "scenario.toml").write_bytes(Path(args.scenario).read_bytes())
-
-        def _on_signal(signum, frame):
-            runtime.stop()
-
-        old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            duration = args.duration if args.duration is not None else scenario.run.duration_s
-            mode = f"single port {args.single_port[0]}:{args.single_port[1]}" if args.single_port else \
-                f"ports {args.port_base}..{args.port_base + 10 * (n - 1)}"
-            print(f"swarm-sim: {n} vehicles ({mode}), {len(scenario.mission.targets)} targets, "
-                  f"speedup {args.speedup:g}, {duration:g} s, run folder {out}", flush=True)
-            wall = runtime.run(duration)
-            runtime.write_summary()
-            rate = world.t / wall if wall > 0 else math.inf
-            print(f"swarm-sim: stopped at t={world.t:.2f} s after {wall:.1f} s wall ({rate:.1f}x)", flush=True)
-        finally:
-            for s, h in old.items():
-                signal.signal(s, h)
+        _fly(args, runtime, world, scenario, out)
         return 0
     except OSError as exc:
         print(f"swarm-sim: {exc}", file=sys.stderr)

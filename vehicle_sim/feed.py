@@ -1,57 +1,27 @@
 """Feed v1 writer: scans as JSON, to a UDP peer and/or a ``.jsonl`` file.
 
-Wire format (DESIGN.md, "The measurement feed")::
-
-    {"type": "scan", "v": 1, "sensor": "central-1", "seq": 17, "t": 17.0,
-     "frame": "enu", "detections": [[512.3, -88.1], [1204.9, 330.0]]}
-
-One scan per UDP datagram, UTF-8, at most :data:`MAX_DATAGRAM` bytes; the same objects
-one per line in ``feed.jsonl``. Coordinates are rounded to millimetres. A scan that
-would not fit is cut to the detections that fit (and counted in ``truncated``): a
-datagram over the limit would be dropped whole by the receiver.
+The wire format (limits, encoding, the optional ``mac`` member) is :mod:`feedwire`'s, the
+one module the ground station reads it with too; ``docs/feed.md`` describes it. A scan
+that would not fit in a datagram is cut to the detections that fit (counted in
+``truncated``).
 """
 
 from __future__ import annotations
 
-import hashlib
-import hmac
-import json
 import socket
 from pathlib import Path
 
-import numpy as np
+import feedwire
 
 from .sensor import Scan
 
-__all__ = ["FeedWriter", "MAX_DATAGRAM", "UdpSender", "encode_scan"]
-
-#: 64 KiB, the feed's limit; also below the IPv4 UDP payload limit (65507) on purpose.
-MAX_DATAGRAM = 65507
+__all__ = ["FeedWriter", "UdpSender", "encode_sim_scan"]
 
 
-#: Bytes a ``mac`` member adds (``,"mac":"`` + 64 hex digits + ``"``).
-MAC_TAIL_LEN = 73
-
-
-def encode_scan(s: Scan, *, sensor: str, key: bytes | None = None) -> bytes:
-    """Feed v1 JSON (UTF-8 bytes, no newline) of one scan.
-
-    With ``key``, the scan ends with a ``mac`` member: HMAC-SHA256 of the object serialised
-    without it (the layout is in ``docs/feed.md``; the ground station checks it).
-    """
-    limit = MAX_DATAGRAM - (MAC_TAIL_LEN if key is not None else 0)
-    dets = np.round(np.asarray(s.detections, dtype=float), 3).tolist()
-    obj = {"type": "scan", "v": 1, "sensor": sensor, "seq": int(s.seq), "t": round(float(s.t), 6),
-           "frame": "enu", "detections": dets}
-    data = json.dumps(obj, separators=(",", ":")).encode("utf-8")
-    while len(data) > limit and obj["detections"]:
-        keep = max(0, int(len(obj["detections"]) * limit / len(data)) - 1)
-        obj["detections"] = obj["detections"][:keep]
-        data = json.dumps(obj, separators=(",", ":")).encode("utf-8")
-    if key is not None:
-        mac = hmac.new(key, data, hashlib.sha256).hexdigest().encode("ascii")
-        data = data[:-1] + b',"mac":"' + mac + b'"}'
-    return data
+def encode_sim_scan(s: Scan, *, sensor: str, key: bytes | None = None) -> tuple[bytes, int]:
+    """Feed v1 datagram of a simulated scan, and the detections it carries
+    (:func:`feedwire.encode_scan`)."""
+    return feedwire.encode_scan(sensor=sensor, seq=s.seq, t=s.t, detections=s.detections, key=key)
 
 
 class UdpSender:
@@ -121,8 +91,8 @@ class FeedWriter:
 
     def write(self, s: Scan) -> bytes:
         """Emit one scan; returns the encoded datagram."""
-        data = encode_scan(s, sensor=self.sensor, key=self._key)
-        if len(json.loads(data)["detections"]) < len(s.detections):
+        data, kept = encode_sim_scan(s, sensor=self.sensor, key=self._key)
+        if kept < len(s.detections):
             self.truncated += 1
         if self._udp is not None:
             self._udp.send(data)

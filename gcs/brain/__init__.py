@@ -3,6 +3,6 @@ replan trigger and the STAT planner, stepped on feed time (see :class:`Brain`)."
 
 from .brain import Brain
 from .config import BrainConfig
-from .events import MissionOrder, ReplanRecord, ScanInput, VehicleState
+from .records import MissionOrder, ReplanRecord, ScanInput, VehicleState
 
 __all__ = ["Brain", "BrainConfig", "MissionOrder", "ReplanRecord", "ScanInput", "VehicleState"]

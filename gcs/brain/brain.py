@@ -31,9 +31,9 @@ from planner.waypoints import segment_clear
 
 from ..scenario import Scenario
 from .config import BrainConfig
-from .events import MissionOrder, ReplanRecord, ScanInput, VehicleState
 from .identity import AgentRegistry, TargetRegistry
 from .intercept import intercept_points
+from .records import MissionOrder, ReplanRecord, ScanInput, VehicleState
 from .trackers import TrackerPair
 
 __all__ = ["Brain"]
@@ -113,8 +113,13 @@ class Brain:
             raise RuntimeError("call start() first")
         if not 0 <= state.agent < self._n:
             return
+        if self.config.position_source == "tracker":
+            # Not even kept: the agent registry matches tracks to vehicles by telemetry when
+            # it has some, so telemetry far from the truth would unbind every agent track and
+            # declare the agents lost in a mode whose point is not to depend on it.
+            return
         self.agents.on_telemetry(state.agent, state.t, (state.x, state.y), state.heading)
-        if state.agent in self.lost and self.config.position_source != "tracker":
+        if state.agent in self.lost:
             self.lost.discard(state.agent)  # it is back; the next check plans it in
 
     def on_link(self, agent: int, *, ok: bool, t: float | None = None, mission_intact: bool = True) -> None:

@@ -1,6 +1,6 @@
 """Both GLMB filters on a radar's plots: the range-bearing model, per scan.
 
-A scan that carries :class:`~gcs.brain.events.PolarPlots` is fused in the radar's own
+A scan that carries :class:`~gcs.brain.records.PolarPlots` is fused in the radar's own
 coordinates (ground range, azimuth) by :class:`tracker.range_bearing.RangeBearingMeasurement`
 about the radar's position, so each plot keeps its true covariance: ``sigma_range`` along
 the line of sight, ``range * sigma_azimuth`` across it. The agents' detections are still
@@ -16,7 +16,7 @@ import numpy as np
 from tracker import unexplained_mask
 from tracker.range_bearing import RangeBearingMeasurement
 
-from .events import PolarPlots
+from .records import PolarPlots
 
 __all__ = ["polar_model", "step_polar"]
 

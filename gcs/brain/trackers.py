@@ -15,8 +15,8 @@ import numpy as np
 
 from tracker import GLMBConfig, GLMBFilter, unexplained_by_estimates, unexplained_mask
 
-from .events import PolarPlots
 from .polar import step_polar
+from .records import PolarPlots
 
 __all__ = ["TrackerPair"]
 

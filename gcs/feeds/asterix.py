@@ -25,7 +25,7 @@ day of the first message kept), carried across midnight. Each plot's slant range
 position in the mission frame (:class:`planner.radar.RadarGeometry`) at its Mode C
 altitude when it has one, else at the radar's ``target_alt_m``; the scan carries both the
 ENU positions and the plots as ground range and azimuth about the radar in the mission
-frame, with the radar's noise (:class:`gcs.brain.events.PolarPlots`), for the trackers'
+frame, with the radar's noise (:class:`gcs.brain.records.PolarPlots`), for the trackers'
 range-bearing model.
 
 Counts: ``rejected`` holds the decoder's reasons plus ``time-order`` (a scan older than the
@@ -45,7 +45,7 @@ import numpy as np
 from planner.geodesy import LocalFrame
 from planner.radar import RadarConfig, RadarGeometry
 
-from ..brain.events import PolarPlots, ScanInput
+from ..brain.records import PolarPlots, ScanInput
 from .asterix_codec import (
     DEFAULT_EDITIONS,
     Plot,

@@ -12,7 +12,7 @@ from abc import ABC, abstractmethod
 from collections import Counter
 from dataclasses import dataclass
 
-from ..brain.events import ScanInput
+from ..brain.records import ScanInput
 
 __all__ = ["FeedAdapter", "FeedScan"]
 

@@ -1,6 +1,6 @@
 """The JSON feed behind the adapter interface: feed v1 scans, and recorded ``polar-scan`` lines.
 
-Feed v1 objects go through :class:`gcs.feed.FeedValidator` unchanged (same checks, same
+Feed v1 objects go through :class:`gcs.feeds.FeedValidator` unchanged (same checks, same
 reasons, same counts). Lines of ``type = "polar-scan"`` (what a run records for radar
 plots, :mod:`gcs.feeds.polar_record`) are validated here with the same order rule per
 sensor (``seq`` increasing, ``t`` not decreasing), so a recorded ASTERIX run replays
@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from collections import Counter
 
-from ..feed import FeedRejected, FeedValidator
+from feedwire import FeedRejected
+
 from .base import FeedAdapter, FeedScan
 from .polar_record import decode_polar_record
+from .validator import FeedValidator
 
 __all__ = ["JsonFeedAdapter"]
 

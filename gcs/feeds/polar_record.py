@@ -18,12 +18,13 @@ of the scan, s) is informative.
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 
-from ..brain.events import PolarPlots, ScanInput
-from ..feed import MAX_DETECTIONS, FeedRejected, decode_header
+from feedwire import MAX_DETECTIONS, FeedRejected, decode_header
+from feedwire.wire import is_finite_number
+
+from ..brain.records import PolarPlots, ScanInput
 
 __all__ = ["decode_polar_record", "encode_polar_record"]
 
@@ -42,10 +43,6 @@ def encode_polar_record(scan: ScanInput, *, sensor: str, tod: float | None = Non
     return json.dumps(obj, separators=(",", ":")).encode("utf-8")
 
 
-def _finite(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def decode_polar_record(data: bytes | str) -> tuple[str, ScanInput]:
     """Validate one ``polar-scan`` object; returns ``(sensor, scan)``.
 
@@ -56,10 +53,10 @@ def decode_polar_record(data: bytes | str) -> tuple[str, ScanInput]:
     """
     obj, sensor, seq, t = decode_header(data, kind="polar-scan")
     xy = obj.get("radar_xy")
-    if not (isinstance(xy, list) and len(xy) == 2 and all(_finite(v) for v in xy)):
+    if not (isinstance(xy, list) and len(xy) == 2 and all(is_finite_number(v) for v in xy)):
         raise FeedRejected("field-radar_xy", "radar_xy must be [x, y] with finite numbers")
     sr, sa = obj.get("sigma_range_m"), obj.get("sigma_azimuth_rad")
-    if not (_finite(sr) and sr > 0 and _finite(sa) and sa > 0):
+    if not (is_finite_number(sr) and sr > 0 and is_finite_number(sa) and sa > 0):
         raise FeedRejected("field-sigma", "sigma_range_m and sigma_azimuth_rad must be finite and > 0")
     plots = obj.get("plots")
     if not isinstance(plots, list):
@@ -67,7 +64,7 @@ def decode_polar_record(data: bytes | str) -> tuple[str, ScanInput]:
     if len(plots) > MAX_DETECTIONS:
         raise FeedRejected("too-many-detections", f"{len(plots)} > {MAX_DETECTIONS}")
     for p in plots:
-        if not (isinstance(p, list) and len(p) == 2 and _finite(p[0]) and _finite(p[1]) and p[0] >= 0):
+        if not (isinstance(p, list) and len(p) == 2 and is_finite_number(p[0]) and is_finite_number(p[1]) and p[0] >= 0):
             raise FeedRejected("plot", f"each plot must be [range_m >= 0, azimuth_rad], got {str(p)[:40]}")
     arr = np.array(plots, dtype=float).reshape(-1, 2)
     polar = PolarPlots(np.array(xy, dtype=float), arr[:, 0], arr[:, 1], float(sr), float(sa))

@@ -5,8 +5,7 @@ Import pymavlink's ``mavutil`` through :mod:`gcs.mavlink._pymavlink` (it sets
 """
 
 from ._pymavlink import mavlink, mavutil  # noqa: F401  (first: sets MAVLINK20)
-from .events import (DuplicateSysid, ItemReached, LinkLost, LinkRestored, Mavlink1Peer, StatusText,
-                     VehicleDiscovered)
+from .events import DuplicateSysid, ItemReached, LinkLost, LinkRestored, Mavlink1Peer, StatusText, VehicleDiscovered
 from .hub import MavlinkHub
 from .links import LinkStats
 from .results import CommandResult, CommandTimeouts, MissionTimeouts, MissionTransferError, TransferResult

@@ -41,15 +41,14 @@ from pathlib import Path
 
 from ._pymavlink import mavlink
 from .commands import Command, mode_command, mode_names
-from .events import (DuplicateSysid, ItemReached, LinkLost, LinkRestored, Mavlink1Peer, StatusText,
-                     VehicleDiscovered)
+from .events import DuplicateSysid, ItemReached, LinkLost, LinkRestored, Mavlink1Peer, StatusText, VehicleDiscovered
 from .links import Link, LinkStats, open_link, parse_url
 from .mission_client import ClearMission, DownloadMission, SetCurrent, UploadMission
 from .results import CommandResult, CommandTimeouts, MissionTimeouts
 from .signing import LinkSigner, SigningConfig, SigningState
 from .tlog import TlogRecorder
 from .transaction import Transaction
-from .vehicles import VehicleSnapshot, VehicleState, is_autopilot_heartbeat
+from .vehicles import VehicleRecord, VehicleSnapshot, is_autopilot_heartbeat
 
 __all__ = ["MavlinkHub"]
 
@@ -65,7 +64,7 @@ class _VehicleIO:
 
     __slots__ = ("_hub", "sysid", "compid", "autopilot")
 
-    def __init__(self, hub: "MavlinkHub", v: VehicleState) -> None:
+    def __init__(self, hub: "MavlinkHub", v: VehicleRecord) -> None:
         self._hub = hub
         self.sysid = v.sysid
         self.compid = v.compid
@@ -138,7 +137,7 @@ class MavlinkHub:
 
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
-        self._vehicles: dict[int, VehicleState] = {}
+        self._vehicles: dict[int, VehicleRecord] = {}
         self._events: collections.deque = collections.deque()
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
         self._lanes: dict[tuple[int, str], collections.deque[Transaction]] = {}
@@ -319,7 +318,7 @@ class MavlinkHub:
     # -- missions ------------------------------------------------------------------------
     def upload_mission(self, sysid: int, items, *, set_current: int | None = None, verify: bool = False,
                        mission_type: int = 0) -> Future:
-        """Upload ``items`` (``gcs.mission_items.MissionItem``, home at seq 0).
+        """Upload ``items`` (``gcs.missions.MissionItem``, home at seq 0).
 
         Returns
         -------
@@ -546,9 +545,9 @@ class MavlinkHub:
                 if tx.finished:
                     self._next_in_lane(src, lane, now)
 
-    def _discover(self, link: Link, peer, msg, now: float) -> VehicleState:
+    def _discover(self, link: Link, peer, msg, now: float) -> VehicleRecord:
         src = msg.get_srcSystem()
-        v = VehicleState(sysid=src, compid=msg.get_srcComponent(), link=link, peer=peer, first_heard=now,
+        v = VehicleRecord(sysid=src, compid=msg.get_srcComponent(), link=link, peer=peer, first_heard=now,
                          last_heard=now, last_heartbeat=now)
         with self._changed:
             self._vehicles[src] = v
@@ -558,7 +557,7 @@ class MavlinkHub:
         log.info("vehicle %d discovered on %s (component %d, %s)", src, link.describe(peer), v.compid, v.mode)
         return v
 
-    def _heartbeat(self, v: VehicleState, link: Link, peer, msg, now: float) -> None:
+    def _heartbeat(self, v: VehicleRecord, link: Link, peer, msg, now: float) -> None:
         name = link.describe(peer)
         v.endpoints[name] = now
         for k in [k for k, seen in v.endpoints.items() if now - seen > self.link_timeout_s]:

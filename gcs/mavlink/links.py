@@ -27,8 +27,6 @@ are counted per link and dropped.
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
-
 import errno
 import logging
 import math
@@ -36,6 +34,7 @@ import os
 import select
 import socket
 import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 from ._pymavlink import mavutil, new_mav, new_parser
@@ -299,9 +298,14 @@ class UdpServerLink(Link):
                 # ICMP port unreachable from an earlier send surfaces here on Linux.
                 continue
             self.rx_datagrams += 1
-            if addr in self._peers or len(self._peers) < MAX_PEERS:
+            msgs = self._parse_datagram(data)
+            # With signing, an address becomes (or stays) a peer, the destination of our
+            # broadcasts, only by a packet that passed the check: an unsigned, forged or
+            # replayed sender gets nothing from us and cannot fill the table with spoofed
+            # addresses (MAX_PEERS) so that a real vehicle misses our heartbeat.
+            if (self.signer is None or msgs) and (addr in self._peers or len(self._peers) < MAX_PEERS):
                 self._peers[addr] = now
-            for m in self._parse_datagram(data):
+            for m in msgs:
                 out.append((m, addr))
         return out
 

@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from ..mission_items import MissionItem
+from ..missions.items import MissionItem
 from ._pymavlink import mavlink
 from .results import CommandResult, MissionTimeouts, MissionTransferError, TransferResult, mission_result_name
 from .transaction import Step, Transaction, VehicleIO, log
@@ -80,7 +80,7 @@ def check_items(items) -> list[MissionItem]:
     items = list(items)
     for k, it in enumerate(items):
         if not isinstance(it, MissionItem):
-            raise TypeError(f"item {k} is {type(it).__name__}, expected gcs.mission_items.MissionItem")
+            raise TypeError(f"item {k} is {type(it).__name__}, expected gcs.missions.MissionItem")
         if it.seq != k:
             raise ValueError(f"items must be numbered 0..n-1 in order; got seq {it.seq} at position {k}")
     return items

@@ -9,8 +9,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mavsign.signing import (CRASH_MARGIN_TICKS, KEY_LEN, LinkSigner, SigningKeyError, SigningState,
-                             SigningStateError, load_key, signing_timestamp)
+from mavsign.signing import (
+    CRASH_MARGIN_TICKS,
+    KEY_LEN,
+    LinkSigner,
+    SigningKeyError,
+    SigningState,
+    SigningStateError,
+    load_key,
+    signing_timestamp,
+)
 
 __all__ = ["CRASH_MARGIN_TICKS", "KEY_LEN", "LinkSigner", "SigningConfig", "SigningKeyError", "SigningState",
            "SigningStateError", "load_key", "signing_timestamp"]

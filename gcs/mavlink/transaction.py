@@ -11,10 +11,9 @@ vehicles at once (the concurrency MAVSDK's async API gives, without an event loo
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
-
 import logging
 import math
+from abc import ABC, abstractmethod
 from concurrent.futures import Future
 from typing import Protocol
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 from ._pymavlink import mavlink, mavutil
 
-__all__ = ["NON_VEHICLE_TYPES", "VehicleSnapshot", "VehicleState", "is_autopilot_heartbeat", "mode_name"]
+__all__ = ["NON_VEHICLE_TYPES", "VehicleSnapshot", "VehicleRecord", "is_autopilot_heartbeat", "mode_name"]
 
 #: HEARTBEAT types that are never a vehicle's autopilot (other GCSs, payloads, routers).
 NON_VEHICLE_TYPES = frozenset({
@@ -92,7 +92,7 @@ class VehicleSnapshot:
 
 
 @dataclass
-class VehicleState:
+class VehicleRecord:
     """Mutable record owned by the hub's I/O thread (read under the hub's lock)."""
 
     sysid: int

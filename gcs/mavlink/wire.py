@@ -1,4 +1,4 @@
-"""Mission items on the wire: :class:`gcs.mission_items.MissionItem` <-> ``MISSION_ITEM_INT``.
+"""Mission items on the wire: :class:`gcs.missions.MissionItem` <-> ``MISSION_ITEM_INT``.
 
 ``MissionItem`` carries degrees and the float frames of ``MISSION_ITEM`` (QGC WPL); the
 wire carries degE7 integers, so the frame is mapped to its ``_INT`` twin
@@ -16,7 +16,7 @@ import math
 import struct
 from dataclasses import dataclass
 
-from ..mission_items import MissionItem
+from ..missions.items import MissionItem
 from ._pymavlink import mavlink
 
 __all__ = ["FRAME_FROM_WIRE", "FRAME_TO_WIRE", "WireItem", "from_wire", "item_message", "items_match", "to_wire"]

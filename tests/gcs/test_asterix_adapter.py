@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.feed import FeedValidator
 from gcs.feeds import (
     AsterixFeedAdapter,
     AsterixOptions,
+    FeedValidator,
     JsonFeedAdapter,
     decode_polar_record,
 )
@@ -225,7 +225,7 @@ def test_make_adapter_and_recordings_of_either_kind(tmp_path):
 
 
 def test_a_keyed_json_feed_refuses_unsigned_polar_scans():
-    from gcs.feed_auth import sign_datagram
+    from feedwire import sign_datagram
 
     ad = AsterixFeedAdapter(RADAR, FRAME)
     line = feed(ad, [north(3.0)])[0].record

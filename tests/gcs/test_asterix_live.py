@@ -7,14 +7,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-from gcs_radar_helpers import radar_scenario_text
+from radar_scenarios import radar_scenario_text
 
 ROOT = Path(__file__).parents[2]
 ENV = dict(os.environ, MAVLINK20="1")
 
 
 def _cli(*args, timeout=240):
-    return subprocess.run([sys.executable, "-m", "gcs.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "lab.cli", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, cwd=ROOT, env=ENV)
 
 

@@ -9,14 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from gcs_radar_helpers import radar_scenario_text
+from radar_scenarios import radar_scenario_text
 from scipy.optimize import linear_sum_assignment
 
-from gcs.demo import free_udp_port
-from gcs.feed_sources import UdpFeed
-from gcs.feeds import AsterixFeedAdapter
+from gcs.feeds import AsterixFeedAdapter, UdpFeed
 from gcs.feeds.asterix_codec import decode_datagram
 from gcs.scenario import load_scenario
+from lab.ports import free_udp_port
 
 ROOT = Path(__file__).parents[2]
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from gcs.brain.events import PolarPlots, ScanInput
+from gcs.brain.records import PolarPlots, ScanInput
 from gcs.brain.trackers import TrackerPair
 from tracker import BirthComponent, GLMBConfig
 

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from gcs.feed import FeedValidator
+from gcs.feeds import FeedValidator
 from planner.geodesy import LocalFrame
 
 FRAME = LocalFrame(33.2140, -87.5440, 0.0)

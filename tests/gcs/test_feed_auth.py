@@ -13,12 +13,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs.demo import free_udp_port
-from gcs.feed import FeedValidator
-from gcs.feed_auth import MAC_TAIL_LEN, MacError, sign_datagram, verify_datagram
+from feedwire import MAC_TAIL_LEN, MacError, sign_datagram, verify_datagram
+from gcs.feeds import FeedValidator
+from lab.ports import free_udp_port
 from planner.geodesy import LocalFrame
-from vehicle_sim.feed import MAC_TAIL_LEN as SIM_MAC_TAIL_LEN
-from vehicle_sim.feed import encode_scan
+from vehicle_sim.feed import encode_sim_scan
 from vehicle_sim.sensor import Scan
 
 ROOT = Path(__file__).parents[2]
@@ -31,12 +30,17 @@ def scan(seq, t=None, dets=((512.3, -88.1), (1204.9, 330.0))):
                 source=np.full(len(dets), -1))
 
 
+def encode_scan(s, *, sensor, key=None):
+    return encode_sim_scan(s, sensor=sensor, key=key)[0]
+
+
 def test_layout_is_body_with_the_mac_member_appended():
     body = b'{"type":"scan","v":1,"sensor":"s","seq":3,"t":3.0,"frame":"enu","detections":[]}'
     signed = sign_datagram(body, KEY)
     mac = hmac.new(KEY, body, hashlib.sha256).hexdigest()
     assert signed == body[:-1] + b',"mac":"' + mac.encode() + b'"}'
-    assert len(signed) - len(body) == MAC_TAIL_LEN == SIM_MAC_TAIL_LEN
+    # ',"mac":"' (8) + 64 hex digits + '"' (1), counted by hand.
+    assert len(signed) - len(body) == MAC_TAIL_LEN == 73
     assert json.loads(signed)["mac"] == mac
     verify_datagram(signed, KEY)
 
@@ -116,11 +120,11 @@ def test_signed_feed_recorded_by_the_simulator_replays_only_with_the_key(tmp_pat
 
     def replay(*extra):
         out = tmp_path / f"run{len(list(tmp_path.glob('run*')))}"
-        proc = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(sc), "--feed-replay",
+        proc = subprocess.run([sys.executable, "-m", "lab.cli", "run", str(sc), "--feed-replay",
                                str(tmp_path / "sim" / "feed.jsonl"), "--replay-speedup", "inf", "--connect", f"udpin:127.0.0.1:{free_udp_port()}",
                                "--discover", "0.2", "--no-start", "--out", str(out), *extra],
                               capture_output=True, text=True, timeout=120, cwd=ROOT, env=env)
-        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+        assert proc.returncode == 3, proc.stdout[-2000:] + proc.stderr[-2000:]
         assert str(KEY.hex()) not in proc.stdout + proc.stderr
         return json.loads((out / "metrics.json").read_text())["live"]
 
@@ -132,11 +136,11 @@ def test_signed_feed_recorded_by_the_simulator_replays_only_with_the_key(tmp_pat
     assert plain["scans_accepted"] == len(lines)
     # A key file others can read is refused before anything runs.
     os.chmod(key, 0o644)
-    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(sc), "--feed-replay",
+    proc = subprocess.run([sys.executable, "-m", "lab.cli", "run", str(sc), "--feed-replay",
                            str(tmp_path / "sim" / "feed.jsonl"), "--feed-key", str(key)],
                           capture_output=True, text=True, timeout=60, cwd=ROOT, env=env)
     assert proc.returncode == 2 and "feed.key" in proc.stderr
-    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(sc), "--feed-replay",
+    proc = subprocess.run([sys.executable, "-m", "lab.cli", "run", str(sc), "--feed-replay",
                            str(tmp_path / "sim" / "feed.jsonl"), "--connect", "udpin:127.0.0.1:0"],
                           capture_output=True, text=True, timeout=60, cwd=ROOT, env=env)
     assert proc.returncode == 2 and "port out of range" in proc.stderr and "Traceback" not in proc.stderr

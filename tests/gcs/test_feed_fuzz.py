@@ -8,7 +8,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs.feed import MAX_DATAGRAM, FeedValidator
+from feedwire import MAX_DATAGRAM
+from gcs.feeds import FeedValidator
 from planner.geodesy import LocalFrame
 
 FRAME = LocalFrame(33.2140, -87.5440, 0.0)

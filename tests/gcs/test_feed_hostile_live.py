@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.demo import free_udp_port
+from lab.ports import free_udp_port
 
 ROOT = Path(__file__).parents[2]
 SCENARIO = ROOT / "scenarios" / "paper-fig2-four-agents.toml"
@@ -48,11 +48,11 @@ def _broken(good: bytes, rng, older: bytes) -> tuple[bytes, str]:
 
 
 def _replay(feed: Path, out: Path) -> dict:
-    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(SCENARIO), "--feed-replay", str(feed),
+    proc = subprocess.run([sys.executable, "-m", "lab.cli", "run", str(SCENARIO), "--feed-replay", str(feed),
                            "--replay-speedup", "inf", "--connect", f"udpin:127.0.0.1:{free_udp_port()}",
                            "--discover", "0.2", "--no-start", "--out", str(out)],
                           capture_output=True, text=True, timeout=300, cwd=ROOT, env=ENV)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.returncode == 3, proc.stderr[-2000:]   # 3: no vehicle answered (a feed-only replay)
     return json.loads((out / "metrics.json").read_text())["live"]
 
 

@@ -12,7 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from gcs.demo import free_udp_port
+from lab.ports import free_udp_port
 
 ROOT = Path(__file__).parents[2]
 PACKAGES = ("planner", "tracker", "vehicle_sim", "gcs")
@@ -30,12 +30,12 @@ def test_hostile_sensor_names_do_not_name_files(tmp_path):
     before = {p for p in tmp_path.rglob("*")}
     absolute_existed = Path("/tmp/absolute").exists()
     out = tmp_path / "deep" / "run"
-    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "run", str(ROOT / "scenarios" / "paper-fig1-one-agent.toml"),
+    proc = subprocess.run([sys.executable, "-m", "lab.cli", "run", str(ROOT / "scenarios" / "paper-fig1-one-agent.toml"),
                            "--feed-replay", str(feed), "--replay-speedup", "inf", "--connect",
                            f"udpin:127.0.0.1:{free_udp_port()}", "--discover", "0.2", "--no-start", "--out", str(out)],
                           capture_output=True, text=True, timeout=120, cwd=tmp_path,
                           env=dict(os.environ, MAVLINK20="1"))
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.returncode == 3, proc.stderr[-2000:]   # 3: no vehicle answered (a feed-only replay)
     created = {p for p in tmp_path.rglob("*")} - before
     assert {p for p in created if p.is_file()} == {out / f for f in RUN_FILES}
     assert {p for p in created if p.is_dir()} == {tmp_path / "deep", out}

@@ -13,11 +13,24 @@ import sys
 import time
 from pathlib import Path
 
-from gcs.demo import free_port_base, free_udp_port
-from gcs.journal import read_jsonl
+from gcs.runfolder import read_jsonl
+from lab.ports import free_port_base, free_udp_port
 
 ROOT = Path(__file__).parents[2]
 ENV = dict(os.environ, MAVLINK20="1")
+
+
+#: The run folder's line logs, each appended to by both processes.
+RUN_LOGS = ("events.jsonl", "feed.jsonl", "tracks.jsonl", "brain.jsonl")
+#: What a write cut by SIGKILL leaves.
+CUT_LINE = b'{"kind": "upload", "sysid": 1, "ok": tr'
+
+
+def _strict_jsonl(path):
+    """Every line of ``path`` as JSON; a broken line fails the test (no skipping)."""
+    raw = path.read_bytes()
+    assert raw.endswith(b"\n"), f"{path.name} ends in a partial line"
+    return [json.loads(line) for line in raw.splitlines()]
 
 
 def _lines(path):
@@ -47,7 +60,7 @@ def test_killed_ground_station_resumes_from_its_run_folder(write_scenario, tmp_p
     path = write_scenario(agents=agents, targets=targets, duration=500.0)
     base, feed_port = free_port_base(2), free_udp_port()
     out = tmp_path / "run"
-    run_cmd = [sys.executable, "-m", "gcs.cli", "run", str(path), "--connect", f"udpin:127.0.0.1:{base}",
+    run_cmd = [sys.executable, "-m", "lab.cli", "run", str(path), "--connect", f"udpin:127.0.0.1:{base}",
                "--connect", f"udpin:127.0.0.1:{base + 10}", "--feed-listen", f"127.0.0.1:{feed_port}",
                "--out", str(out), "--verify", "--discover", "20", "--wall-timeout", "150"]
     sim = subprocess.Popen([sys.executable, "-m", "vehicle_sim.cli", str(path), "--speedup", "4", "--port-base",
@@ -70,11 +83,16 @@ def test_killed_ground_station_resumes_from_its_run_folder(write_scenario, tmp_p
         killed_at = time.time()
 
         # A run killed at any moment leaves a readable run folder.
-        for name in ("events.jsonl", "feed.jsonl", "tracks.jsonl", "brain.jsonl"):
+        for name in RUN_LOGS:
             raw = _lines(out / name)
             assert len(raw) >= 2, name
             for line in raw[:-1]:
                 json.loads(line)          # every complete line parses; only the last may be cut
+            # Whether or not the kill cut a write, leave a cut one: the resumed run must trim
+            # it before appending, or two records would be glued into one broken line.
+            with open(out / name, "ab") as f:
+                if (out / name).read_bytes().endswith(b"\n"):
+                    f.write(CUT_LINE)
         journal_before = read_jsonl(out / "brain.jsonl")
         scans_before = sum(1 for r in journal_before if r["k"] == "scan")
         seq_before = {s: _mission_current(out / f"vehicle_{s:03d}.tlog") for s in (1, 2)}
@@ -89,7 +107,11 @@ def test_killed_ground_station_resumes_from_its_run_folder(write_scenario, tmp_p
                 p.kill()
                 p.wait(timeout=10)
     assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
-    events = read_jsonl(out / "events.jsonl")
+    # The cut lines were trimmed: every line of every log parses, and none is the cut one.
+    for name in RUN_LOGS:
+        assert CUT_LINE not in (out / name).read_bytes(), name
+        _strict_jsonl(out / name)
+    events = _strict_jsonl(out / "events.jsonl")
     k = next(i for i, e in enumerate(events) if e["kind"] == "resume")
     resumed = events[k:]
     assert events[k]["scans"] == scans_before
@@ -104,16 +126,16 @@ def test_killed_ground_station_resumes_from_its_run_folder(write_scenario, tmp_p
     assert not [e for e in resumed if e["kind"] == "command"]
     end = json.loads((out / "metrics.json").read_text())["live"]
     assert end["completed"] and end["ended_by"] == "mission complete"
-    # No leg flown again: without a new upload, the current item never went back.
-    uploaded_after = {e["sysid"] for e in resumed if e["kind"] == "upload"}
+    # No leg flown again: until a vehicle's first new mission after the resume (which
+    # starts at item 1 by design), its current item never went back.
     for s in (1, 2):
-        if s in uploaded_after:
-            continue
+        new = [e["wall"] for e in resumed if e["kind"] == "mission" and e["sysid"] == s]
+        until = min(new) if new else float("inf")
         before = [q for t, q in seq_before[s] if t <= killed_at]
-        after = [q for t, q in _mission_current(out / f"vehicle_{s:03d}.tlog") if t > killed_at]
+        after = [q for t, q in _mission_current(out / f"vehicle_{s:03d}.tlog") if killed_at < t < until]
         assert after and min(after) >= before[-1], (s, before[-3:], after[:3])
     # The journal spans both processes: it reproduces the trackers of the whole run.
-    proc = subprocess.run([sys.executable, "-m", "gcs.cli", "track", str(out / "feed.jsonl"), "--scenario",
+    proc = subprocess.run([sys.executable, "-m", "lab.cli", "track", str(out / "feed.jsonl"), "--scenario",
                            str(out / "scenario.toml"), "--journal", str(out / "brain.jsonl"), "--out",
                            str(tmp_path / "replayed.jsonl")], capture_output=True, text=True, timeout=240, cwd=ROOT,
                           env=ENV)

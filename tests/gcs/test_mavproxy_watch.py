@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from pymavlink import mavwp
 
 from gcs.mavlink import MavlinkHub
@@ -38,6 +39,9 @@ def _end(proc):
 
 
 def test_mavproxy_sees_the_mission_our_hub_uploaded(write_scenario, tmp_path):
+    if not MAVPROXY.exists():
+        # make install puts MAVProxy beside the interpreter; without it this would only time out.
+        pytest.fail(f"{MAVPROXY} is missing: pip install --no-deps MAVProxy pyserial (make install does)")
     path = write_scenario(agents=((100.0, 300.0),), targets=((1800.0, 700.0, 0.0, 0.0),), duration=600.0)
     items = missions_of(initial_plan(load_scenario(path)))[0]
     master, ours = _free_udp(), _free_udp()
@@ -60,6 +64,8 @@ def test_mavproxy_sees_the_mission_our_hub_uploaded(write_scenario, tmp_path):
             while time.monotonic() < deadline:
                 if any(text in x for x in list(lines)):
                     return True
+                if mp.poll() is not None:
+                    pytest.fail(f"mavproxy.py exited with {mp.returncode} before {text!r}:\n" + "".join(lines))
                 time.sleep(0.1)
             return False
 

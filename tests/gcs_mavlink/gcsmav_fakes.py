@@ -41,13 +41,17 @@ class FakeVehicle:
         Answers to successive COMMAND_LONGs of that command (None: no answer); ACCEPTED after.
     mav_type, autopilot : int
         HEARTBEAT fields.
+    signing_key : bytes, optional
+        Sign everything sent with pymavlink's own signing (not ``mavsign``, so a signed hub
+        is checked against a second implementation), link id ``link_id``, timestamps from
+        the wall clock. What it receives is decoded without checking.
     """
 
     def __init__(self, port: int, *, sysid: int = 7, compid: int = 1, version: int = 2, hb_period_s: float = 0.2,
                  count_replies=(), order=None, item_acks=None, legacy_requests: bool = False,
                  foreign_ack: bool = False, drop_requests=(), command_script=None,
                  mav_type: int = m.MAV_TYPE_FIXED_WING, autopilot: int = m.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                 listen: bool = False) -> None:
+                 listen: bool = False, signing_key: bytes | None = None, link_id: int = 0) -> None:
         # listen: bind ``port`` ourselves and answer whoever writes to it (a udpout GCS).
         self.listen = listen
         self.dest = None if listen else ("127.0.0.1", port)
@@ -57,6 +61,12 @@ class FakeVehicle:
         mod = mav10 if version == 1 else mav20
         self.mod = mod
         self.mav = mod.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        if signing_key is not None:
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = link_id
+            # 10 us ticks since 2015-01-01 UTC; pymavlink adds one per packet
+            self.mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
         self.parser = mav20.MAVLink(None)
         self.parser.robust_parsing = True
         self.sysid, self.compid, self.version = sysid, compid, version
@@ -75,6 +85,8 @@ class FakeVehicle:
         self.served_items: list = []    # every item received, in arrival order
         self._upload = None
         self._lock = threading.Lock()
+        self._tx_lock = threading.Lock()  # the loop thread and the test both send
+        self.sent = 0  # packets packed and sent (or attempted)
         self._stop = threading.Event()
         self.heartbeats = True
         self.thread = threading.Thread(target=self._loop, daemon=True)
@@ -94,15 +106,21 @@ class FakeVehicle:
         self.stop()
 
     # -- I/O -----------------------------------------------------------------------------
-    def send(self, msg) -> None:
-        buf = msg.pack(self.mav)
-        self.mav.seq = (self.mav.seq + 1) % 256
-        if self.dest is None:
-            return
-        try:
-            self.sock.sendto(buf, self.dest)
-        except OSError:
-            pass
+    def send(self, msg) -> bytes:
+        """Pack and send ``msg``; returns the bytes sent (to replay them)."""
+        # Packed and sent under one lock: sent out of order, signed packets would arrive
+        # with an older timestamp than the one before and be refused as replays.
+        with self._tx_lock:
+            buf = bytes(msg.pack(self.mav))
+            self.mav.seq = (self.mav.seq + 1) % 256
+            self.sent += 1
+            if self.dest is None:
+                return buf
+            try:
+                self.sock.sendto(buf, self.dest)
+            except OSError:
+                pass
+        return buf
 
     def send_raw(self, data: bytes) -> None:
         self.sock.sendto(data, self.dest)

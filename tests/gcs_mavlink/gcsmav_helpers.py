@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import socket
 import textwrap
 import threading
 import time
@@ -10,7 +9,8 @@ from pathlib import Path
 
 import gcs.mavlink  # noqa: F401  (sets MAVLINK20 before anything imports mavutil)
 from gcs.mavlink.wire import to_wire
-from gcs.mission_items import build_mission
+from gcs.missions import build_mission
+from lab.ports import free_port_base, udp_port_is_free
 from vehicle_sim.runtime import RuntimeOptions, SimRuntime
 from vehicle_sim.scenario import load_sim_scenario
 from vehicle_sim.world import World
@@ -18,28 +18,7 @@ from vehicle_sim.world import World
 ORIGIN = {"lat": 33.2140, "lon": -87.5440}
 
 
-def port_is_free(port: int) -> bool:
-    """Whether ``127.0.0.1:port`` can be bound (UDP), checked without SO_REUSEADDR."""
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
-def free_port_base(n: int, *, step: int = 10, tries: int = 60) -> int:
-    """A port ``p`` with ``p + step*i`` free for every ``i < n`` (each one checked)."""
-    for _ in range(tries):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        base = s.getsockname()[1]
-        s.close()
-        if base + step * (n - 1) <= 65535 and all(port_is_free(base + step * i) for i in range(n)):
-            return base
-    raise RuntimeError("no free UDP port range on 127.0.0.1")
+port_is_free = udp_port_is_free
 
 
 def scenario_file(tmp_path: Path, n_agents: int, *, extra: str = "", name: str = "s.toml") -> Path:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from gcs.bench import mission as bench
+from lab.bench import mission as bench
 
 
 def test_mission_benchmark_smoke(capsys):

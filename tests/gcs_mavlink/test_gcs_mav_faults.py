@@ -22,7 +22,7 @@ FAST = MissionTimeouts(transfer_s=0.3, item_s=0.1, backoff_s=0.05, backoff_max_s
 
 
 def _items(n=5):
-    from gcs.mission_items import build_mission
+    from gcs.missions import build_mission
     pts = [[100.0 + 200.0 * k, 400.0 + 50.0 * (k % 2)] for k in range(n)]
     return build_mission(FRAME, pts, alt_m=100.0, acceptance_radius_m=50.0)
 

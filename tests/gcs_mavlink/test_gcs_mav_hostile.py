@@ -15,8 +15,8 @@ import pytest
 
 from gcs.mavlink import (DuplicateSysid, LinkLost, Mavlink1Peer, MavlinkHub, VehicleDiscovered)
 from gcs.mavlink._pymavlink import mavlink as m2
-from gcs.mavlink.links import UdpServerLink
 from pymavlink.dialects.v10 import ardupilotmega as m1
+from pymavlink.dialects.v20 import ardupilotmega as reference_dialect
 from pymavlink.generator.mavcrc import x25crc
 
 from gcsmav_fakes import FakeVehicle, m
@@ -88,60 +88,67 @@ def _unknown_id_frame(rng) -> bytes:
     return hdr + payload + bytes([crc & 0xFF, crc >> 8])
 
 
-def build_corpus(rng) -> tuple[list[bytes], int]:
-    """``(datagrams, valid_frames)``: >= 5,000 datagrams in random order and the number of
-    valid frames among them (every other datagram is bad by construction)."""
-    bad: list[bytes] = []
-    good: list[bytes] = []
-    valid = 0
+#: Per datagram: (bad packets in it when known by construction, else None meaning "at least
+#: one, how many depends on the random bytes"; valid frames in it).
+Expect = tuple[int | None, int]
+
+
+def build_corpus(rng) -> tuple[list[bytes], list[Expect]]:
+    """``(datagrams, expectations)``: >= 5,000 datagrams in random order, and for each what it
+    holds by the way it was built."""
+    corpus: list[tuple[bytes, Expect]] = []
     bases = _vehicle_frames()
     v1 = _packer(m1, 201)
     v1_bases = [_v1_frame(rng, v1) for _ in range(4)]
     for _ in range(2000):  # random bytes, a third starting like a MAVLink 2 frame, some like MAVLink 1
         data = rng.integers(0, 256, int(rng.integers(1, 281))).astype(np.uint8).tobytes()
         start = rng.random()
-        bad.append(b"\xfd" + data if start < 0.33 else b"\xfe" + data if start < 0.45 else data)
+        corpus.append((b"\xfd" + data if start < 0.33 else b"\xfe" + data if start < 0.45 else data, (None, 0)))
     for _ in range(1500):  # one byte of a valid frame changed
         a = bytearray(bases[int(rng.integers(0, len(bases)))])
         a[int(rng.integers(0, len(a)))] ^= int(rng.integers(1, 256))
-        bad.append(bytes(a))
+        corpus.append((bytes(a), (None, 0)))
     for f in bases + v1_bases:  # truncated at every length, and split in two at every point
         for cut in range(1, len(f)):
-            bad.append(f[:cut])
-            bad.append(f[cut:])
-        bad.append(f[:-1])
-    for _ in range(300):
-        bad.append(_unknown_id_frame(rng))
+            corpus.append((f[:cut], (1, 0)))  # one frame that never completes
+            corpus.append((f[cut:], (None, 0)))
+        corpus.append((f[:-1], (1, 0)))
+    for _ in range(300):  # well-formed, an unknown message id: one bad packet each
+        corpus.append((_unknown_id_frame(rng), (1, 0)))
     for _ in range(400):  # several valid frames in one datagram
         frames = _stray_frames(rng)
-        valid += len(frames)
-        good.append(b"".join(frames))
+        corpus.append((b"".join(frames), (0, len(frames))))
     for _ in range(300):  # MAVLink 1 frames (from a sysid that is not a vehicle)
-        good.append(_v1_frame(rng, v1))
-        valid += 1
-    corpus = bad + good
+        corpus.append((_v1_frame(rng, v1), (0, 1)))
     order = rng.permutation(len(corpus))
-    return [corpus[k] for k in order], valid
+    return [corpus[k][0] for k in order], [corpus[k][1] for k in order]
 
 
-def _reference_counts(corpus) -> tuple[int, int]:
-    """``(bad, good)`` as the hub's own per-datagram parser counts them, offline."""
-    ref = UdpServerLink("udpin:127.0.0.1:0", "127.0.0.1", 0, source_system=255, source_component=190)
-    try:
-        for d in corpus:
-            ref._parse_datagram(d)
-        return ref.rx_bad, ref.rx_messages
-    finally:
-        ref.close()
+def _pymavlink_counts(datagram: bytes) -> tuple[int, int]:
+    """``(bad, good)`` packets of one datagram by pymavlink alone, through a fresh decoder (not
+    the hub's links or parsers): a BAD_DATA or a message of unknown id is one bad packet,
+    bytes still waiting for the rest of a frame at the end of the datagram are one more
+    (a truncated frame), every other message is good."""
+    dec = reference_dialect.MAVLink(None)
+    dec.robust_parsing = True
+    msgs = dec.parse_buffer(datagram) or []
+    bad = sum(1 for x in msgs if x.get_type() == "BAD_DATA" or x.get_type().startswith("UNKNOWN_"))
+    return bad + (1 if dec.buf_len() else 0), len(msgs) - bad
 
 
 def test_seeded_corpus_flood_while_a_simulated_vehicle_talks_and_an_upload_verifies(tmp_path):
     rng = np.random.default_rng(20240611)
-    corpus, valid_frames = build_corpus(rng)
-    n_bad = len(corpus) - 700
+    corpus, expect = build_corpus(rng)
     assert len(corpus) >= 5000
-    ref_bad, ref_good = _reference_counts(corpus)
-    assert ref_good == valid_frames  # nothing built to be bad decodes as a message
+    valid_frames = sum(good for _, good in expect)  # known by construction
+    # The bad-packet reference: pymavlink on its own, one datagram at a time, checked first
+    # against what each datagram is known to hold.
+    ref = [_pymavlink_counts(d) for d in corpus]
+    for (bad, good), (want_bad, want_good) in zip(ref, expect):
+        assert good == want_good  # nothing built to be bad decodes as a message, and vice versa
+        assert bad == want_bad if want_bad is not None else bad >= 1
+    ref_bad = sum(bad for bad, _ in ref)
+    n_bad = sum(1 for _, good in expect if good == 0)
     assert n_bad <= ref_bad <= 4 * n_bad  # each bad datagram counts once, a random run a few times
 
     port = free_port_base(1)
@@ -209,8 +216,10 @@ def test_seeded_corpus_flood_while_a_simulated_vehicle_talks_and_an_upload_verif
             assert wait_until(lambda: hub.link_stats()[url].rx_datagrams == len(corpus) + sim_tx,
                               timeout_s=5.0), (hub.link_stats()[url], len(corpus), sim_tx)
             after = hub.link_stats()[url]
+            # exactly what pymavlink alone finds in the corpus, datagram by datagram (the
+            # vehicle sent nothing bad) ...
             assert after.rx_bad == ref_bad
-            # every vehicle datagram is one message; the stray valid frames decode too
+            # ... and every vehicle datagram is one message, plus the valid frames we built
             assert after.rx_messages == sim_tx + valid_frames
             # The hub kept its vehicle and only it; nothing raised, the thread is alive.
             assert hub.running and hub.errors == 0

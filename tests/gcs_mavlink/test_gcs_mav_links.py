@@ -15,7 +15,7 @@ import pytest
 from gcs.mavlink import LinkLost, LinkRestored, MavlinkHub
 from gcs.mavlink.links import parse_url
 from gcs.mavlink.wire import to_wire
-from gcs.mission_items import MissionItem, build_mission
+from gcs.missions import MissionItem, build_mission
 from planner.geodesy import LocalFrame
 
 from gcsmav_fakes import FakeVehicle, m

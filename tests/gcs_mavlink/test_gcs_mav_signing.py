@@ -1,215 +1,43 @@
-"""MAVLink 2 signing: key files, the two implementations (GCS, simulator) against each other
-and against pymavlink's own check, the state file across restarts, and loopback GCS <-> sim."""
+"""MAVLink 2 signing on the ground station's hub, on loopback: uploads to a signed
+simulator, replays refused by the vehicle, a hub without the key or with another one, and
+what a signed hub refuses itself (unsigned heartbeats for discovery and routing, forged
+and replayed packets), against vehicles that sign with pymavlink's own signing.
+
+The signing rules themselves (signature, timestamps, replay windows, the state file, key
+files) are tested against an independent reference in ``tests/mavsign/``."""
 
 from __future__ import annotations
 
 import json
-import os
+import logging
 import socket
+import time
 
-import numpy as np
 import pytest
 
-import gcs.mavlink.signing as gsig
-import vehicle_sim.mav.signing as ssig
-from gcs.mavlink import MavlinkHub, MissionTimeouts, SigningConfig, tlog_name
+from gcs.mavlink import (CommandTimeouts, DuplicateSysid, ItemReached, MavlinkHub, MissionTimeouts, SigningConfig,
+                         StatusText, VehicleDiscovered, tlog_name)
 from gcs.mavlink._pymavlink import mavlink, mavutil
+from gcs.mavlink.signing import LinkSigner, SigningState
+from planner.geodesy import LocalFrame
 
-from gcsmav_helpers import SimThread, free_port_base, mission, scenario_file, wait_until, wire_keys
+from gcsmav_fakes import FakeVehicle
+from gcsmav_helpers import ORIGIN, SimThread, free_port_base, mission, scenario_file, wait_until, wire_keys
 
 KEY = bytes(range(1, 33))
 OTHER_KEY = bytes(range(101, 133))
-T_NOW = 1.75e9  # a Unix time (2025)
-
-
-def _key_file(tmp_path, data: bytes, mode: int = 0o600, name: str = "key"):
-    p = tmp_path / name
-    p.write_bytes(data)
-    os.chmod(p, mode)
-    return p
-
-
-# -- key files ------------------------------------------------------------------------------
-@pytest.mark.parametrize("mod", [gsig, ssig], ids=["gcs", "sim"])
-def test_key_file_forms_and_refusals(tmp_path, mod):
-    assert mod.load_key(_key_file(tmp_path, KEY, name="raw")) == KEY
-    assert mod.load_key(_key_file(tmp_path, KEY.hex().encode() + b"\n", name="hex")) == KEY
-    assert mod.load_key(_key_file(tmp_path, b"  " + KEY.hex().upper().encode() + b"\r\n", name="hexu")) == KEY
-    for mode in (0o640, 0o604, 0o644, 0o660):
-        p = _key_file(tmp_path, KEY.hex().encode(), mode, name=f"open{mode:o}")
-        with pytest.raises(mod.SigningKeyError) as e:
-            mod.load_key(p)
-        msg = str(e.value)
-        assert f"{mode:04o}" in msg and "chmod 600" in msg and str(p) in msg
-        assert KEY.hex() not in msg.lower()
-    for bad in (b"", b"x" * 31, b"x" * 33, b"g" * 64, KEY.hex().encode()[:-1]):
-        with pytest.raises(mod.SigningKeyError, match="32 raw bytes or 64 hex digits"):
-            mod.load_key(_key_file(tmp_path, bad, name="bad"))
-    with pytest.raises(mod.SigningKeyError, match="all-zero"):
-        mod.load_key(_key_file(tmp_path, bytes(32), name="zero"))
-    with pytest.raises(mod.SigningKeyError, match="No such file"):
-        mod.load_key(tmp_path / "missing")
-    with pytest.raises(mod.SigningKeyError, match="not a regular file"):
-        mod.load_key(tmp_path)
+_FRAME = LocalFrame(ORIGIN["lat"], ORIGIN["lon"], 0.0)
 
 
 def test_config_and_signer_never_show_the_key():
     cfg = SigningConfig(KEY)
-    signer = gsig.LinkSigner(KEY, gsig.SigningState(None), channel="udpin:x", link_id=3)
+    signer = LinkSigner(KEY, SigningState(None), channel="udpin:x", link_id=3)
     for text in (repr(cfg), str(cfg), repr(signer)):
         assert KEY.hex() not in text and repr(KEY) not in text
     with pytest.raises(ValueError):
         SigningConfig(bytes(32))
     with pytest.raises(ValueError):
         SigningConfig(b"short")
-
-
-# -- the signature on the wire --------------------------------------------------------------
-def _encoder(mod, key, state, *, sysid=255, compid=190, link_id=0, clock=lambda: T_NOW):
-    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-    signer = mod.LinkSigner(key, state, channel="c", link_id=link_id, clock=clock)
-    signer.attach(mav)
-    return mav, signer
-
-
-def _frame(mav, signer, msg) -> bytes:
-    signer.stamp(mav)
-    buf = bytes(msg.pack(mav))
-    mav.seq = (mav.seq + 1) % 256
-    return buf
-
-
-def _decode(buf: bytes):
-    p = mavlink.MAVLink(None)
-    p.robust_parsing = True
-    (m,) = p.parse_buffer(buf)
-    return m
-
-
-def test_signed_frame_layout_and_pymavlink_accepts_it():
-    mav, signer = _encoder(gsig, KEY, gsig.SigningState(None), link_id=7)
-    buf = _frame(mav, signer, mavlink.MAVLink_command_long_message(1, 1, 176, 0, 1, 10, 0, 0, 0, 0, 0))
-    assert buf[0] == 0xFD and buf[2] & 0x01  # MAVLink 2, incompat flag SIGNED
-    assert buf[-13] == 7
-    ts = int.from_bytes(buf[-12:-6], "little")
-    assert ts == gsig.signing_timestamp(T_NOW) == int((T_NOW - 1420070400) * 100_000)
-    import hashlib
-    assert buf[-6:] == hashlib.sha256(KEY + buf[:-6]).digest()[:6]
-    # pymavlink's own decoder with the key (the reference implementation) accepts it ...
-    ref = mavlink.MAVLink(None)
-    ref.signing.secret_key = KEY
-    (m,) = ref.parse_buffer(buf)
-    assert m.get_type() == "COMMAND_LONG" and m.get_signed()
-    # ... and refuses it under another key
-    ref2 = mavlink.MAVLink(None)
-    ref2.signing.secret_key = OTHER_KEY
-    with pytest.raises(mavlink.MAVError, match="Invalid signature"):
-        ref2.parse_buffer(buf)
-
-
-def _corpus(rng: np.random.Generator, n: int):
-    """Frames from three senders: right key, wrong key, unsigned; with replays and reorders."""
-    senders = []
-    for k, (key, sysid) in enumerate([(KEY, 255), (KEY, 254), (OTHER_KEY, 255)]):
-        clock_t = [T_NOW + 0.5 * k]
-        mav, signer = _encoder(gsig, key, gsig.SigningState(None), sysid=sysid, link_id=k,
-                               clock=lambda c=clock_t: c[0])
-        senders.append((mav, signer, clock_t))
-    plain = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
-    out = []
-    for _ in range(n):
-        r = rng.random()
-        if r < 0.15 and out:
-            out.append(out[int(rng.integers(len(out)))])  # a replay of anything seen
-            continue
-        msg = mavlink.MAVLink_mission_count_message(1, 1, int(rng.integers(0, 100)), 0)
-        if r < 0.25:
-            out.append(bytes(msg.pack(plain)))
-            continue
-        mav, signer, clock_t = senders[int(rng.integers(3))]
-        clock_t[0] += float(rng.uniform(0, 2e-5))  # several packets in one 10 us tick
-        out.append(_frame(mav, signer, msg))
-    return out
-
-
-def test_gcs_and_simulator_checks_agree_and_refuse_replays():
-    rng = np.random.default_rng(20240611)
-    frames = _corpus(rng, 3000)
-    g = gsig.LinkSigner(KEY, gsig.SigningState(None), channel="rx", link_id=0, clock=lambda: T_NOW)
-    s = ssig.LinkSigner(KEY, ssig.SigningState(None), channel="rx", link_id=0, clock=lambda: T_NOW)
-    seen_ok = set()
-    for buf in frames:
-        m = _decode(buf)
-        vg, vs = g.check(m), s.check(m)
-        assert vg == vs
-        if vg is None:
-            assert buf not in seen_ok  # an accepted frame is never accepted twice
-            seen_ok.add(buf)
-    assert g.counts == s.counts
-    assert all(g.counts[k] > 50 for k in ("accepted", "unsigned", "bad_signature", "replayed")), g.counts
-    # a stream never moves on a forged packet: a wrong-key frame with a far-future timestamp
-    # does not lock the genuine sender out (pymavlink's own check would)
-    mav_bad, sig_bad = _encoder(gsig, OTHER_KEY, gsig.SigningState(None), clock=lambda: T_NOW + 1e6)
-    assert g.check(_decode(_frame(mav_bad, sig_bad, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)))) \
-        == "bad_signature"
-    mav_ok, sig_ok = _encoder(gsig, KEY, gsig.SigningState(None), sysid=255, link_id=0, clock=lambda: T_NOW + 5)
-    assert g.check(_decode(_frame(mav_ok, sig_ok, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)))) is None
-
-
-def test_new_stream_more_than_a_minute_behind_is_refused():
-    rx = gsig.LinkSigner(KEY, gsig.SigningState(None), channel="rx", link_id=0, clock=lambda: T_NOW)
-    for dt, verdict in ((-59.0, None), (-61.0, "replayed")):
-        mav, s = _encoder(gsig, KEY, gsig.SigningState(None), sysid=int(100 - dt), clock=lambda d=dt: T_NOW + d)
-        assert rx.check(_decode(_frame(mav, s, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)))) == verdict
-
-
-# -- state across restarts ------------------------------------------------------------------
-@pytest.mark.parametrize("mod", [gsig, ssig], ids=["gcs", "sim"])
-def test_state_file_keeps_timestamps_ahead_across_restarts(tmp_path, mod):
-    path = tmp_path / "state.json"
-    st = mod.SigningState(path)
-    mav, tx = _encoder(mod, KEY, st, clock=lambda: T_NOW)
-    sent = [_frame(mav, tx, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)) for _ in range(5)]
-    last_sent = int.from_bytes(sent[-1][-12:-6], "little")
-    rx = mod.LinkSigner(KEY, st, channel="rx", link_id=0, clock=lambda: T_NOW)
-    peer, ptx = _encoder(mod, KEY, mod.SigningState(None), sysid=1, compid=1, clock=lambda: T_NOW)
-    captured = _frame(peer, ptx, mavlink.MAVLink_command_long_message(255, 190, 176, 0, 1, 12, 0, 0, 0, 0, 0))
-    assert rx.check(_decode(captured)) is None
-    st.close()
-    doc = json.loads(path.read_text())
-    assert doc["clean"] is True and doc["tx_reserved"] > last_sent
-    assert oct(path.stat().st_mode & 0o777) == "0o600"
-    # Restart with the wall clock set back a year: the first timestamp is still ahead.
-    st2 = mod.SigningState(path)
-    mav2, tx2 = _encoder(mod, KEY, st2, clock=lambda: T_NOW - 3.15e7)
-    first = _frame(mav2, tx2, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
-    assert int.from_bytes(first[-12:-6], "little") >= doc["tx_reserved"] > last_sent
-    # ... and the packet accepted before the restart is refused after it.
-    rx2 = mod.LinkSigner(KEY, st2, channel="rx", link_id=0, clock=lambda: T_NOW)
-    assert rx2.check(_decode(captured)) == "replayed"
-    # A crash (file not closed cleanly): floors raised by the margin.
-    st2.save(clean=False)
-    st3 = mod.SigningState(path)
-    assert st3.recovered_from_crash
-    key = (0, 1, 1)
-    assert st3.streams("rx")[key] == st2.streams("rx")[key] + mod.CRASH_MARGIN_TICKS
-    # A damaged file stops the start instead of being silently forgotten.
-    path.write_text("{not json")
-    with pytest.raises(mod.SigningStateError, match="cannot be read"):
-        mod.SigningState(path)
-
-
-def test_reservation_is_on_disk_before_a_timestamp_beyond_it_is_used(tmp_path):
-    path = tmp_path / "s.json"
-    st = gsig.SigningState(path)
-    t = [T_NOW]
-    mav, tx = _encoder(gsig, KEY, st, clock=lambda: t[0])
-    for _ in range(40):
-        t[0] += 0.7
-        buf = _frame(mav, tx, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
-        used = int.from_bytes(buf[-12:-6], "little")
-        assert json.loads(path.read_text())["tx_reserved"] > used
-    assert st.saves <= 6  # one write per 10 s of timestamps, not one per packet
 
 
 # -- loopback: the hub and the simulator ----------------------------------------------------
@@ -279,11 +107,12 @@ def test_gcs_without_key_or_with_another_key_gets_nothing_accepted(tmp_path):
     port = free_port_base(1)
     scen = scenario_file(tmp_path, 1)
     fast = MissionTimeouts(transfer_s=0.3, max_retries=1, backoff_s=0.05)
+    fast_cmd = CommandTimeouts(ack_s=0.3)  # 4 unanswered sends in 1.2 s instead of 4 s
     with SimThread(scen, speedup=5.0, port_base=port, signing_key=KEY) as sim:
         veh = sim.rt.vehicles[0]
         # No key: the hub reads the signed telemetry (nothing checks it), but every command
         # and mission write it sends is refused and counted by the vehicle.
-        with MavlinkHub([f"udpin:127.0.0.1:{port}"], mission_timeouts=fast) as hub:
+        with MavlinkHub([f"udpin:127.0.0.1:{port}"], mission_timeouts=fast, command_timeouts=fast_cmd) as hub:
             assert 1 in hub.wait_for_vehicles([1], timeout_s=5.0)
             items = mission(sim.frame, (100.0, 200.0), [(600.0, 200.0), (900.0, 400.0)])
             r = hub.upload_mission(1, items).result(timeout=10.0)
@@ -292,14 +121,187 @@ def test_gcs_without_key_or_with_another_key_gets_nothing_accepted(tmp_path):
             assert not c.ok and c.result == "TIMEOUT"
         assert veh.handled == 0 and veh.mode == 10 and len(veh.missions.items(0)) == 1
         assert veh.signing_rejects["unsigned"] >= 2 + 4  # MISSION_COUNT x2, COMMAND_LONG x4, heartbeats
-        # Another key: the vehicle is never discovered (its packets fail our check) and what we
-        # send (heartbeats) fails the vehicle's.
+        # Another key: the vehicle is never discovered (its packets fail our check), and its
+        # address never becomes a peer of our udpin link (only a packet that passes the check
+        # makes one), so we send it nothing at all, not even a heartbeat.
         before = veh.signing_rejects["bad_signature"]
         with MavlinkHub([f"udpin:127.0.0.1:{port + 1}", f"udpin:127.0.0.1:{port}"],
                         signing=SigningConfig(OTHER_KEY)) as hub:
             assert hub.wait_for_vehicles([1], timeout_s=2.5) == {}
             st = hub.link_stats()[f"udpin:127.0.0.1:{port}"]
-            assert st.rx_bad_signature > 5 and st.rx_messages == 0
+            assert st.rx_bad_signature > 5 and st.rx_messages == 0 and st.peers == 0
             assert hub.upload_mission(1, items).result(timeout=2.0).result == "NOT_CONNECTED"
-        assert veh.signing_rejects["bad_signature"] > before
+        assert veh.signing_rejects["bad_signature"] == before == 0
         assert veh.handled == 0 and len(veh.missions.items(0)) == 1
+
+
+# -- what a signed hub refuses itself -------------------------------------------------------
+# The vehicles below sign with pymavlink's own signing (``FakeVehicle(signing_key=...)``,
+# ``_pymavlink_signer``), not with ``mavsign``: the hub's checks meet a second implementation.
+def _pymavlink_signer(sysid: int, compid: int, *, link_id: int, key: bytes = KEY):
+    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    mav.signing.secret_key = key
+    mav.signing.sign_outgoing = True
+    mav.signing.link_id = link_id
+    mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)  # 10 us since 2015-01-01 UTC
+    return mav
+
+
+def _pack(mav, msg) -> bytes:
+    buf = bytes(msg.pack(mav))
+    mav.seq = (mav.seq + 1) % 256
+    return buf
+
+
+def _position(lat_deg: float):
+    return mavlink.MAVLink_global_position_int_message(1000, int(lat_deg * 1e7), -875_440_000, 120_000, 120_000,
+                                                       0, 0, 0, 9000)
+
+
+def _heartbeat():
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                             mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 10, 4, 3)
+
+
+def _heard_within(sock: socket.socket, window_s: float) -> list[bytes]:
+    """Every datagram reaching ``sock`` within ``window_s`` (bounded: 50 ms reads until then)."""
+    got = []
+    sock.settimeout(0.05)
+    deadline = time.monotonic() + window_s
+    while time.monotonic() < deadline:
+        try:
+            got.append(sock.recv(65535))
+        except socket.timeout:
+            continue
+    return got
+
+
+def _events_into(hub, seen: list, cond, timeout_s: float):
+    """Drain the hub's events into ``seen`` until ``cond(seen)``, at most ``timeout_s``."""
+    def step():
+        seen.extend(hub.events())
+        return cond(seen)
+    return wait_until(step, timeout_s=timeout_s)
+
+
+def test_signed_hub_does_not_discover_or_listen_to_an_unsigned_vehicle(caplog):
+    caplog.set_level(logging.WARNING, logger="gcs.mavlink")
+    port = free_port_base(1)
+    url = f"udpin:127.0.0.1:{port}"
+    with MavlinkHub([url], signing=SigningConfig(KEY), heartbeat_period_s=0.2) as hub, \
+            FakeVehicle(port, sysid=7) as plain:
+        # Heartbeats every 0.2 s: unsigned, each one is refused (and would discover at once).
+        assert wait_until(lambda: hub.link_stats()[url].rx_unsigned >= 5, timeout_s=3.0)
+        plain.send(_position(33.5))
+        plain.send(mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_WARNING, b"unsigned text"))
+        plain.send(mavlink.MAVLink_mission_item_reached_message(3))
+        plain.heartbeats = False
+        # Every packet it sent reached the hub and was refused as unsigned; none got through.
+        assert wait_until(lambda: hub.link_stats()[url].rx_unsigned == plain.sent, timeout_s=2.0), \
+            (hub.link_stats()[url], plain.sent)
+        st = hub.link_stats()[url]
+        assert (st.rx_messages, st.rx_bad, st.rx_bad_signature, st.rx_replayed) == (0, 0, 0, 0)
+        assert hub.wait_for_vehicles([7], timeout_s=0.3) == {} and hub.vehicles() == {}
+        assert not [e for e in hub.events() if isinstance(e, (VehicleDiscovered, StatusText, ItemReached))]
+        items = mission(_FRAME, (100.0, 200.0), [(600.0, 200.0)])
+        assert hub.upload_mission(7, items).result(timeout=2.0).result == "NOT_CONNECTED"
+        assert hub.mission_start(7).result(timeout=2.0).result == "NOT_CONNECTED"
+        # Nothing was sent to it: no replies, and not even the GCS heartbeat (an address is a
+        # peer of the link only once a packet from it passed the check).
+        assert plain.received == []
+        # The diagnostic: one warning for that sender and reason, however many it sent.
+        refused = [r.getMessage() for r in caplog.records if "refused unsigned" in r.getMessage()]
+        assert len(refused) == 1 and "HEARTBEAT from sysid 7/1" in refused[0] and "signing" in refused[0], refused
+        # Control: the same hub and port discover a vehicle that signs with the key.
+        with FakeVehicle(port, sysid=8, signing_key=KEY) as signed:
+            assert sorted(hub.wait_for_vehicles([8], timeout_s=3.0)) == [8]
+            assert wait_until(lambda: signed.of_type("HEARTBEAT"), timeout_s=2.0)  # it hears us
+        assert sorted(hub.vehicles()) == [8]
+    assert plain.received == []
+
+
+def test_unsigned_forged_or_replayed_packets_do_not_redirect_or_update_a_vehicle():
+    port = free_port_base(1)
+    url = f"udpin:127.0.0.1:{port}"
+    with MavlinkHub([url], signing=SigningConfig(KEY), heartbeat_period_s=0.2) as hub, \
+            FakeVehicle(port, sysid=7, signing_key=KEY) as veh:
+        assert 7 in hub.wait_for_vehicles([7], timeout_s=3.0)
+        home = "127.0.0.1:%d" % veh.sock.getsockname()[1]
+        # The vehicle's position on a second signed stream (link id 1), from its own socket.
+        pos = _pymavlink_signer(7, 1, link_id=1)
+        genuine = _pack(pos, _position(33.25))
+        veh.send_raw(genuine)
+        assert wait_until(lambda: hub.vehicle(7).lat is not None, timeout_s=2.0)
+        assert hub.vehicle(7).lat == pytest.approx(33.25) and hub.vehicle(7).peer == home
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
+            intruder.bind(("127.0.0.1", 0))
+            plain = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
+            forger = _pymavlink_signer(7, 1, link_id=0, key=OTHER_KEY)
+            # Claims to be vehicle 7 from another address: unsigned, under another key, and
+            # the vehicle's own signed packet replayed verbatim. Any one taken would move the
+            # vehicle's route here (replies go where a sysid was last heard from), report a
+            # duplicate sysid, or put the vehicle at 10 degrees north.
+            for buf in (_pack(plain, _heartbeat()), _pack(plain, _position(10.0)),
+                        _pack(forger, _heartbeat()), _pack(forger, _position(10.0)), genuine):
+                intruder.sendto(buf, ("127.0.0.1", port))
+            assert wait_until(lambda: hub.signing_rejects == {"unsigned": 2, "bad_signature": 2, "replayed": 1},
+                              timeout_s=2.0), hub.signing_rejects
+            # A command still goes to the vehicle's own address and is answered from there ...
+            c = hub.mission_start(7).result(timeout=5.0)
+            assert c.ok, c
+            assert len(veh.of_type("COMMAND_LONG")) == 1
+            # ... and the intruder hears nothing at all: no reply, no GCS heartbeat (5 a second).
+            assert _heard_within(intruder, 0.6) == []
+        v = hub.vehicle(7)
+        assert (v.peer, v.lat, v.link_ok) == (home, pytest.approx(33.25), True)
+        assert not [e for e in hub.events() if isinstance(e, DuplicateSysid)]
+        assert hub.link_stats()[url].peers == 1
+        assert hub.errors == 0
+
+
+def test_replayed_packets_are_refused_and_the_state_file_keeps_refusing_them(tmp_path):
+    port = free_port_base(1)
+    url = f"udpin:127.0.0.1:{port}"
+    cfg = SigningConfig(KEY, state_path=tmp_path / "gcs-state.json")
+    acts = (ItemReached, StatusText)
+    with FakeVehicle(port, sysid=7, signing_key=KEY) as veh:
+        enc = _pymavlink_signer(7, 1, link_id=1)
+        reached3 = _pack(enc, mavlink.MAVLink_mission_item_reached_message(3))
+        text = _pack(enc, mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, b"first"))
+        reached4 = _pack(enc, mavlink.MAVLink_mission_item_reached_message(4))
+        reached5 = _pack(enc, mavlink.MAVLink_mission_item_reached_message(5))
+        with MavlinkHub([url], signing=cfg) as hub:
+            assert 7 in hub.wait_for_vehicles([7], timeout_s=3.0)
+            seen: list = []
+            veh.send_raw(reached3)
+            veh.send_raw(text)
+            assert _events_into(hub, seen, lambda s: len([e for e in s if isinstance(e, acts)]) == 2, 2.0)
+            # The same packets again, twice, from the vehicle's own address (a replay needs no
+            # other address); then two newer ones in the wrong order: the older one is late.
+            for _ in range(2):
+                veh.send_raw(reached3)
+                veh.send_raw(text)
+            veh.send_raw(reached5)
+            veh.send_raw(reached4)
+            assert _events_into(hub, seen, lambda s: hub.link_stats()[url].rx_replayed == 5, 2.0), \
+                hub.link_stats()[url]
+            assert _events_into(hub, seen, lambda s: len([e for e in s if isinstance(e, acts)]) == 3, 2.0)
+            assert [e for e in seen if isinstance(e, acts)] == [ItemReached(7, 3),
+                                                                StatusText(7, "first", mavlink.MAV_SEVERITY_INFO),
+                                                                ItemReached(7, 5)]
+            assert hub.signing_rejects == {"unsigned": 0, "bad_signature": 0, "replayed": 5}
+        assert json.loads(cfg.state_path.read_text())["clean"] is True
+        # A new hub with the same state file: the packets captured before are still refused.
+        with MavlinkHub([url], signing=cfg) as hub:
+            assert 7 in hub.wait_for_vehicles([7], timeout_s=3.0)
+            veh.send_raw(reached5)
+            veh.send_raw(text)
+            assert wait_until(lambda: hub.link_stats()[url].rx_replayed == 2, timeout_s=2.0), hub.link_stats()[url]
+            assert not [e for e in hub.events() if isinstance(e, acts)]
+        # Control: a hub without that file takes the newest of them (a stream it never saw,
+        # seconds old), so the refusals above are the state file's doing.
+        with MavlinkHub([url], signing=SigningConfig(KEY)) as hub:
+            assert 7 in hub.wait_for_vehicles([7], timeout_s=3.0)
+            veh.send_raw(reached5)
+            seen = []
+            assert _events_into(hub, seen, lambda s: ItemReached(7, 5) in s, 2.0)

@@ -13,7 +13,7 @@ from gcs.mavlink import MavlinkHub, MissionTimeouts, to_wire
 from gcs.mavlink._pymavlink import mavlink as m
 from gcs.mavlink.mission_client import UploadMission, UploadStep
 from gcs.mavlink.wire import from_wire, item_message, items_match
-from gcs.mission_items import MissionItem, build_mission
+from gcs.missions import MissionItem, build_mission
 from planner.geodesy import LocalFrame
 
 from gcsmav_fakes import FakeVehicle

@@ -2,7 +2,7 @@
 
 import re
 
-from gcs.bench import tracker as bench
+from lab.bench import tracker as bench
 
 
 def test_bench_quick_without_peer_prints_table(capsys):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import socket
 import threading
 import time
 
@@ -11,33 +10,14 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink.mavutil is first imported
 
 from pymavlink import mavutil, mavwp  # noqa: E402
 
+from lab.ports import free_port_base, udp_port_is_free  # noqa: E402
 from vehicle_sim.runtime import RuntimeOptions, SimRuntime  # noqa: E402
 from vehicle_sim.world import World  # noqa: E402
 
 mavlink = mavutil.mavlink
 
 
-def port_is_free(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
-def free_port_base(n: int, *, step: int = 10, tries: int = 50) -> int:
-    """A base port with ``base + step*i`` free for i < n (checked, not assumed)."""
-    for _ in range(tries):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        base = s.getsockname()[1]
-        s.close()
-        if base + step * (n - 1) <= 65535 and all(port_is_free(base + step * i) for i in range(n)):
-            return base
-    raise RuntimeError("no free UDP port range on 127.0.0.1")
+port_is_free = udp_port_is_free
 
 
 class SimThread:

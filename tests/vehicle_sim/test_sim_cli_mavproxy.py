@@ -22,6 +22,16 @@ SIM = [sys.executable, "-m", "vehicle_sim.cli"]
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
 
 
+def _require_mavproxy() -> None:
+    """Fail at once, saying what to install, when MAVProxy is not in this environment
+    (instead of waiting 30 s for a vehicle it never sees). Not a skip: the test is part of
+    the suite, and ``make install`` installs MAVProxy."""
+    if not MAVPROXY.is_file():
+        pytest.fail(f"MAVProxy is not installed in this environment ({MAVPROXY} is missing); install it with "
+                    f"`{sys.executable} -m pip install --no-deps MAVProxy pyserial` (as `make install` does)",
+                    pytrace=False)
+
+
 def _end(proc: subprocess.Popen) -> None:
     if proc.poll() is None:
         proc.terminate()
@@ -92,6 +102,7 @@ WPL = """QGC WPL 110
 
 
 def test_mavproxy_loads_qgc_wpl_and_reads_back_identical_list(write_scenario, tmp_path):
+    _require_mavproxy()
     path = write_scenario()
     base = free_port_base(2)
     wp_in = tmp_path / "in.txt"
@@ -125,6 +136,12 @@ def test_mavproxy_loads_qgc_wpl_and_reads_back_identical_list(write_scenario, tm
             while time.monotonic() < deadline:
                 if any(text in line for line in list(lines)):
                     return True
+                if mp.poll() is not None:
+                    # MAVProxy exited (a broken install, a bad option): say so now, with its
+                    # output, rather than after the timeout.
+                    reader.join(timeout=2)
+                    pytest.fail(f"mavproxy.py exited with code {mp.returncode} before printing {text!r}:\n"
+                                + "".join(lines), pytrace=False)
                 time.sleep(0.1)
             return False
 

@@ -9,8 +9,9 @@ import socket
 import numpy as np
 import pytest
 
+from feedwire import MAX_DATAGRAM
 from planner.mission import TargetSpec
-from vehicle_sim.feed import MAX_DATAGRAM, FeedWriter, encode_scan
+from vehicle_sim.feed import FeedWriter, encode_sim_scan
 from vehicle_sim.scenario import SensorConfig
 from vehicle_sim.sensor import Scan, scan
 from vehicle_sim.targets import TargetSet
@@ -87,9 +88,10 @@ def test_feed_v1_datagram_over_udp(tmp_path):
 
 def test_oversize_scan_is_cut_to_the_limit():
     big = Scan(seq=0, t=0.0, detections=np.full((5000, 2), 123456.789), source=np.full(5000, -1))
-    data = encode_scan(big, sensor="s")
+    data, kept = encode_sim_scan(big, sensor="s")
     assert len(data) <= MAX_DATAGRAM
     n = len(json.loads(data)["detections"])
+    assert kept == n
     assert 2000 < n < 5000
 
 

@@ -7,7 +7,7 @@ import json
 import os
 import socket
 
-import gcs.cli
+import lab.cli
 import vehicle_sim.cli
 
 from sim_mavpeer import free_port_base
@@ -57,7 +57,7 @@ def test_open_key_file_is_refused_by_both_commands(tmp_path, capsys):
     assert vehicle_sim.cli.main([str(scen), "--signing-key", str(key), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "swarm-sim: signing key" in err and "0644" in err and "chmod 600" in err and KEY_HEX not in err
-    assert gcs.cli.main(["run", str(scen), "--signing-key", str(key), "--out", str(tmp_path / "g")]) == 2
+    assert lab.cli.main(["run", str(scen), "--signing-key", str(key), "--out", str(tmp_path / "g")]) == 2
     err = capsys.readouterr().err
     assert "swarm-gcs: signing key" in err and "chmod 600" in err and KEY_HEX not in err
     assert not (tmp_path / "g").exists()

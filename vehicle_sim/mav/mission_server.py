@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-__all__ = ["ITEM_TIMEOUT_S", "MAX_RETRIES", "MissionItem", "MissionServer"]
+__all__ = ["ITEM_TIMEOUT_S", "MAX_RETRIES", "StoredItem", "MissionServer"]
 
 #: Re-request a missing upload item after this long (wall clock): the mission protocol's
 #: default item timeout (PX4's MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT, 250 ms).
@@ -80,8 +80,9 @@ NONGLOBAL_OK = frozenset({mavlink.MAV_FRAME_MISSION}) | GLOBAL_FRAMES
 
 
 @dataclass(frozen=True)
-class MissionItem:
-    """One stored item, in the units of ``MISSION_ITEM_INT`` (x, y in degE7)."""
+class StoredItem:
+    """One item as the autopilot stores it, in the units of ``MISSION_ITEM_INT`` (x, y in
+    degE7). The ground station's own item type is ``gcs.missions.MissionItem`` (degrees)."""
 
     seq: int
     frame: int
@@ -131,7 +132,7 @@ class MissionServer:
         Used only to *encode* replies (``*_encode``), with the vehicle's ids.
     send : callable(message)
         Emits a reply.
-    home : callable() -> MissionItem
+    home : callable() -> StoredItem
         The home item (seq 0) reported when no mission was uploaded.
     on_change : callable(mission_type)
         Called after a completed upload or a clear.
@@ -141,7 +142,7 @@ class MissionServer:
         Wall clock (s) for the upload timeouts.
     """
 
-    def __init__(self, mav, send: Callable, *, home: Callable[[], MissionItem],
+    def __init__(self, mav, send: Callable, *, home: Callable[[], StoredItem],
                  on_change: Callable[[int], None], capacity: int = 724, clock: Callable[[], float]) -> None:
         self.mav = mav
         self._send = send
@@ -149,13 +150,13 @@ class MissionServer:
         self._on_change = on_change
         self.capacity = int(capacity)
         self._clock = clock
-        self.lists: dict[int, list[MissionItem]] = {t: [] for t in TYPES}
+        self.lists: dict[int, list[StoredItem]] = {t: [] for t in TYPES}
         self.upload: _Upload | None = None
         self._last_done: tuple[tuple[int, int], int, int] | None = None  # partner, type, count
         self.counters = {"uploads": 0, "denied": 0, "cancelled": 0, "rejected": 0}
 
     # -- queries -------------------------------------------------------------------------
-    def items(self, mission_type: int = MISSION) -> list[MissionItem]:
+    def items(self, mission_type: int = MISSION) -> list[StoredItem]:
         """The list as a GCS would download it (MISSION: item 0 is home, always present)."""
         items = self.lists[mission_type]
         if mission_type == MISSION and not items:
@@ -296,13 +297,13 @@ class MissionServer:
         return float(msg.x), float(msg.y)
 
     @staticmethod
-    def _store(msg, mtype: int) -> MissionItem:
+    def _store(msg, mtype: int) -> StoredItem:
         if msg.get_type() == "MISSION_ITEM_INT":
             x, y = int(msg.x), int(msg.y)
         else:
             x = int(round(float(msg.x) * 1e7)) if math.isfinite(float(msg.x)) else 0
             y = int(round(float(msg.y) * 1e7)) if math.isfinite(float(msg.y)) else 0
-        return MissionItem(seq=int(msg.seq), frame=int(msg.frame), command=int(msg.command),
+        return StoredItem(seq=int(msg.seq), frame=int(msg.frame), command=int(msg.command),
                            current=int(msg.current), autocontinue=int(msg.autocontinue),
                            param1=_f(msg.param1), param2=_f(msg.param2), param3=_f(msg.param3),
                            param4=_f(msg.param4), x=x, y=y, z=float(msg.z), mission_type=mtype)

@@ -51,7 +51,7 @@ from planner.geodesy import LocalFrame
 
 from ..guidance import DEFAULT_LOITER_RADIUS_M
 from ..navigator import NavPoint
-from .mission_server import MISSION, MissionItem, MissionServer
+from .mission_server import MISSION, StoredItem, MissionServer
 from .signing import LinkSigner
 
 __all__ = ["MODES", "Vehicle"]
@@ -189,8 +189,8 @@ class Vehicle:
         return int(round((self.world.t - self.boot_t) * 1000.0))
 
     # -- state helpers -------------------------------------------------------------------
-    def _home_item(self) -> MissionItem:
-        return MissionItem(seq=0, frame=mavlink.MAV_FRAME_GLOBAL, command=mavlink.MAV_CMD_NAV_WAYPOINT, current=0,
+    def _home_item(self) -> StoredItem:
+        return StoredItem(seq=0, frame=mavlink.MAV_FRAME_GLOBAL, command=mavlink.MAV_CMD_NAV_WAYPOINT, current=0,
                            autocontinue=1, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
                            x=int(round(self.home_latlon[0] * 1e7)), y=int(round(self.home_latlon[1] * 1e7)),
                            z=float(self.frame.alt0))

@@ -1,0 +1,89 @@
+"""Options of a live run (``swarm-gcs run``, and the demo that wraps it)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ..brain import BrainConfig
+from ..feeds import FEED_FORMATS
+
+if TYPE_CHECKING:
+    from ..feeds.asterix import AsterixOptions
+
+__all__ = ["LiveOptions"]
+
+
+@dataclass(frozen=True)
+class LiveOptions:
+    """Options of a live run.
+
+    Parameters
+    ----------
+    connect : tuple of str
+        MAVLink connection strings, one per link.
+    out : Path
+        Run folder.
+    duration_s : float, optional
+        Stop after this much feed time (default: the scenario's ``[run] duration_s``).
+    wall_timeout_s : float, optional
+        Stop after this much wall time whatever happens, discovery included (tests, demos).
+    discover_s : float
+        Wait at most this long (wall) for every scenario vehicle to be heard before the
+        initial plan is uploaded to those that were.
+    verify : bool
+        Verify every upload by downloading it back.
+    start_vehicles : bool
+        Arm, switch to AUTO and start the mission on every vehicle after the first upload.
+    feed_key : bytes, optional
+        Shared feed key: scans without a valid ``mac`` are refused (:mod:`feedwire.mac`).
+    resume : bool
+        Continue the run recorded in ``out`` (a ground station killed mid-mission): the
+        brain is rebuilt from the run's journal and feed, every vehicle's mission is
+        downloaded and compared with the last one planned for it before anything is
+        sent, and vehicles already armed are not started again.
+    stop_on_complete : bool
+        End the run when the mission is complete (off: fly on until ``duration_s``, for
+        long missions and soak tests).
+    health_period_s : float
+        Period (wall s) of the ``health`` events: memory, threads, counters.
+    status_period_s : float
+        Status line period (wall s); 0 for none.
+    feed_format : {"json", "asterix"}
+        What the feed carries: feed v1 JSON (and recorded ``polar-scan`` lines), or a
+        radar's ASTERIX CAT034/CAT048 (the scenario's ``[sensor] kind = "radar"``).
+    asterix : gcs.feeds.AsterixOptions, optional
+        How ASTERIX plots are grouped and decoded (default options).
+    """
+
+    connect: tuple[str, ...]
+    out: Path
+    duration_s: float | None = None
+    wall_timeout_s: float | None = None
+    discover_s: float = 15.0
+    verify: bool = False
+    start_vehicles: bool = True
+    status_period_s: float = 1.0
+    brain: BrainConfig = field(default_factory=BrainConfig)
+    feed_key: bytes | None = field(default=None, repr=False)
+    resume: bool = False
+    stop_on_complete: bool = True
+    health_period_s: float = 10.0
+    feed_format: str = "json"
+    asterix: AsterixOptions | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "connect", tuple(self.connect))
+        object.__setattr__(self, "out", Path(self.out))
+        for name in ("duration_s", "wall_timeout_s"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number of seconds, got {v!r}")
+        for name in ("discover_s", "status_period_s", "health_period_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be >= 0 s, got {v!r}")
+        if self.feed_format not in FEED_FORMATS:
+            raise ValueError(f"feed_format must be one of {FEED_FORMATS}, got {self.feed_format!r}")

@@ -1,0 +1,468 @@
+"""``swarm-gcs run``: fly a mission with whatever MAVLink vehicles answer.
+
+The loop reads the feed (UDP or a recorded ``.jsonl``), steps the brain on every accepted
+scan, turns its orders into missions and uploads them through the MAVLink hub
+(:mod:`gcs.mavlink`), feeds the vehicles' telemetry back to the brain, and records the run
+folder (:mod:`gcs.runfolder`). It ends when the brain says the mission is complete, after
+``duration_s`` of feed time, after ``wall_timeout_s`` (discovery included), or on Ctrl-C,
+always writing the report.
+
+:func:`run_live` only wires the parts, each in its own module: the feed clock
+(:mod:`.clock`), the upload scheduler (:mod:`.uploads`), starting a vehicle
+(:mod:`.commands`), resume (:mod:`.resume`), the status line and health (:mod:`.status`).
+Network timeouts are wall-clock, in the hub; the brain runs on feed time.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..brain import Brain, MissionOrder, VehicleState
+from ..feeds import FeedValidator, make_adapter
+from ..mavlink.events import LinkLost, LinkRestored, VehicleDiscovered
+from ..missions import Reconciler, build_mission
+from ..report import write_failed_report, write_live_report
+from ..runfolder import (
+    JOURNAL_NAME,
+    JournalWriter,
+    RunRecord,
+    RunRecorder,
+    mission_event,
+    read_history,
+    replan_event,
+    track_line,
+)
+from ..scenario import Scenario
+from .clock import FeedClock
+from .commands import flies_mission, start_mission
+from .options import LiveOptions
+from .resume import rebuild_brain
+from .status import process_health, status_line
+from .uploads import UploadOutcome, UploadScheduler
+
+__all__ = ["LiveRun", "record_failed_start", "run_live"]
+
+#: How often (wall s) telemetry is handed to the brain and hub events are handled.
+TELEMETRY_PERIOD_S = 0.25
+#: How long (wall s) uploads still in flight at the end may finish, so the record says how.
+DRAIN_S = 3.0
+
+
+@dataclass
+class LiveRun:
+    """What a live run did (for the caller and the tests).
+
+    Attributes
+    ----------
+    orders : list of MissionOrder
+        Orders actually uploaded.
+    uploads : list of dict
+        Finished uploads (``sysid``, ``ok``, ``result``, ...).
+    reconciliations : list of gcs.missions.reconcile.Check
+    completed : bool
+        The brain judged the mission complete.
+    t_complete : float or None
+        Feed time of completion.
+    ended_by : str
+        ``mission complete``, ``duration``, ``feed ended``, ``wall timeout`` or ``interrupted``.
+    heard : list of int
+        Sysids heard at any time during the run.
+    metrics : dict
+        The run's ``metrics.json`` (``live``).
+    record : RunRecord or None
+        What the report was written from.
+    """
+
+    orders: list = field(default_factory=list)
+    uploads: list = field(default_factory=list)
+    reconciliations: list = field(default_factory=list)
+    completed: bool = False
+    t_complete: float | None = None
+    ended_by: str = ""
+    heard: list = field(default_factory=list)
+    metrics: dict = field(default_factory=dict)
+    record: RunRecord | None = None
+
+
+def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOptions, *,
+             out_stream=sys.stdout, clock=time.monotonic) -> LiveRun:
+    """Fly the scenario's mission with the vehicles on ``hub``, the scans from ``feed``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    scenario_path : Path
+        Copied into the run folder.
+    feed : gcs.feeds.UdpFeed or gcs.feeds.JsonlReplay
+        Anything with ``poll(timeout) -> list[bytes]`` and ``close()``.
+    hub : gcs.mavlink.MavlinkHub
+        Started by the caller; closed by the caller.
+    options : LiveOptions
+    out_stream : file, optional
+        Where the status lines go (None: nowhere).
+    clock : callable
+        Wall clock (``time.monotonic``).
+
+    Returns
+    -------
+    LiveRun
+    """
+    station = _Station(scenario, Path(scenario_path), feed, hub, options, out_stream=out_stream, clock=clock)
+    try:
+        if station.discover():
+            station.first_plan()
+            station.fly()
+    except KeyboardInterrupt:
+        station.run.ended_by = "interrupted"
+    finally:
+        station.finish()
+    return station.run
+
+
+def record_failed_start(scenario_path: Path, out: Path, *, ended_by: str, error: str) -> Path:
+    """The run folder of a run that could not start: the scenario, an ``end`` event with
+    the reason, ``metrics.json`` and ``report.md``; returns the folder."""
+    out = Path(out)
+    rec = RunRecorder(out)
+    try:
+        (out / "scenario.toml").write_text(Path(scenario_path).read_text())
+        rec.event("end", ended_by=ended_by, error=error)
+    finally:
+        rec.close()
+    write_failed_report(out, ended_by=ended_by, error=error)
+    return out
+
+
+class _Station:
+    """The state of one live run, and one method per thing it does.
+
+    It holds the brain, the recorder and journal, the upload scheduler and the
+    reconciler; :func:`run_live` calls :meth:`discover`, :meth:`first_plan`, :meth:`fly`
+    and :meth:`finish` in that order.
+    """
+
+    def __init__(self, scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOptions, *,
+                 out_stream, clock) -> None:
+        self.scenario, self.feed, self.hub, self.options, self.clock = scenario, feed, hub, options, clock
+        self.out = Path(options.out)
+        self.frame = scenario.mission.area.origin
+        self.n = len(scenario.mission.agents)
+        self.run = LiveRun()
+        self.wall0 = clock()
+        self._out_stream = out_stream
+        validator = FeedValidator(frame=self.frame, key=options.feed_key)
+        self.adapter = make_adapter(scenario, feed_format=options.feed_format, validator=validator,
+                                    asterix=options.asterix)
+        # Before the recorder opens (and appends to) anything: rebuild from what is on disk.
+        self.replay = rebuild_brain(scenario, self.out, self.adapter) if options.resume else None
+        self.rec = RunRecorder(self.out)
+        if self.replay is None:
+            (self.out / "scenario.toml").write_text(scenario_path.read_text())
+            self.brain = Brain(scenario, rng=np.random.default_rng(scenario.run.seed), config=options.brain)
+            self.journal = JournalWriter(self.out / JOURNAL_NAME)
+        else:
+            self.brain = self.replay.brain
+            self.journal = JournalWriter(self.out / JOURNAL_NAME, first_line=self.replay.feed_lines)
+            self.rec.event("resume", scans=self.replay.scans, feed_lines=self.replay.feed_lines,
+                           feed_time_s=self.brain.t, assignment=self._assignment())
+        self.fclock = FeedClock()
+        self.duration = scenario.run.duration_s if options.duration_s is None else options.duration_s
+        self.reconciler = Reconciler(hub.download_mission, lambda s: getattr(hub.vehicle(s), "mission_seq", None))
+        self.uploads = UploadScheduler(
+            lambda sysid, items: hub.upload_mission(sysid, items, set_current=1, verify=options.verify),
+            self.items_of, busy=lambda sysid: sysid in self.reconciler, on_sent=self._sent)
+        self.started: set[int] = set()
+        self.heard_ever: set[int] = set()
+        self.heard_at_start: set[int] | None = None   # None while discovering
+        self.replans_written = len(self.brain.replans)   # a resumed brain's are in the events already
+
+    # -- small helpers --------------------------------------------------------------------
+    def say(self, text: str) -> None:
+        if self._out_stream is not None:
+            print(text, file=self._out_stream, flush=True)
+
+    def wall_left(self) -> float:
+        """Wall seconds until ``wall_timeout_s`` (inf without one)."""
+        if self.options.wall_timeout_s is None:
+            return float("inf")
+        return self.options.wall_timeout_s - (self.clock() - self.wall0)
+
+    def items_of(self, order: MissionOrder) -> tuple:
+        return build_mission(self.frame, order.waypoints, alt_m=self.scenario.mission.agents[order.agent].alt,
+                             acceptance_radius_m=self.scenario.planner.acceptance_radius_m)
+
+    def _assignment(self) -> dict:
+        return {str(a + 1): tid for a, tid in sorted(self.brain.assignment.items())}
+
+    def _sent(self, order: MissionOrder, items: tuple) -> None:
+        self.run.orders.append(order)
+        self.rec.record(mission_event(order, items=len(items)))
+
+    def _heard(self) -> set[int]:
+        heard = {s for s, v in self.hub.vehicles().items() if 1 <= s <= self.n and v.link_ok}
+        self.heard_ever |= heard
+        return heard
+
+    def link(self, agent: int, *, ok: bool, mission_intact: bool = True) -> None:
+        self.brain.on_link(agent, ok=ok, mission_intact=mission_intact)
+        self.journal.link(agent, ok=ok, t=self.brain.t, mission_intact=mission_intact)
+
+    def record_replans(self) -> None:
+        """Replans go to events.jsonl as they happen (a killed run keeps them)."""
+        for r in self.brain.replans[self.replans_written:]:
+            self.rec.record(replan_event(r))
+        self.replans_written = len(self.brain.replans)
+
+    # -- phases ---------------------------------------------------------------------------
+    def discover(self) -> bool:
+        """Wait until every scenario vehicle answered, ``discover_s`` passed, or the wall
+        timeout; False when the wall timeout ended the run already."""
+        deadline = self.clock() + min(self.options.discover_s, max(self.wall_left(), 0.0))
+        while self.clock() < deadline and len(self._heard()) < self.n:
+            for e in self.hub.events():
+                self.on_hub_event(e)
+            time.sleep(0.1)
+        heard = self._heard()
+        self.say(f"vehicles heard: {sorted(heard)} of {list(range(1, self.n + 1))}")
+        self.rec.event("discovery", heard=sorted(heard), expected=self.n)
+        if not heard:
+            self.say("no vehicle answered: check --connect (and that the vehicles send HEARTBEAT)")
+        for e in self.hub.events():
+            self.on_hub_event(e)
+        self.heard_at_start = set(heard)
+        if self.wall_left() <= 0:
+            self.run.ended_by = "wall timeout"
+            return False
+        return True
+
+    def first_plan(self) -> None:
+        """The initial plan to the vehicles heard; after a resume, a reconciliation of each."""
+        heard = self.heard_at_start
+        if self.replay is None:
+            self.journal.start(0.0, self.options.brain)
+            initial = self.brain.start(0.0)
+        else:
+            # Resumed: nothing is sent before each vehicle's mission has been downloaded and
+            # compared with the last one planned for it (a leg already flown is not flown again).
+            initial = []
+            for agent, order in self.replay.last_orders.items():
+                self.uploads.acknowledged[agent + 1] = self.items_of(order)
+            for sysid in sorted(heard):
+                v = self.hub.vehicle(sysid)
+                if v is not None and v.armed:
+                    self.started.add(sysid)
+                self.reconciler.start(sysid, self.uploads.acknowledged.get(sysid))
+        for agent in range(self.n):
+            if agent + 1 not in heard:
+                self.link(agent, ok=False)   # not heard: offline until it is (then reconciled)
+        self.record_replans()
+        for o in initial:
+            if o.agent + 1 in heard:
+                self.uploads.submit(o)
+
+    def fly(self) -> None:
+        """The main loop, until one of the ends of the run."""
+        next_tel = next_status = next_health = self.clock()
+        while True:
+            now = self.clock()
+            if self.wall_left() <= 0:
+                self.run.ended_by = "wall timeout"
+                return
+            self.read_feed()
+            now = self.clock()
+            if now >= next_tel:
+                next_tel = now + TELEMETRY_PERIOD_S
+                self.telemetry()
+                for e in self.hub.events():
+                    self.on_hub_event(e)
+                self.reconcile()
+            self.reap()
+            if self.options.status_period_s and now >= next_status:
+                next_status = now + self.options.status_period_s
+                self.say(status_line(self.brain, self.hub.vehicles(), self.adapter.status(), rate=self.fclock.rate,
+                                     n=self.n, uploads=len(self.run.uploads), in_flight=self.uploads.in_flight()))
+            if self.options.health_period_s and now >= next_health:
+                next_health = now + self.options.health_period_s
+                self.rec.event("health", **process_health(), t=self.brain.t, scans=self.adapter.accepted,
+                               rejected=sum(self.adapter.rejected.values()), uploads=len(self.run.uploads),
+                               in_flight=self.uploads.in_flight(), pending=len(self.uploads.pending))
+            if self.ended():
+                return
+
+    def ended(self) -> bool:
+        """Whether the run ends now (and why, in ``run.ended_by``)."""
+        brain, run = self.brain, self.run
+        if brain.mission_complete and not run.completed:
+            run.completed, run.t_complete = True, brain.t
+            if self.options.stop_on_complete:
+                run.ended_by = "mission complete"
+                return True
+            self.rec.event("mission-complete", t=brain.t)
+            self.say(f"mission complete at t={brain.t:.1f}s; flying on (--keep-going)")
+        if brain.t is not None and brain.t >= self.duration:
+            run.ended_by = "duration"
+            return True
+        if getattr(self.feed, "finished", False) and not self.uploads.in_flight():
+            run.ended_by = "feed ended"
+            return True
+        return False
+
+    # -- the feed -------------------------------------------------------------------------
+    def read_feed(self) -> None:
+        """Every datagram that arrived: refusals counted, scans stepped."""
+        datagrams = self.feed.poll(0.05)
+        for data in datagrams:
+            n_was = sum(self.adapter.rejected.values())
+            got = self.adapter.accept(data)
+            n_bad = sum(self.adapter.rejected.values())
+            # Every refusal is counted; the first ones, then one in a hundred, are logged.
+            if n_bad > n_was and (n_bad <= 5 or n_bad // 100 > n_was // 100):
+                self.rec.event("feed-rejected", reason=self.adapter.last_error, count=n_bad)
+                self.say(f"feed: refused a datagram ({self.adapter.last_error}); {n_bad} refused so far")
+            for fs in got:
+                self.fclock.on_scan(fs.scan.t, self.clock())
+                self.step_scan(fs.scan, fs.record)
+        if not datagrams and getattr(self.feed, "finished", False):
+            # A recording ended: the scan being assembled (ASTERIX time windows) is complete.
+            for fs in self.adapter.flush():
+                self.step_scan(fs.scan, fs.record)
+
+    def step_scan(self, scan, record: bytes) -> None:
+        self.rec.scan(record)
+        orders = self.brain.on_scan(scan)
+        self.journal.scan()
+        # The history stays on disk (feed.jsonl, tracks.jsonl), not in memory: a long run's
+        # memory stays flat. The report reads it back at the end.
+        self.rec.track(track_line(scan.t, self.brain.agent_estimates, self.brain.target_estimates))
+        for o in orders:
+            self.uploads.submit(o)
+        self.record_replans()
+
+    # -- the vehicles ---------------------------------------------------------------------
+    def telemetry(self) -> None:
+        """Each vehicle's last position, on feed time, to the brain (and the journal)."""
+        for sysid, v in self.hub.vehicles().items():
+            if 1 <= sysid <= self.n and v.link_ok and v.lat is not None:
+                self.heard_ever.add(sysid)
+                xy = self.frame.latlon_to_xy(np.array([v.lat, v.lon]))
+                # Stamped when the vehicle was last heard (position reports are its most
+                # frequent message), mapped onto feed time.
+                state = VehicleState(sysid - 1, self.fclock.now(v.last_heard), float(xy[0]), float(xy[1]),
+                                     float(np.radians(v.heading_deg or 0.0)))
+                self.brain.on_vehicle_state(state)
+                self.journal.telemetry(state)
+
+    def on_hub_event(self, e) -> None:
+        """Record a hub event; link changes go to the brain (after a reconciliation when
+        the link comes back: the vehicle's mission is downloaded before anything is sent)."""
+        self.rec.event("vehicle", event=type(e).__name__, **_fields(e))
+        sysid = getattr(e, "sysid", None)
+        if sysid is None or not 1 <= sysid <= self.n:
+            return
+        if isinstance(e, LinkLost):
+            self.link(sysid - 1, ok=False)
+            self.reconciler.cancel(sysid)
+            if self.uploads.drop_pending(sysid):
+                self.rec.event("order-dropped", sysid=sysid, why="link lost")
+            self.say(f"vehicle {sysid}: link lost; it keeps its mission, no uploads until it is back")
+        elif isinstance(e, LinkRestored) or (isinstance(e, VehicleDiscovered) and self.heard_at_start is not None
+                                             and sysid not in self.heard_at_start):
+            self.reconciler.start(sysid, self.uploads.acknowledged.get(sysid))
+            self.say(f"vehicle {sysid}: link {'back' if isinstance(e, LinkRestored) else 'up'}; "
+                     "downloading its mission before deciding")
+
+    def reconcile(self) -> None:
+        """Finished mission checks: the brain learns whether each mission is intact."""
+        for check in self.reconciler.done():
+            self.rec.event("reconcile", sysid=check.sysid, intact=check.intact, detail=check.detail,
+                           items=len(check.onboard), current_seq=check.current_seq)
+            self.run.reconciliations.append(check)
+            self.say(f"vehicle {check.sysid}: mission {'intact' if check.intact else 'differs'}"
+                     f" (current item {check.current_seq}){': ' + check.detail if check.detail else ''}")
+            self.link(check.sysid - 1, ok=True, mission_intact=check.intact)
+            v = self.hub.vehicle(check.sysid)
+            if not check.intact and not (v is not None and v.armed and flies_mission(v.mode)):
+                self.started.discard(check.sysid)   # e.g. rebooted: arm, AUTO and start after the next upload
+            self.uploads.release(check.sysid)
+
+    def reap(self) -> None:
+        """Finished uploads: recorded, failures told to the brain, first ones started."""
+        for outcome in self.uploads.reap():
+            self.on_upload(outcome)
+            self.uploads.release(outcome.sysid)
+
+    def on_upload(self, outcome: UploadOutcome) -> None:
+        sysid, info = outcome.sysid, outcome.info
+        self.run.uploads.append({"sysid": sysid, **info})
+        self.rec.event("upload", sysid=sysid, **info)
+        if not outcome.ok:
+            self.say(f"upload to vehicle {sysid} failed: {info.get('result')} {info.get('error') or ''}".rstrip())
+            if sysid not in self.uploads.pending and sysid - 1 not in self.brain.offline:
+                # Nothing newer is waiting: the brain plans this vehicle again at its next check.
+                self.brain.on_upload_failed(sysid - 1, str(info.get("result")))
+                self.journal.upload_failed(sysid - 1, str(info.get("result")))
+        elif self.options.start_vehicles and sysid not in self.started:
+            self.started.add(sysid)
+            for step in start_mission(self.hub, sysid):
+                self.rec.event("command", sysid=sysid, **step)
+
+    # -- the end --------------------------------------------------------------------------
+    def finish(self) -> None:
+        """Let uploads in flight end, write the metrics, the end event and the report."""
+        end = self.clock() + DRAIN_S
+        while self.uploads.in_flight() and self.clock() < end:
+            self.reap()
+            time.sleep(0.05)
+        self.record_replans()
+        self.run.heard = sorted(self.heard_ever)
+        self.run.metrics = self.metrics()
+        self.rec.event("end", **self.run.metrics)
+        self.rec.close()
+        self.journal.close()
+        scans, estimates = read_history(self.out, self.frame)
+        self.run.record = RunRecord(scenario=self.scenario, grid=self.brain.grid, metrics=self.run.metrics,
+                                    orders=self.run.orders, scans=scans, estimates=estimates)
+        write_live_report(self.run.record, self.out)
+        for w in self.run.metrics["warnings"]:
+            self.say(f"warning: {w}")
+        self.say(f"run ended ({self.run.ended_by}); report: {self.out / 'report.md'}")
+
+    def metrics(self) -> dict:
+        """The run's ``metrics.json`` (``live``)."""
+        run, brain, uploads = self.run, self.brain, self.run.uploads
+        warnings = []
+        if not run.heard:
+            warnings.append("no vehicle answered: nothing was flown (the assignment is the plan only)")
+        if not self.adapter.accepted:
+            warnings.append("no scan was accepted from the feed: the trackers saw nothing")
+        return {
+            "ended_by": run.ended_by,
+            "completed": run.completed,
+            "t_complete_s": run.t_complete,
+            "feed_time_s": brain.t,
+            "wall_s": round(self.clock() - self.wall0, 3),
+            "vehicles_heard": run.heard,
+            "warnings": warnings,
+            **{f"end_{k}": v for k, v in process_health().items()},
+            **self.adapter.status(),   # scans_accepted, scans_rejected (and the ASTERIX counters)
+            "replans": max(0, len(brain.replans) - 1),
+            "uploads": len(uploads),
+            "uploads_failed": sum(1 for u in uploads if not u["ok"]),
+            "upload_retries": sum(int(u.get("retries") or 0) for u in uploads),
+            "upload_s_max": max((u.get("duration_s") or 0.0 for u in uploads), default=0.0),
+            "lost_agents": sorted(int(i) for i in brain.lost),
+            "offline_agents": sorted(int(i) for i in brain.offline),
+            "reconciliations": [{"sysid": c.sysid, "intact": c.intact, "current_seq": c.current_seq}
+                                for c in run.reconciliations],
+            "assignment": self._assignment(),
+            "captured": {str(a + 1): round(t, 2) for a, t in sorted(brain.captured.items())},
+        }
+
+
+def _fields(e) -> dict:
+    return {k: getattr(e, k) for k in getattr(e, "__dataclass_fields__", {})}

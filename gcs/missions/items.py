@@ -1,0 +1,126 @@
+"""Plans become MAVLink missions: home, waypoints, and a loiter over the target.
+
+The same item list is written to QGC WPL files (:mod:`gcs.missions.wpl`) and uploaded over the
+mission protocol, so what a user previews is what a vehicle flies.
+
+Layout (ArduPilot's convention, which PX4 accepts too):
+
+* seq 0: home, ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL`` at the agent's start
+  position and the origin's altitude (ArduPilot overwrites it with its own home);
+* seq 1..: ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL_RELATIVE_ALT``, the acceptance
+  radius in param2;
+* last: ``MAV_CMD_NAV_LOITER_UNLIM`` at the target (a fixed-wing cannot stop), the loiter
+  radius in param3 (positive: clockwise).
+
+The plan's first waypoint is the agent's own position and is not repeated as an item.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.geodesy import LocalFrame
+
+__all__ = ["MAV_CMD_NAV_LOITER_UNLIM", "MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL",
+           "MAV_FRAME_GLOBAL_RELATIVE_ALT", "MissionItem", "build_mission"]
+
+# Numbers from the MAVLink common dialect (stable across versions).
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_LOITER_UNLIM = 17
+MAV_FRAME_GLOBAL = 0
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One mission item, in the units of ``MISSION_ITEM`` (degrees, metres).
+
+    Parameters
+    ----------
+    seq : int
+    frame : int
+        ``MAV_FRAME_*``.
+    command : int
+        ``MAV_CMD_*``.
+    param1, param2, param3, param4 : float
+    lat, lon : float
+        Degrees (WGS84).
+    alt : float
+        Metres, in the item's frame.
+    current : int
+        1 on the item the vehicle should fly first (QGC WPL marks home).
+    autocontinue : int
+    """
+
+    seq: int
+    frame: int
+    command: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    lat: float
+    lon: float
+    alt: float
+    current: int = 0
+    autocontinue: int = 1
+
+    def __post_init__(self) -> None:
+        if self.seq < 0:
+            raise ValueError("seq must be >= 0")
+        if not (-90.0 <= self.lat <= 90.0 and -180.0 <= self.lon <= 180.0):
+            raise ValueError(f"item {self.seq}: lat/lon out of range ({self.lat}, {self.lon})")
+
+    @property
+    def lat_e7(self) -> int:
+        """Latitude in degE7, as ``MISSION_ITEM_INT.x`` carries it."""
+        return int(round(self.lat * 1e7))
+
+    @property
+    def lon_e7(self) -> int:
+        return int(round(self.lon * 1e7))
+
+
+def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_radius_m: float,
+                  loiter_radius_m: float | None = None) -> tuple[MissionItem, ...]:
+    """Mission items for one agent's plan.
+
+    Parameters
+    ----------
+    frame : LocalFrame
+        The mission's ENU origin.
+    waypoints_xy : array_like of shape (W, 2)
+        The plan's waypoints in ENU metres, from the agent's position (becomes home) to
+        the target (becomes the loiter), W >= 2.
+    alt_m : float, keyword-only
+        Flight altitude above home (m).
+    acceptance_radius_m : float, keyword-only
+        Written into each waypoint's param2.
+    loiter_radius_m : float, optional
+        Loiter radius at the target; defaults to ``acceptance_radius_m``.
+
+    Returns
+    -------
+    tuple of MissionItem
+        ``W`` items: home, ``W - 2`` waypoints, the loiter.
+    """
+    wps = np.asarray(waypoints_xy, dtype=float).reshape(-1, 2)
+    if len(wps) < 2:
+        raise ValueError("a mission needs at least the start and the target")
+    if not acceptance_radius_m > 0:
+        raise ValueError("acceptance_radius_m must be > 0")
+    loiter = acceptance_radius_m if loiter_radius_m is None else loiter_radius_m
+    latlon = frame.xy_to_latlon(wps)
+    items = [MissionItem(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 0.0, 0.0,
+                         float(latlon[0, 0]), float(latlon[0, 1]), float(frame.alt0), current=1)]
+    for i in range(1, len(wps) - 1):
+        items.append(MissionItem(i, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
+                                 0.0, float(acceptance_radius_m), 0.0, 0.0,
+                                 float(latlon[i, 0]), float(latlon[i, 1]), float(alt_m)))
+    items.append(MissionItem(len(wps) - 1, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_LOITER_UNLIM,
+                             0.0, 0.0, float(loiter), 0.0,
+                             float(latlon[-1, 0]), float(latlon[-1, 1]), float(alt_m)))
+    return tuple(items)

@@ -1,0 +1,297 @@
+"""The offline (lockstep) mission runner: the simulator's world and the brain in one
+process, no sockets, deterministic for a seed.
+
+A lab composition root: it hands missions straight to the simulated aircraft
+(``vehicle_sim``) and scans straight to the ground station's brain (``gcs.brain``).
+Telemetry is delivered at 4 Hz (as the simulated vehicles send ``GLOBAL_POSITION_INT``),
+scans at the sensor's rate, both on simulated time, so a run takes as long as the CPU
+needs and not a second more.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gcs.brain import Brain, BrainConfig, ScanInput, VehicleState
+from gcs.brain.records import PolarPlots
+from gcs.runfolder import RunRecord, mission_event, replan_event, track_line
+from gcs.scenario import Scenario, load_scenario
+from planner.radar import RadarGeometry
+from vehicle_sim.feed import encode_sim_scan
+from vehicle_sim.scenario import load_sim_scenario
+from vehicle_sim.world import World
+
+from .evaluation import MissionJudge, TrackingScore, summarise
+
+__all__ = ["OfflineRun", "run_offline", "run_seeds"]
+
+TELEMETRY_PERIOD_S = 0.25
+
+
+@dataclass
+class OfflineRun:
+    """Everything one run produced (what the report and the tests read).
+
+    Attributes
+    ----------
+    metrics : dict
+        JSON-ready metrics of the run.
+    truth : list of dict
+        Per scan: true agent and target positions (``t``, ``agents``, ``targets``).
+    scans : list of (t, detections (K, 2), clutter mask (K,))
+    estimates : list of dict
+        Per scan: the two trackers' estimates (the ``track`` output format).
+    orders : list of MissionOrder
+    replans : list of ReplanRecord
+    events : list of dict
+        The ``events.jsonl`` lines.
+    """
+
+    metrics: dict
+    truth: list = field(default_factory=list)
+    scans: list = field(default_factory=list)
+    estimates: list = field(default_factory=list)
+    orders: list = field(default_factory=list)
+    replans: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    feed_lines: list = field(default_factory=list)
+    truth_lines: list = field(default_factory=list)
+    grid: object = None
+    scenario: Scenario | None = None
+
+    def record(self) -> RunRecord:
+        """What the report reads."""
+        return RunRecord(scenario=self.scenario, grid=self.grid, metrics=self.metrics, orders=self.orders,
+                         scans=self.scans, estimates=self.estimates, truth=self.truth)
+
+
+def run_offline(scenario_path, *, seed: int | None = None, truth_planning: bool = False,
+                brain_config: BrainConfig | None = None, duration_s: float | None = None,
+                keep_history: bool = True) -> OfflineRun:
+    """Fly one mission in lockstep.
+
+    Parameters
+    ----------
+    scenario_path : path
+    seed : int, optional
+        Overrides the scenario's ``[run] seed`` (the world's and the trackers' streams).
+    truth_planning : bool
+        Plan on true positions instead of the trackers' estimates.
+    brain_config : BrainConfig, optional
+    duration_s : float, optional
+        Overrides ``[run] duration_s``.
+    keep_history : bool
+        Keep per-scan truth, scans and estimates (for the report); off for long sweeps.
+
+    Returns
+    -------
+    OfflineRun
+    """
+    lockstep = _Lockstep(scenario_path, seed=seed, truth_planning=truth_planning, brain_config=brain_config,
+                         keep_history=keep_history)
+    duration = lockstep.sc.run.duration_s if duration_s is None else float(duration_s)
+    lockstep.fly(duration)
+    return lockstep.result()
+
+
+class _Lockstep:
+    """One offline mission: the world, the brain, the judges; one method per step."""
+
+    def __init__(self, scenario_path, *, seed, truth_planning: bool, brain_config, keep_history: bool) -> None:
+        self.sim_sc = load_sim_scenario(scenario_path)
+        sc = self.sc = load_scenario(scenario_path)
+        self.seed = sc.run.seed if seed is None else int(seed)
+        self.truth_planning, self.keep_history = truth_planning, keep_history
+        world = self.world = World(self.sim_sc, seed=self.seed)
+        self.n = world.n_agents
+        # A radar's scans reach the brain as its plots (range, azimuth), as the live ground
+        # station's ASTERIX feed hands them over.
+        self.radar = RadarGeometry(sc.radar, sc.mission.area.origin) if sc.radar is not None else None
+        # The trackers' stream is separate from the world's, so truth planning and tracking
+        # runs of the same seed see the same world.
+        self.brain = Brain(sc, rng=np.random.default_rng([self.seed, 0x6C4D]), config=brain_config, grid=world.grid,
+                           truth_oracle=self._oracle if truth_planning else None)
+        self.judge = MissionJudge(self.n, world.n_targets, radius_m=sc.planner.acceptance_radius_m)
+        self.score_agents, self.score_targets = TrackingScore(), TrackingScore()
+        self.run = OfflineRun(metrics={}, grid=world.grid, scenario=sc)
+        self.flown = np.zeros(self.n)
+        self.last_xy = world.agent_xy.copy()
+        self.brain_s: list[float] = []
+        self.replans_seen = 0
+        self.t_wall0 = time.perf_counter()
+
+    def _oracle(self, t):
+        world = self.world
+        alive = world.target_alive
+        ids = tuple(int(j) for j in np.flatnonzero(alive))
+        return (ids, world.target_xy[alive].copy(), world.target_velocity[alive].copy(),
+                world.agent_xy.copy(), world.agent_heading.copy(), world.agent_alive.copy())
+
+    def apply(self, orders) -> None:
+        for o in orders:
+            if self.world.agent_alive[o.agent]:
+                # Item 0 of a mission is home, not flown: the world takes items 1.. .
+                self.world.set_mission(o.agent, o.waypoints[1:])
+            self.run.orders.append(o)
+            self.run.events.append(mission_event(o))
+
+    def fly(self, duration: float) -> None:
+        """Telemetry ticks until ``duration`` or the mission is complete."""
+        t0 = time.perf_counter()
+        self.apply(self.brain.start(0.0))
+        self.brain_s.append(time.perf_counter() - t0)
+        self.replans_seen = len(self.brain.replans)
+        world = self.world
+        for tick in range(1, int(math.floor(duration / TELEMETRY_PERIOD_S + 1e-9)) + 1):
+            world.run_until(tick * TELEMETRY_PERIOD_S)
+            xy = world.agent_xy
+            self.flown += np.hypot(*(xy - self.last_xy).T) * world.agent_alive
+            self.last_xy = xy.copy()
+            # The true state at each scan's instant, one per scan.
+            for s, snap in zip(world.drain_scans(), world.drain_truth()):
+                self.on_scan(s, snap)
+            for rec in self.brain.replans[self.replans_seen:]:
+                self.run.events.append(replan_event(rec))
+            self.replans_seen = len(self.brain.replans)
+            self.telemetry(world.t, xy)
+            if self.judge_tick(world.t):
+                return
+
+    def on_scan(self, s, snap: dict) -> None:
+        brain, run = self.brain, self.run
+        t0 = time.perf_counter()
+        orders = brain.on_scan(_scan_input(s, self.radar))
+        self.brain_s.append(time.perf_counter() - t0)
+        self.apply(orders)
+        truth_agents = {a["id"]: np.array([a["x"], a["y"]]) for a in snap["agents"] if a["alive"]}
+        truth_targets = {g["id"]: np.array([g["x"], g["y"]]) for g in snap["targets"] if g["alive"]}
+        self.score_agents.update(s.t, {e.label: e.position for e in brain.agent_estimates}, truth_agents)
+        self.score_targets.update(s.t, {e.label: e.position for e in brain.target_estimates}, truth_targets)
+        line = track_line(s.t, brain.agent_estimates, brain.target_estimates)
+        run.events.append({"kind": "estimates", **line})
+        if self.keep_history:
+            run.feed_lines.append(encode_sim_scan(s, sensor=self.sim_sc.sensor.name)[0].decode())
+            run.truth_lines.append(snap)
+            run.estimates.append(line)
+            run.scans.append((s.t, s.detections.copy(), s.source < 0))
+            run.truth.append({
+                "t": s.t,
+                "agents": np.array([[a["x"], a["y"]] for a in snap["agents"]]).reshape(-1, 2),
+                "agent_alive": np.array([a["alive"] for a in snap["agents"]], dtype=bool),
+                "targets": np.array([[g["x"], g["y"]] for g in snap["targets"]]).reshape(-1, 2),
+                "target_alive": np.array([g["alive"] for g in snap["targets"]], dtype=bool)})
+
+    def telemetry(self, t: float, xy: np.ndarray) -> None:
+        world = self.world
+        for i in range(self.n):
+            if world.agent_alive[i]:
+                self.brain.on_vehicle_state(VehicleState(i, t, float(xy[i, 0]), float(xy[i, 1]),
+                                                         float(world.agent_heading[i])))
+
+    def judge_tick(self, t: float) -> bool:
+        """Score captures against truth; True when the mission is complete."""
+        brain, world = self.brain, self.world
+        ids, est_xy, _ = brain.live_targets(t)
+        est = dict(zip(ids, est_xy))
+        assigned = np.array([self.judge.true_target_of(brain.assignment[i], est.get(brain.assignment[i]),
+                                                       world.target_xy, world.target_alive)
+                             if i in brain.assignment else -1 for i in range(self.n)])
+        self.judge.update(t, assigned, world.agent_xy, world.agent_alive, world.target_xy, world.target_alive)
+        return self.judge.complete
+
+    def result(self) -> OfflineRun:
+        wall = time.perf_counter() - self.t_wall0
+        brain, world, judge, run = self.brain, self.world, self.judge, self.run
+        sim_t = world.t
+        safety = world.safety_summary()
+        per_scan = np.array(self.brain_s[1:]) if len(self.brain_s) > 1 else np.zeros(1)
+        sa, st = self.score_agents, self.score_targets
+        run.replans = list(brain.replans)
+        run.metrics = {
+            "seed": self.seed,
+            "truth_planning": self.truth_planning,
+            "completed": judge.complete,
+            "t_complete_s": None if not judge.complete else round(judge.t_complete, 3),
+            "capture_t_s": [None if np.isnan(v) else round(float(v), 3) for v in judge.capture_t],
+            "path_flown_m": [round(float(v), 1) for v in self.flown],
+            "obstacle_entries": int(len(safety.get("obstacle_entries", []))),
+            "replans": len(brain.replans) - 1,
+            "agents": sa.summary(),
+            "targets": st.summary(),
+            "brain_s_per_scan_median": float(np.median(per_scan)),
+            "brain_s_per_scan_max": float(np.max(per_scan)),
+            "sim_time_s": round(sim_t, 3),
+            "wall_s": round(wall, 3),
+            "real_time_factor": round(sim_t / wall, 2) if wall > 0 else None,
+            "brain_real_time_factor": round(sim_t / max(float(np.sum(self.brain_s)), 1e-9), 2),
+            "lost_agents": sorted(int(i) for i in brain.lost),
+            "killed_agents": {str(k): v for k, v in world.killed_at.items()},
+            "ospa_series": {"t": st.t, "agents": sa.ospa, "targets": st.ospa,
+                            "agents_ospa2": sa.ospa2, "targets_ospa2": st.ospa2,
+                            "agents_card": [sa.n_est, sa.n_true], "targets_card": [st.n_est, st.n_true]},
+        }
+        return run
+
+
+def _scan_input(s, radar: RadarGeometry | None) -> ScanInput:
+    """The brain's input of a simulated scan; with the radar's polar plots for a radar."""
+    if radar is None:
+        return ScanInput(s.t, s.seq, s.detections)
+    rng, az = radar.mission_polar(s.detections)
+    polar = PolarPlots(radar.xy, rng, az, radar.radar.sigma_range_m, radar.radar.sigma_azimuth_rad)
+    return ScanInput(s.t, s.seq, polar.cartesian(), polar=polar)
+
+
+def run_seeds(scenario_path, *, seeds, truth_planning: bool = False, brain_config: BrainConfig | None = None,
+              duration_s: float | None = None, progress=None) -> dict:
+    """Runs over several seeds and their summary (mean, median, 90 % interval)."""
+    runs = []
+    for s in seeds:
+        r = run_offline(scenario_path, seed=s, truth_planning=truth_planning, brain_config=brain_config,
+                        duration_s=duration_s, keep_history=False)
+        m = dict(r.metrics)
+        m.pop("ospa_series", None)
+        runs.append(m)
+        if progress is not None:
+            progress(m)
+    return {"runs": runs, "summary": summarise_runs(runs)}
+
+
+def summarise_runs(runs: list[dict]) -> dict:
+    done = [r for r in runs if r["completed"]]
+    return {
+        "n_runs": len(runs),
+        "completion_rate": len(done) / len(runs) if runs else None,
+        "t_complete_s": summarise([r["t_complete_s"] for r in done]),
+        "replans": summarise([r["replans"] for r in runs]),
+        "obstacle_entries": summarise([r["obstacle_entries"] for r in runs]),
+        "path_flown_m": summarise([float(np.mean(r["path_flown_m"])) for r in runs]),
+        "targets_ospa_m": summarise([r["targets"]["ospa_mean_m"] for r in runs]),
+        "targets_ospa2_m": summarise([r["targets"]["ospa2_mean_m"] for r in runs]),
+        "targets_card_error": summarise([r["targets"]["cardinality_error_mean"] for r in runs]),
+        "agents_ospa_m": summarise([r["agents"]["ospa_mean_m"] for r in runs]),
+        "agents_ospa2_m": summarise([r["agents"]["ospa2_mean_m"] for r in runs]),
+        "agents_card_error": summarise([r["agents"]["cardinality_error_mean"] for r in runs]),
+        "brain_s_per_scan": summarise([r["brain_s_per_scan_median"] for r in runs]),
+        "real_time_factor": summarise([r["real_time_factor"] for r in runs]),
+    }
+
+
+def write_run_folder(run: OfflineRun, out_dir: Path, scenario_path) -> None:
+    """The run folder (:mod:`gcs.runfolder`), less what only a live run has (tlogs, the
+    journal): the scenario, ``feed.jsonl``, ``truth.jsonl``, ``events.jsonl`` (report and
+    metrics come from :func:`gcs.report.write_report`)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "scenario.toml").write_text(Path(scenario_path).read_text())
+    (out_dir / "feed.jsonl").write_text("".join(line + "\n" for line in run.feed_lines))
+    (out_dir / "truth.jsonl").write_text("".join(json.dumps(t) + "\n" for t in run.truth_lines))
+    with open(out_dir / "events.jsonl", "w") as f:
+        for e in run.events:
+            f.write(json.dumps(e) + "\n")

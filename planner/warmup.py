@@ -1,0 +1,62 @@
+"""Compile the grid kernels ahead of the first plan: ``python -m planner.warmup``.
+
+The kernels (:mod:`planner._grid_search`) are compiled by numba on first use and cached on
+disk (``cache=True``: beside the module, or under ``NUMBA_CACHE_DIR``). A cold cache costs
+several seconds on the first plan, which an operator would see as aircraft circling while
+the ground station compiles. ``make install`` runs this once, so the first plan of the
+first run loads machine code instead; the ground station's demo also plans before it
+launches the simulator.
+
+Every kernel is reached through the public functions with the argument types of real use,
+so what is cached is what a mission calls.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from . import _grid_search as kernels
+from .astar import astar
+from .grid import OccupancyGrid
+from .stat import StatPlanner
+from .waypoints import segment_clear
+
+__all__ = ["compiled_kernels", "warm_up"]
+
+
+def compiled_kernels() -> dict[str, int]:
+    """For each public kernel: how many signatures this process holds compiled or loaded."""
+    out = {}
+    for name in dir(kernels):
+        f = getattr(kernels, name)
+        if hasattr(f, "signatures") and not name.startswith("_"):
+            out[name] = len(f.signatures)
+    return out
+
+
+def warm_up() -> float:
+    """Run every grid kernel once on a small grid; returns the wall seconds it took."""
+    t0 = time.perf_counter()
+    blocked = np.zeros((12, 16), dtype=bool)
+    blocked[3:9, 7] = True   # a wall to go around, so paths bend and pruning has work
+    grid = OccupancyGrid.from_array(blocked, cell_m=10.0)
+    geo = grid.geometry
+    agents = geo.cell_to_world(np.array([[1, 1], [10, 2]]))
+    targets = geo.cell_to_world(np.array([[5, 14], [1, 12]]))
+    StatPlanner(grid).plan(agents, targets)
+    astar(grid, (1, 1), (5, 14))
+    segment_clear(grid, agents[0], targets[0])
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    s = warm_up()
+    print(f"grid kernels ready ({s:.1f} s; {sum(compiled_kernels().values())} signatures)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -27,6 +27,9 @@ def test_demo_on_a_radar_over_multicast_completes_and_replays_exactly(tmp_path):
     proc = _cli("demo", path, "--speedup", "20", "--out", out, "--feed-multicast", "239.255.48.35")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert "asterix feed on 239.255.48.35" in proc.stdout and "mission complete" in proc.stdout
+    # The status line counts what docs/asterix.md promises: datagrams, plots, north markers.
+    status = [x for x in proc.stdout.splitlines() if x.startswith("t=")]
+    assert status and all(" dg " in x and " plots " in x and " nm " in x for x in status)
     m = json.loads((out / "metrics.json").read_text())["live"]
     assert m["completed"] and m["scans_rejected"] == {}
     ast = m["asterix"]

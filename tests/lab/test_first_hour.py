@@ -149,6 +149,7 @@ def test_one_numbering_everywhere_and_the_legend_in_help():
     assert not any("agent" in x or "sysid" in x for x in rows)
     top = _cli("--help")
     run = _cli("run", "--help")
+    assert top.returncode == run.returncode == 0
     for text in (top.stdout, run.stdout):
         assert "numbering:" in text and "v<sysid>" in text and "exit codes:" in text
         assert "3 run: no vehicle answered" in text and "130 interrupted" in text
@@ -200,10 +201,13 @@ def test_every_option_and_argument_is_described_and_version_is_there():
 
 
 @pytest.mark.parametrize("name", ["planner", "tracker", "sim", "mission", "soak", "radar"])
-def test_bench_subcommands_name_themselves_as_invoked(name):
-    proc = _cli("bench", name, "--help", timeout=180)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.startswith(f"usage: swarm-gcs bench {name}")
+def test_bench_subcommands_name_themselves_as_invoked(name, capsys):
+    from lab.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", name, "--help"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.startswith(f"usage: swarm-gcs bench {name}")
 
 
 def test_swarm_sim_without_telemetry_announces_no_ports(tmp_path):

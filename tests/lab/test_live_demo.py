@@ -19,6 +19,12 @@ def test_demo_completes_with_verified_uploads_and_a_complete_run_folder(write_sc
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert "vehicles heard: [1, 2] of [1, 2]" in proc.stdout
     assert "mission complete" in proc.stdout
+    # The plan is made before the simulator starts (an operator plans before launch), so the
+    # kernels are loaded before any aircraft is in the air.
+    lines = proc.stdout.splitlines()
+    planned = next(i for i, x in enumerate(lines) if x.startswith("demo: planned 2 of 2 vehicles before launch"))
+    launched = next(i for i, x in enumerate(lines) if x.startswith("demo: ") and "vehicles on udp" in x)
+    assert planned < launched
     metrics = json.loads((out / "metrics.json").read_text())["live"]
     assert metrics["completed"] and metrics["ended_by"] == "mission complete"
     assert metrics["scans_accepted"] > 30 and metrics["scans_rejected"] == {}

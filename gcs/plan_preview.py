@@ -93,9 +93,10 @@ def plot_plan(ip: InitialPlan, path: str | Path, *, title: str | None = None) ->
     fig, ax = plt.subplots(figsize=(9, 9 * geom.n_rows / max(geom.n_cols, 1) * 0.9 + 1.0))
     ax.imshow(ip.grid.blocked, origin="lower", extent=geom.extent, cmap="Greys", vmin=0, vmax=1.6,
               interpolation="nearest")
-    colors = plt.get_cmap("tab10")
+    from .report import vehicle_colour
+
     for ap in ip.plan.assignments:
-        color = colors(ap.agent % 10)
+        color = vehicle_colour(ap.agent)
         cells_xy = geom.cell_to_world(ap.path.cells)
         ax.plot(cells_xy[:, 0], cells_xy[:, 1], ":", color=color, lw=1.0, alpha=0.7)
         ax.plot(ap.waypoints[:, 0], ap.waypoints[:, 1], "-", color=color, lw=2.0,

@@ -17,7 +17,7 @@ import numpy as np
 
 from .runfolder import RunRecord
 
-__all__ = ["write_failed_report", "write_live_report", "write_report"]
+__all__ = ["vehicle_colour", "write_failed_report", "write_live_report", "write_report"]
 
 
 def _plt():
@@ -38,18 +38,27 @@ def _area_axes(ax, run):
     ax.set_ylabel("north (m)")
 
 
-def _obstacle_dots(ax, run, **kw):
+def vehicle_colour(agent: int):
+    """The colour of agent ``agent`` (sysid ``agent + 1``) in every figure."""
+    import matplotlib
+
+    return matplotlib.colormaps["tab10"](agent % 10)
+
+
+def _obstacle_cells(ax, run, *, alpha: float = 0.75):
+    """Obstacles as filled cells (dots made a 25 % map look empty)."""
+    from matplotlib.colors import ListedColormap
+
     grid = run.grid
-    rc = np.argwhere(grid.blocked)
-    xy = grid.geometry.cell_to_world(rc)
-    ax.plot(xy[:, 0], xy[:, 1], "s", color="black", ms=kw.get("ms", 2.2), alpha=kw.get("alpha", 0.55), lw=0,
-            label="obstacle")
+    ax.imshow(grid.blocked, origin="lower", extent=grid.geometry.extent, interpolation="nearest",
+              cmap=ListedColormap([(1, 1, 1, 0), (0.25, 0.25, 0.25, alpha)]), vmin=0, vmax=1, zorder=0)
+    ax.plot([], [], "s", color=(0.25, 0.25, 0.25, alpha), label="obstacle")
 
 
 def _truth_figure(run, path: Path):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 6.6))
-    _obstacle_dots(ax, run)
+    _obstacle_cells(ax, run)
     A = np.array([t["agents"] for t in run.truth])          # (K, N, 2)
     T = np.array([t["targets"] for t in run.truth])         # (K, M, 2)
     a_alive = np.array([t["agent_alive"] for t in run.truth])
@@ -57,15 +66,20 @@ def _truth_figure(run, path: Path):
     for i in range(A.shape[1]):
         k = np.flatnonzero(a_alive[:, i])
         if len(k):
-            ax.plot(A[k, i, 0], A[k, i, 1], "-", color="tab:blue", lw=1.4, label="agent" if i == 0 else None)
+            ax.plot(A[k, i, 0], A[k, i, 1], "-", color=vehicle_colour(i), lw=1.4, label=f"v{i + 1}")
             ax.plot(A[k[0], i, 0], A[k[0], i, 1], "o", mfc="none", mec="red", ms=9, mew=2)
             ax.plot(A[k[-1], i, 0], A[k[-1], i, 1], "x", color="red", ms=9, mew=2)
     for j in range(T.shape[1]):
         k = np.flatnonzero(t_alive[:, j])
         if len(k):
-            ax.plot(T[k, j, 0], T[k, j, 1], "-", color="tab:orange", lw=1.6, label="target" if j == 0 else None)
+            ax.plot(T[k, j, 0], T[k, j, 1], "--", color="black", lw=1.4, label="target" if j == 0 else None)
             ax.plot(T[k[0], j, 0], T[k[0], j, 1], "o", mfc="none", mec="red", ms=9, mew=2)
             ax.plot(T[k[-1], j, 0], T[k[-1], j, 1], "x", color="red", ms=9, mew=2)
+    transit = [e for e in run.obstacle_entries if not e["on_station"]]
+    if transit:
+        xy = run.grid.geometry.cell_to_world(np.array([[e["row"], e["col"]] for e in transit]))
+        ax.plot(xy[:, 0], xy[:, 1], "v", color="magenta", mec="black", ms=7, lw=0,
+                label=f"obstacle entry in transit ({len(transit)})")
     _area_axes(ax, run)
     ax.set_title("Ground truth: agents and targets (o start, x end), obstacles")
     ax.legend(loc="upper right", fontsize=8)
@@ -121,15 +135,14 @@ def _ospa_figure(run, path: Path):
 def _plans_figure(run, path: Path):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 6.6))
-    _obstacle_dots(ax, run, alpha=0.35)
+    _obstacle_cells(ax, run, alpha=0.45)
     n_plans = max((o.plan_index for o in run.orders), default=0) + 1
-    cmap = plt.get_cmap("tab10")
     for o in run.orders:
         age = o.plan_index / max(n_plans - 1, 1)
-        ax.plot(o.waypoints[:, 0], o.waypoints[:, 1], "-", color=cmap(o.agent % 10), lw=0.9,
+        ax.plot(o.waypoints[:, 0], o.waypoints[:, 1], "-", color=vehicle_colour(o.agent), lw=0.9,
                 alpha=0.25 + 0.75 * age)
     for i, a in enumerate(run.scenario.mission.agents):
-        ax.plot(a.x, a.y, "o", mfc="none", mec=cmap(i % 10), ms=9, mew=2, label=f"v{i + 1}")
+        ax.plot(a.x, a.y, "o", mfc="none", mec=vehicle_colour(i), ms=9, mew=2, label=f"v{i + 1}")
     _area_axes(ax, run)
     ax.set_title(f"Planned paths over {n_plans} plans (darker: later)")
     ax.legend(loc="upper right", fontsize=8)
@@ -166,7 +179,14 @@ def write_report(run: RunRecord, out_dir: Path, *, seeds_summary: dict | None = 
              f"| time to complete | {_fmt(m['t_complete_s'], ' s')} |",
              f"| capture times per target | {', '.join(_fmt(v) for v in m['capture_t_s'])} (s) |",
              f"| path flown per agent | {', '.join(f'{v:.0f}' for v in m['path_flown_m'])} (m) |",
-             f"| obstacle cell entries | {m['obstacle_entries']} |",
+             f"| obstacle cell entries: in transit / on station (within 150 m of a target) | "
+             f"{m['obstacle_entries_transit']} / {m['obstacle_entries_station']} |",
+             f"| time in obstacles in transit / deepest transit entry | {_fmt(m['obstacle_time_transit_s'], ' s')} / "
+             f"{_fmt(m['obstacle_depth_transit_max_m'], ' m')} |",
+             f"| closest two agents (3D) / time closer than {_fmt(m['min_separation_m'], ' m')} | "
+             f"{_fmt(m['min_separation_3d_m'], ' m')} / {_fmt(m['time_below_separation_s'], ' s')} |",
+             f"| target switches / uploads per vehicle per minute | {_fmt(m['target_switches_per_agent_min'])} / "
+             f"{_fmt(m['uploads_per_vehicle_min'])} |",
              f"| replans | {m['replans']} |",
              f"| agents tracker: OSPA / OSPA(2) / card. error | {_fmt(m['agents']['ospa_mean_m'])} m / "
              f"{_fmt(m['agents']['ospa2_mean_m'])} m / {_fmt(m['agents']['cardinality_error_mean'])} |",
@@ -181,8 +201,11 @@ def write_report(run: RunRecord, out_dir: Path, *, seeds_summary: dict | None = 
         s = seeds_summary["summary"]
         lines += ["## Over seeds", "", f"{s['n_runs']} runs, completion rate {s['completion_rate']:.0%}.", "",
                   "| metric | mean | median | 90 % interval |", "|---|---|---|---|"]
-        for key in ("t_complete_s", "replans", "obstacle_entries", "path_flown_m", "targets_ospa_m", "targets_ospa2_m",
-                    "targets_card_error", "agents_ospa_m", "agents_card_error", "brain_s_per_scan", "real_time_factor"):
+        for key in ("t_complete_s", "replans", "obstacle_entries", "obstacle_entries_transit",
+                    "obstacle_entries_station", "min_separation_3d_m", "time_below_separation_s",
+                    "target_switches_per_agent_min", "uploads_per_vehicle_min", "path_flown_m", "targets_ospa_m",
+                    "targets_ospa2_m", "targets_card_error", "agents_ospa_m", "agents_card_error", "brain_s_per_scan",
+                    "real_time_factor"):
             v = s[key]
             lines.append(f"| {key} | {_fmt(v['mean'])} | {_fmt(v['median'])} | "
                          f"{_fmt(v['p05'])} - {_fmt(v['p95'])} |")
@@ -232,6 +255,8 @@ def write_live_report(run: RunRecord, out_dir: Path) -> Path:
              f"| replans | {m['replans']} |",
              f"| uploads (failed) / retries / slowest | {m['uploads']} ({m['uploads_failed']}) / {m['upload_retries']} / "
              f"{_fmt(m['upload_s_max'], ' s')} |",
+             f"| target switches / missions ordered per vehicle per minute | "
+             f"{_fmt(m['target_switches_per_agent_min'])} / {_fmt(m['uploads_per_vehicle_min'])} |",
              f"| assignment (sysid: target) | {m['assignment']} |",
              f"| reached (sysid: feed time) | {m['captured']} |",
              f"| agents lost | {m['lost_agents']} |", ""]

@@ -20,7 +20,7 @@ import numpy as np
 
 from gcs.brain import Brain, BrainConfig, ScanInput, VehicleState
 from gcs.brain.records import PolarPlots
-from gcs.runfolder import RunRecord, mission_event, replan_event, track_line
+from gcs.runfolder import RunRecord, mission_event, order_churn, replan_event, track_line
 from gcs.scenario import Scenario, load_scenario
 from planner.radar import RadarGeometry
 from vehicle_sim.feed import encode_sim_scan
@@ -64,11 +64,13 @@ class OfflineRun:
     truth_lines: list = field(default_factory=list)
     grid: object = None
     scenario: Scenario | None = None
+    obstacle_entries: list = field(default_factory=list)
 
     def record(self) -> RunRecord:
         """What the report reads."""
         return RunRecord(scenario=self.scenario, grid=self.grid, metrics=self.metrics, orders=self.orders,
-                         scans=self.scans, estimates=self.estimates, truth=self.truth)
+                         scans=self.scans, estimates=self.estimates, truth=self.truth,
+                         obstacle_entries=self.obstacle_entries)
 
 
 def run_offline(scenario_path, *, seed: int | None = None, truth_planning: bool = False,
@@ -213,6 +215,7 @@ class _Lockstep:
         per_scan = np.array(self.brain_s[1:]) if len(self.brain_s) > 1 else np.zeros(1)
         sa, st = self.score_agents, self.score_targets
         run.replans = list(brain.replans)
+        run.obstacle_entries = list(safety["obstacle_entries"])
         run.metrics = {
             "seed": self.seed,
             "truth_planning": self.truth_planning,
@@ -221,6 +224,14 @@ class _Lockstep:
             "capture_t_s": [None if np.isnan(v) else round(float(v), 3) for v in judge.capture_t],
             "path_flown_m": [round(float(v), 1) for v in self.flown],
             "obstacle_entries": int(len(safety.get("obstacle_entries", []))),
+            "obstacle_entries_transit": safety["obstacle_entries_transit"],
+            "obstacle_entries_station": safety["obstacle_entries_station"],
+            "obstacle_time_transit_s": safety["obstacle_time_transit_s"],
+            "obstacle_depth_transit_max_m": safety["obstacle_depth_transit_max_m"],
+            "min_separation_3d_m": safety["separation"]["min_3d_m"],
+            "time_below_separation_s": safety["separation"]["time_below_s"],
+            "min_separation_m": safety["separation"]["min_separation_m"],
+            **order_churn(run.orders, n_vehicles=self.n, duration_s=sim_t),
             "replans": len(brain.replans) - 1,
             "agents": sa.summary(),
             "targets": st.summary(),
@@ -271,6 +282,12 @@ def summarise_runs(runs: list[dict]) -> dict:
         "t_complete_s": summarise([r["t_complete_s"] for r in done]),
         "replans": summarise([r["replans"] for r in runs]),
         "obstacle_entries": summarise([r["obstacle_entries"] for r in runs]),
+        "obstacle_entries_transit": summarise([r["obstacle_entries_transit"] for r in runs]),
+        "obstacle_entries_station": summarise([r["obstacle_entries_station"] for r in runs]),
+        "min_separation_3d_m": summarise([r["min_separation_3d_m"] for r in runs]),
+        "time_below_separation_s": summarise([r["time_below_separation_s"] for r in runs]),
+        "target_switches_per_agent_min": summarise([r["target_switches_per_agent_min"] for r in runs]),
+        "uploads_per_vehicle_min": summarise([r["uploads_per_vehicle_min"] for r in runs]),
         "path_flown_m": summarise([float(np.mean(r["path_flown_m"])) for r in runs]),
         "targets_ospa_m": summarise([r["targets"]["ospa_mean_m"] for r in runs]),
         "targets_ospa2_m": summarise([r["targets"]["ospa2_mean_m"] for r in runs]),

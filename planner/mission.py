@@ -196,6 +196,9 @@ class PlannerConfig:
         the targets farthest from every agent (paper).
     prune_waypoints : bool
         Line-of-sight pruning of the A* cell path (few waypoints per mission).
+    min_separation_m : float
+        The separation minimum between two aircraft (3D distance, m): the simulator's
+        safety record counts the time any two live agents spend closer than this.
     """
 
     replan_period_s: float = 5.0
@@ -204,6 +207,7 @@ class PlannerConfig:
     spare_agents: str = "closest"
     extra_targets: str = "optimal"
     prune_waypoints: bool = True
+    min_separation_m: float = 50.0
 
     def __post_init__(self) -> None:
         if self.spare_agents not in SPARE_AGENT_POLICIES:
@@ -212,6 +216,8 @@ class PlannerConfig:
             raise ValueError(f"extra_targets must be one of {EXTRA_TARGET_POLICIES}")
         if not (self.replan_period_s > 0 and self.move_threshold_m > 0 and self.acceptance_radius_m > 0):
             raise ValueError("replan_period_s, move_threshold_m and acceptance_radius_m must be > 0")
+        if not self.min_separation_m > 0:
+            raise ValueError("min_separation_m must be > 0")
 
 
 @dataclass(frozen=True)
@@ -287,6 +293,7 @@ def parse_planner_config(root: Table) -> PlannerConfig:
         spare_agents=t.string("spare_agents", defaults.spare_agents, choices=SPARE_AGENT_POLICIES),
         extra_targets=t.string("extra_targets", defaults.extra_targets, choices=EXTRA_TARGET_POLICIES),
         prune_waypoints=t.boolean("prune_waypoints", defaults.prune_waypoints),
+        min_separation_m=t.number("min_separation_m", defaults.min_separation_m, gt=0.0, max=10000.0),
     )
     t.done()
     return cfg

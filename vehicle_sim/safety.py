@@ -1,9 +1,15 @@
-"""Safety truth the simulator records: closest approach, arrival, obstacle entries.
+"""Safety truth the simulator records: closest approach, arrival, obstacle entries, separation.
 
 Per (agent, target) pair the minimum distance and the first time the agent came within
-``arrival_radius_m`` of the live target; per agent every entry into a blocked cell of the
-occupancy grid the GCS plans on (:func:`planner.grid.build_occupancy`), with its time and
-cell. An agent's *assigned* target is not known to the simulator; :meth:`SafetyMonitor.summary`
+``arrival_radius_m`` of the live target. Per agent every entry into a blocked cell of the
+occupancy grid the GCS plans on (:func:`planner.grid.build_occupancy`): when, where, for
+how long, how deep, and whether it was made *on station* (within ``station_radius_m`` of a
+live target, where an aircraft circling a target that sits on an obstacle must cross it) or
+*in transit* (every other entry: the ones a flyable plan must avoid). Between agents, the
+minimum 3D distance and the time any two live agents spent closer than the separation
+minimum.
+
+An agent's *assigned* target is not known to the simulator; ``World.safety_summary``
 reports, per agent, the target closest to the last point of its route (what the GCS sent
 it to) next to the full matrices.
 """
@@ -13,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import distance_transform_edt
 
 from planner.grid import OccupancyGrid
 
@@ -21,12 +28,31 @@ __all__ = ["ObstacleEntry", "SafetyMonitor"]
 
 @dataclass(frozen=True)
 class ObstacleEntry:
-    """Agent ``agent`` entered blocked cell ``(row, col)`` at time ``t`` (s)."""
+    """Agent ``agent`` entered blocked cell ``(row, col)`` at time ``t`` (s).
+
+    Attributes
+    ----------
+    on_station : bool
+        A live target was within the monitor's ``station_radius_m`` at the entry.
+    duration_s : float
+        Time until the agent was over free space again (s); for an entry still open at the
+        end, the time until the last step.
+    depth_m : float
+        How deep into the obstacle the agent went: the largest distance, over the cells it
+        crossed in this entry, from a blocked cell's centre to the nearest free cell's
+        centre, less half a cell (m; half a cell for an obstacle one cell wide).
+    ended : bool
+        False if the agent was still inside when the record was taken.
+    """
 
     agent: int
     t: float
     row: int
     col: int
+    on_station: bool = False
+    duration_s: float = 0.0
+    depth_m: float = 0.0
+    ended: bool = True
 
 
 class SafetyMonitor:
@@ -38,35 +64,76 @@ class SafetyMonitor:
     n_agents, n_targets : int
     arrival_radius_m : float
         Arrival means coming this close to a live target (m).
-    start_xy : ndarray (N, 2)
+    start_xy : ndarray of shape (N, 2)
         Agent launch points; their cells are free by construction.
+    agent_alt : ndarray of shape (N,), optional
+        Altitudes (m) for the 3D separation (default: all equal, so 2D).
+    min_separation_m : float
+        The separation minimum (m, 3D).
+    station_radius_m : float
+        Entries within this distance of a live target are on station (m).
+    separation_period_s : float
+        Separation is sampled at this period of simulated time (s); the time below the
+        minimum is counted in these steps.
     """
 
     def __init__(self, grid: OccupancyGrid, n_agents: int, n_targets: int, *, arrival_radius_m: float,
-                 start_xy: np.ndarray) -> None:
+                 start_xy: np.ndarray, agent_alt: np.ndarray | None = None, min_separation_m: float = 50.0,
+                 station_radius_m: float = 150.0, separation_period_s: float = 0.1) -> None:
+        if not (min_separation_m > 0 and station_radius_m >= 0 and separation_period_s > 0):
+            raise ValueError("min_separation_m and separation_period_s must be > 0, station_radius_m >= 0")
         self.grid = grid
         self.arrival_radius_m = float(arrival_radius_m)
+        self.min_separation_m = float(min_separation_m)
+        self.station_radius_m = float(station_radius_m)
+        self.separation_period_s = float(separation_period_s)
         self.min_dist = np.full((n_agents, n_targets), np.inf)
         self.t_min_dist = np.full((n_agents, n_targets), np.nan)
         self.t_arrival = np.full((n_agents, n_targets), np.nan)
-        self.entries: list[ObstacleEntry] = []
+        self._alt = np.zeros(n_agents) if agent_alt is None else np.asarray(agent_alt, dtype=float).reshape(n_agents)
+        # Depth of each blocked cell below free space (m), for the entries' depth.
+        edt = distance_transform_edt(grid.blocked)
+        self._depth = np.where(grid.blocked, (edt - 0.5) * grid.geometry.cell_m, 0.0)
+        self._records: list[dict] = []
+        self._open: dict[int, dict] = {}
         self._in_blocked = grid.is_blocked(grid.geometry.world_to_cell(start_xy)).copy()
+        self._t = 0.0
+        self._next_sep = 0.0
+        self.min_sep_m = np.inf
+        self.t_min_sep = None
+        self.min_sep_pair: tuple[int, int] | None = None
+        self.time_below_sep_s = 0.0
 
+    # -- per step ---------------------------------------------------------------------
     def update(self, t: float, agent_xy: np.ndarray, agent_alive: np.ndarray, target_xy: np.ndarray,
                target_alive: np.ndarray) -> None:
         """Record one step at simulated time ``t``; positions are (N, 2) and (M, 2) ENU m."""
-        if target_xy.shape[0]:
-            dx = agent_xy[:, None, 0] - target_xy[None, :, 0]
-            dy = agent_xy[:, None, 1] - target_xy[None, :, 1]
-            d = np.sqrt(dx * dx + dy * dy)
-            live = agent_alive[:, None] & target_alive[None, :]
-            closer = (d < self.min_dist) & live
-            if closer.any():
-                self.min_dist[closer] = d[closer]
-                self.t_min_dist[closer] = t
-                arrived = closer & (d <= self.arrival_radius_m) & np.isnan(self.t_arrival)
-                if arrived.any():
-                    self.t_arrival[arrived] = t
+        self._t = float(t)
+        near_target = self._approach(t, agent_xy, agent_alive, target_xy, target_alive)
+        self._obstacles(t, agent_xy, agent_alive, near_target)
+        if t + 1e-9 >= self._next_sep:
+            self._next_sep = t + self.separation_period_s
+            self._separation(t, agent_xy, agent_alive)
+
+    def _approach(self, t, agent_xy, agent_alive, target_xy, target_alive) -> np.ndarray:
+        """Update the pair matrices; returns each agent's distance to its nearest live target."""
+        n = agent_xy.shape[0]
+        if not target_xy.shape[0]:
+            return np.full(n, np.inf)
+        dx = agent_xy[:, None, 0] - target_xy[None, :, 0]
+        dy = agent_xy[:, None, 1] - target_xy[None, :, 1]
+        d = np.sqrt(dx * dx + dy * dy)
+        live = agent_alive[:, None] & target_alive[None, :]
+        closer = (d < self.min_dist) & live
+        if closer.any():
+            self.min_dist[closer] = d[closer]
+            self.t_min_dist[closer] = t
+            arrived = closer & (d <= self.arrival_radius_m) & np.isnan(self.t_arrival)
+            if arrived.any():
+                self.t_arrival[arrived] = t
+        return np.where(live, d, np.inf).min(axis=1)
+
+    def _obstacles(self, t, agent_xy, agent_alive, near_target) -> None:
         # Cell lookup inline (this runs at 100 Hz for every agent): same cells as
         # GridGeometry.world_to_cell, points outside the grid never count as entries.
         g = self.grid.geometry
@@ -77,28 +144,82 @@ class SafetyMonitor:
             col = np.where(inside, col, 0)
             row = np.where(inside, row, 0)
         blocked = self.grid.blocked[row, col] & inside & agent_alive
-        new = blocked & ~self._in_blocked
-        if new.any():
-            for i in np.flatnonzero(new):
-                self.entries.append(ObstacleEntry(agent=int(i), t=float(t), row=int(row[i]), col=int(col[i])))
+        changed = blocked != self._in_blocked
+        for i in np.flatnonzero(blocked & ~self._in_blocked):
+            rec = {"agent": int(i), "t": float(t), "row": int(row[i]), "col": int(col[i]),
+                   "on_station": bool(near_target[i] <= self.station_radius_m), "t_end": None,
+                   "depth_m": float(self._depth[row[i], col[i]])}
+            self._records.append(rec)
+            self._open[int(i)] = rec
+        for i in np.flatnonzero(blocked & self._in_blocked):
+            rec = self._open.get(int(i))
+            if rec is not None:
+                rec["depth_m"] = max(rec["depth_m"], float(self._depth[row[i], col[i]]))
+        for i in np.flatnonzero(changed & ~blocked):
+            rec = self._open.pop(int(i), None)
+            if rec is not None:
+                rec["t_end"] = float(t)
         self._in_blocked = blocked
 
-    def summary(self, route_ends: np.ndarray | None = None) -> dict:
-        """JSON-ready summary.
+    def _separation(self, t, agent_xy, agent_alive) -> None:
+        live = np.flatnonzero(agent_alive)
+        if len(live) < 2:
+            return
+        p = np.column_stack([agent_xy[live], self._alt[live]])
+        if len(live) <= 256:
+            d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=2))
+            np.fill_diagonal(d, np.inf)
+            k = int(np.argmin(d))
+            a, b = divmod(k, len(live))
+            dmin = float(d[a, b])
+        else:   # a large swarm: nearest neighbours by a k-d tree, not N^2 distances
+            from scipy.spatial import cKDTree
 
-        Parameters
-        ----------
-        route_ends : ndarray (N, 2), optional
-            Last route point of each agent (NaN without a route); picks the assigned target.
-        """
+            dist, idx = cKDTree(p).query(p, k=2)
+            a = int(np.argmin(dist[:, 1]))
+            b, dmin = int(idx[a, 1]), float(dist[a, 1])
+        if dmin < self.min_sep_m:
+            self.min_sep_m, self.t_min_sep = dmin, float(t)
+            self.min_sep_pair = tuple(sorted((int(live[a]), int(live[b]))))
+        if dmin < self.min_separation_m:
+            self.time_below_sep_s += self.separation_period_s
+
+    # -- records ----------------------------------------------------------------------
+    @property
+    def entries(self) -> list[ObstacleEntry]:
+        """Every obstacle entry so far, in order of entry."""
+        out = []
+        for r in self._records:
+            end = r["t_end"] if r["t_end"] is not None else self._t
+            out.append(ObstacleEntry(agent=r["agent"], t=r["t"], row=r["row"], col=r["col"],
+                                     on_station=r["on_station"], duration_s=round(end - r["t"], 3),
+                                     depth_m=round(r["depth_m"], 2), ended=r["t_end"] is not None))
+        return out
+
+    def summary(self) -> dict:
+        """JSON-ready summary (the simulator's ``safety.json``, less the assignment)."""
         def clean(a):
             return [[None if not np.isfinite(v) else round(float(v), 3) for v in row] for row in a]
 
-        out = {
+        entries = self.entries
+        transit = [e for e in entries if not e.on_station]
+        return {
             "arrival_radius_m": self.arrival_radius_m,
             "min_dist_m": clean(self.min_dist),
             "t_min_dist_s": clean(self.t_min_dist),
             "t_arrival_s": clean(self.t_arrival),
-            "obstacle_entries": [e.__dict__ for e in self.entries],
+            "station_radius_m": self.station_radius_m,
+            "obstacle_entries": [e.__dict__ for e in entries],
+            "obstacle_entries_transit": len(transit),
+            "obstacle_entries_station": len(entries) - len(transit),
+            "obstacle_time_transit_s": round(sum(e.duration_s for e in transit), 3),
+            "obstacle_depth_transit_max_m": max((e.depth_m for e in transit), default=0.0),
+            "separation": {
+                "min_separation_m": self.min_separation_m,
+                "min_3d_m": None if not np.isfinite(self.min_sep_m) else round(self.min_sep_m, 3),
+                "t_min_s": self.t_min_sep,
+                "pair": None if self.min_sep_pair is None else list(self.min_sep_pair),
+                "time_below_s": round(self.time_below_sep_s, 3),
+                "sample_period_s": self.separation_period_s,
+            },
         }
-        return out

@@ -190,7 +190,8 @@ class SimScenario:
     sensor : SensorConfig
     faults : FaultConfig
     planner : PlannerConfig
-        Only ``acceptance_radius_m`` is used (default acceptance radius of mission items).
+        Only ``acceptance_radius_m`` (default acceptance radius of mission items) and
+        ``min_separation_m`` (the safety record's separation minimum) are used.
     raw : dict
         The parsed TOML document (written back as the run folder's ``scenario.toml``).
     """
@@ -313,10 +314,13 @@ def parse_sim_scenario(data: dict) -> SimScenario:
     faults = parse_faults(root, n_agents=len(mission.agents))
     # [planner] belongs to the ground station, which validates it (and may add keys the
     # simulator knows nothing of); only its acceptance radius, the default of mission
-    # items that carry none, is read here.
+    # items that carry none, and the separation minimum its safety record measures
+    # against are read here.
     pt = root.table("planner")
-    planner_cfg = PlannerConfig(acceptance_radius_m=pt.number(
-        "acceptance_radius_m", PlannerConfig().acceptance_radius_m, gt=0.0, max=10000.0))
+    d = PlannerConfig()
+    planner_cfg = PlannerConfig(
+        acceptance_radius_m=pt.number("acceptance_radius_m", d.acceptance_radius_m, gt=0.0, max=10000.0),
+        min_separation_m=pt.number("min_separation_m", d.min_separation_m, gt=0.0, max=10000.0))
     tracker = root.table("tracker")  # the GCS validates its contents
     del tracker
     root.done()

@@ -78,7 +78,9 @@ class World:
         self.grid = build_occupancy(m)
         self.acceptance_m = scenario.planner.acceptance_radius_m
         self.safety = SafetyMonitor(self.grid, len(agents), len(m.targets),
-                                    arrival_radius_m=self.acceptance_m, start_xy=self.start_xy)
+                                    arrival_radius_m=self.acceptance_m, start_xy=self.start_xy,
+                                    agent_alt=np.array([a.alt for a in agents], dtype=float),
+                                    min_separation_m=scenario.planner.min_separation_m)
         self.n_steps = 0
         self.sensor_on = sensor
         self._scan_period_steps = 1.0 / (scenario.sensor.rate_hz * BASE_DT)

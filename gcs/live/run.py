@@ -455,6 +455,8 @@ class _Station:
             "uploads_failed": sum(1 for u in uploads if not u["ok"]),
             "upload_retries": sum(int(u.get("retries") or 0) for u in uploads),
             "upload_s_max": max((u.get("duration_s") or 0.0 for u in uploads), default=0.0),
+            **{k: v for k, v in order_churn(run.orders, n_vehicles=self.n, duration_s=brain.t or 0.0).items()
+               if k.endswith("_min") or k == "target_switches"},
             "lost_agents": sorted(int(i) for i in brain.lost),
             "offline_agents": sorted(int(i) for i in brain.offline),
             "reconciliations": [{"sysid": c.sysid, "intact": c.intact, "current_seq": c.current_seq}

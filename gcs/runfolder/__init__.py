@@ -14,6 +14,7 @@ A run folder (``runs/<UTC time>/``, or ``--out DIR``) holds:
 ========================  ==============================================================
 """
 
+from .churn import order_churn
 from .events import mission_event, replan_event
 from .history import read_history
 from .journal import JOURNAL_NAME, JournalError, JournalWriter, Replay, replay_journal
@@ -30,6 +31,7 @@ __all__ = [
     "RunRecord",
     "RunRecorder",
     "mission_event",
+    "order_churn",
     "read_history",
     "read_jsonl",
     "replan_event",

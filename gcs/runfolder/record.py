@@ -28,6 +28,9 @@ class RunRecord:
     truth : tuple of dict
         Per scan, offline only: ``t``, ``agents`` (N, 2), ``agent_alive`` (N,),
         ``targets`` (M, 2), ``target_alive`` (M,).
+    obstacle_entries : tuple of dict
+        Offline only: the simulator's obstacle entries (``agent``, ``row``, ``col``,
+        ``on_station``, ...; ``vehicle_sim.safety.ObstacleEntry``).
     """
 
     scenario: object
@@ -37,9 +40,10 @@ class RunRecord:
     scans: tuple = ()
     estimates: tuple = ()
     truth: tuple = ()
+    obstacle_entries: tuple = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.metrics, dict):
             raise TypeError("metrics must be a dict")
-        for name in ("orders", "scans", "estimates", "truth"):
+        for name in ("orders", "scans", "estimates", "truth", "obstacle_entries"):
             object.__setattr__(self, name, tuple(getattr(self, name)))

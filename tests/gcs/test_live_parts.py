@@ -139,3 +139,19 @@ def test_mission_and_replan_records_are_one_format_for_both_runs():
     assert e == {"kind": "replan", "t": 5.0, "plan": 1, "reasons": ["target 1 appeared"],
                  "assignments": [[0, 1], [1, 0]], "kept": False, "compute_ms": 12.34}
     assert json.loads(json.dumps(e)) == e
+
+
+def test_churn_counts_target_switches_and_uploads_per_vehicle_per_minute():
+    from gcs.runfolder import order_churn
+
+    def o(agent, target):
+        return MissionOrder(agent=agent, t=0.0, waypoints=np.zeros((2, 2)), target_id=target, reason="",
+                            plan_index=0)
+
+    # Vehicle 0: T1, T1 (same target: a new path, no switch), T2, T1 -> 2 switches; vehicle 1: T0 once.
+    orders = [o(0, 1), o(1, 0), o(0, 1), o(0, 2), o(0, 1)]
+    c = order_churn(orders, n_vehicles=2, duration_s=120.0)
+    assert c["target_switches"] == 2 and c["uploads"] == 5
+    assert c["target_switches_per_agent_min"] == pytest.approx(2 / (2 * 2.0))
+    assert c["uploads_per_vehicle_min"] == pytest.approx(5 / (2 * 2.0))
+    assert order_churn([], n_vehicles=2, duration_s=0.0)["uploads_per_vehicle_min"] is None

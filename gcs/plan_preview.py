@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.grid import OccupancyGrid, build_occupancy
+from planner.mission import agent_altitudes
 from planner.stat import Plan, StatPlanner
 
 from .missions.items import MissionItem, build_mission
@@ -65,10 +66,10 @@ def initial_plan(scenario: Scenario, *, workers: int | None = None) -> InitialPl
 def missions_of(ip: InitialPlan) -> dict[int, tuple[MissionItem, ...]]:
     """Mission items per assigned agent index."""
     mission = ip.scenario.mission
+    altitudes = agent_altitudes(mission, ip.scenario.planner)
     out = {}
     for ap in ip.plan.assignments:
-        agent = mission.agents[ap.agent]
-        out[ap.agent] = build_mission(mission.area.origin, ap.waypoints, alt_m=agent.alt,
+        out[ap.agent] = build_mission(mission.area.origin, ap.waypoints, alt_m=float(altitudes[ap.agent]),
                                       acceptance_radius_m=ip.scenario.planner.acceptance_radius_m)
     return out
 

@@ -22,6 +22,7 @@ from gcs.brain import Brain, BrainConfig, ScanInput, VehicleState
 from gcs.brain.records import PolarPlots
 from gcs.runfolder import RunRecord, mission_event, order_churn, replan_event, track_line
 from gcs.scenario import Scenario, load_scenario
+from planner.mission import agent_altitudes
 from planner.radar import RadarGeometry
 from vehicle_sim.feed import encode_sim_scan
 from vehicle_sim.scenario import load_sim_scenario
@@ -112,6 +113,7 @@ class _Lockstep:
         self.truth_planning, self.keep_history = truth_planning, keep_history
         world = self.world = World(self.sim_sc, seed=self.seed)
         self.n = world.n_agents
+        self.altitudes = agent_altitudes(sc.mission, sc.planner)
         # A radar's scans reach the brain as its plots (range, azimuth), as the live ground
         # station's ASTERIX feed hands them over.
         self.radar = RadarGeometry(sc.radar, sc.mission.area.origin) if sc.radar is not None else None
@@ -139,7 +141,7 @@ class _Lockstep:
         for o in orders:
             if self.world.agent_alive[o.agent]:
                 # Item 0 of a mission is home, not flown: the world takes items 1.. .
-                self.world.set_mission(o.agent, o.waypoints[1:])
+                self.world.set_mission(o.agent, o.waypoints[1:], alt_m=float(self.altitudes[o.agent]))
             self.run.orders.append(o)
             self.run.events.append(mission_event(o))
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .frames import GridGeometry
 from .geodesy import LocalFrame
 from .schema import ScenarioError, Table
@@ -24,6 +26,7 @@ __all__ = [
     "PlannerConfig",
     "TargetSpec",
     "RunConfig",
+    "agent_altitudes",
     "parse_mission",
     "parse_planner_config",
     "parse_run_config",
@@ -199,6 +202,12 @@ class PlannerConfig:
     min_separation_m : float
         The separation minimum between two aircraft (3D distance, m): the simulator's
         safety record counts the time any two live agents spend closer than this.
+    altitude_layers_m : float
+        Vertical spacing of one altitude layer per agent (m): agent ``i`` (sysid ``i + 1``)
+        flies its missions, loiter included, ``i`` layers above its ``[[agents]] alt``,
+        whatever target it is given, so replans and reassignments never bring two agents
+        to one altitude. 0 (the default, the paper) flies every agent at its own ``alt``.
+        A spacing of at least ``min_separation_m`` keeps any two agents apart.
     """
 
     replan_period_s: float = 5.0
@@ -208,6 +217,7 @@ class PlannerConfig:
     extra_targets: str = "optimal"
     prune_waypoints: bool = True
     min_separation_m: float = 50.0
+    altitude_layers_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.spare_agents not in SPARE_AGENT_POLICIES:
@@ -218,6 +228,8 @@ class PlannerConfig:
             raise ValueError("replan_period_s, move_threshold_m and acceptance_radius_m must be > 0")
         if not self.min_separation_m > 0:
             raise ValueError("min_separation_m must be > 0")
+        if not 0 <= self.altitude_layers_m <= 1000:
+            raise ValueError("altitude_layers_m must be in [0, 1000]")
 
 
 @dataclass(frozen=True)
@@ -282,6 +294,15 @@ def parse_mission(root: Table) -> Mission:
     return Mission(area=area, obstacles=obstacles, agents=agents, targets=targets)
 
 
+def agent_altitudes(mission: Mission, config: PlannerConfig) -> np.ndarray:
+    """The altitude each agent's missions fly at (m above home), shape (N,).
+
+    ``[[agents]] alt`` plus the agent's altitude layer (:attr:`PlannerConfig.altitude_layers_m`).
+    """
+    base = np.array([a.alt for a in mission.agents], dtype=float)
+    return base + np.arange(len(base)) * config.altitude_layers_m
+
+
 def parse_planner_config(root: Table) -> PlannerConfig:
     """Validate the ``[planner]`` section (all keys optional, defaults as documented)."""
     t = root.table("planner")
@@ -294,6 +315,7 @@ def parse_planner_config(root: Table) -> PlannerConfig:
         extra_targets=t.string("extra_targets", defaults.extra_targets, choices=EXTRA_TARGET_POLICIES),
         prune_waypoints=t.boolean("prune_waypoints", defaults.prune_waypoints),
         min_separation_m=t.number("min_separation_m", defaults.min_separation_m, gt=0.0, max=10000.0),
+        altitude_layers_m=t.number("altitude_layers_m", defaults.altitude_layers_m, min=0.0, max=1000.0),
     )
     t.done()
     return cfg

@@ -1,7 +1,9 @@
 """A batch of fixed-wing aircraft: lateral LQR dynamics plus planar kinematics.
 
 Each aircraft flies at a constant body forward speed ``u`` (held by a longitudinal loop
-the paper does not model) and at a constant altitude. The lateral state follows
+the paper does not model); its altitude follows the commanded one at a fixed climb or
+sink rate (a rate-limited first order, enough for altitude layers; the lateral dynamics
+do not depend on it). The lateral state follows
 :class:`vehicle_sim.lqr.HeadingLoop`; the position integrates the body velocities
 ``(u, v)`` rotated by the heading (clockwise from north, :mod:`planner.frames`)::
 
@@ -36,6 +38,10 @@ class Fleet:
         Altitudes above the origin (m).
     loop : HeadingLoop
         The discrete lateral closed loop; its ``dt`` is the fleet's step.
+    climb_rate_mps : float
+        Climb and sink rate toward a commanded altitude (m/s; ArduPlane's TECS limits are
+        about 5 m/s): the vertical model is a rate-limited first order, the lateral
+        dynamics do not change with it.
 
     Attributes
     ----------
@@ -45,15 +51,21 @@ class Fleet:
         Positions (ENU m).
     alive : ndarray of bool (N,)
         Dead aircraft are frozen where they died.
+    alt_cmd : ndarray (N,)
+        Commanded altitudes (m); the start altitudes until a mission commands another.
     """
 
-    def __init__(self, xy, heading, speed, alt, *, loop: HeadingLoop) -> None:
+    def __init__(self, xy, heading, speed, alt, *, loop: HeadingLoop, climb_rate_mps: float = 5.0) -> None:
         self.xy = np.array(xy, dtype=float).reshape(-1, 2)
         n = self.xy.shape[0]
         self.speed = np.array(speed, dtype=float).reshape(n)
         self.alt = np.array(alt, dtype=float).reshape(n)
+        self.alt_cmd = self.alt.copy()
         if np.any(self.speed <= 0):
             raise ValueError("speeds must be > 0")
+        if not climb_rate_mps > 0:
+            raise ValueError("climb_rate_mps must be > 0")
+        self.climb_rate_mps = float(climb_rate_mps)
         self.lat = np.zeros((n, 5))
         h = np.asarray(heading, dtype=float).reshape(n)
         self.lat[:, 4] = np.pi - np.mod(np.pi - h, 2.0 * np.pi)
@@ -96,6 +108,8 @@ class Fleet:
             old_vel = old_vel.copy()
             old_vel[dead] = 0.0
         self.xy += (0.5 * self.dt) * (old_vel + new_vel)
+        step = self.climb_rate_mps * self.dt
+        self.alt += np.where(self.alive, np.clip(self.alt_cmd - self.alt, -step, step), 0.0)
         self.lat = new
         # The end velocity of this step is the start velocity of the next one.
         self._vel = new_vel

@@ -51,6 +51,9 @@ class NavPoint:
         Radius of that circle, and of the loiter after the last point (m), > 0.
     direction : int
         ``+1`` clockwise, ``-1`` counter-clockwise.
+    alt_m : float, optional
+        Altitude to fly toward this point and while circling it (m above the origin);
+        None keeps the altitude commanded before.
     """
 
     x: float
@@ -60,10 +63,13 @@ class NavPoint:
     loiter: bool = False
     loiter_radius_m: float = DEFAULT_LOITER_RADIUS_M
     direction: int = 1
+    alt_m: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.x) and math.isfinite(self.y)):
             raise ValueError("NavPoint position must be finite")
+        if self.alt_m is not None and not math.isfinite(self.alt_m):
+            raise ValueError("alt_m must be finite")
         if not self.acceptance_m > 0:
             raise ValueError("acceptance_m must be > 0")
         if not self.loiter_radius_m > 0:
@@ -101,6 +107,7 @@ class Navigator:
         self.hold_heading = np.zeros(n)
         self.routes: list[tuple[NavPoint, ...]] = [() for _ in range(n)]
         self.index = np.zeros(n, dtype=np.int64)  # active index into routes[i]
+        self.alt_cmd = np.full(n, np.nan)         # commanded altitude; NaN: none yet
         self.complete = np.zeros(n, dtype=bool)   # the route's last point was reached
 
     @property
@@ -197,6 +204,8 @@ class Navigator:
     # -- internals -----------------------------------------------------------------------
     def _activate(self, i: int) -> None:
         p = self.routes[i][int(self.index[i])]
+        if p.alt_m is not None:
+            self.alt_cmd[i] = p.alt_m
         self.mode[i] = ROUTE
         self.point[i] = (p.x, p.y)
         self.accept[i] = p.acceptance_m

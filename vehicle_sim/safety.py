@@ -67,7 +67,8 @@ class SafetyMonitor:
     start_xy : ndarray of shape (N, 2)
         Agent launch points; their cells are free by construction.
     agent_alt : ndarray of shape (N,), optional
-        Altitudes (m) for the 3D separation (default: all equal, so 2D).
+        Altitudes (m) for the 3D separation until :meth:`update` gives others (default:
+        all equal, so 2D).
     min_separation_m : float
         The separation minimum (m, 3D).
     station_radius_m : float
@@ -106,9 +107,12 @@ class SafetyMonitor:
 
     # -- per step ---------------------------------------------------------------------
     def update(self, t: float, agent_xy: np.ndarray, agent_alive: np.ndarray, target_xy: np.ndarray,
-               target_alive: np.ndarray) -> None:
-        """Record one step at simulated time ``t``; positions are (N, 2) and (M, 2) ENU m."""
+               target_alive: np.ndarray, *, agent_alt: np.ndarray | None = None) -> None:
+        """Record one step at simulated time ``t``; positions are (N, 2) and (M, 2) ENU m,
+        altitudes (N,) m (default: those given at construction)."""
         self._t = float(t)
+        if agent_alt is not None:
+            self._alt = np.asarray(agent_alt, dtype=float)
         near_target = self._approach(t, agent_xy, agent_alive, target_xy, target_alive)
         self._obstacles(t, agent_xy, agent_alive, near_target)
         if t + 1e-9 >= self._next_sep:

@@ -23,7 +23,7 @@ from planner.radar import RadarGeometry
 from .aircraft import Fleet
 from .guidance import DEFAULT_LOITER_RADIUS_M
 from .lqr import HeadingLoop
-from .navigator import HOLD, LOITER, ROUTE, NavPoint, Navigator, Reached
+from .navigator import HOLD, LOITER, ROUTE, Navigator, NavPoint, Reached
 from .safety import SafetyMonitor
 from .scenario import SimScenario
 from .sensor import Scan, radar_scan, scan
@@ -137,11 +137,12 @@ class World:
             t0 = self.t
             self.targets.step(t0, BASE_DT)
             psi_des = nav.headings(f.xy, f.speed, f.heading, lag_s=self._lag)
+            f.alt_cmd = np.where(np.isnan(nav.alt_cmd), f.alt_cmd, nav.alt_cmd)
             f.step(psi_des)
             self.n_steps += 1
             t = self.t
             events.extend(nav.update(f.xy, t, active=f.alive))
-            self.safety.update(t, f.xy, f.alive, self.targets.xy, self.targets.alive(t))
+            self.safety.update(t, f.xy, f.alive, self.targets.xy, self.targets.alive(t), agent_alt=f.alt)
             if self._kills:
                 self._apply_kills()
             if self._reboots:
@@ -197,15 +198,17 @@ class World:
         self.navigator.set_route(i, route, index=index)
 
     def set_mission(self, i: int, waypoints, *, acceptance_m: float | None = None,
-                    loiter_radius_m: float = DEFAULT_LOITER_RADIUS_M) -> None:
-        """Fly through ``waypoints`` (K, 2) (ENU m), then circle the last one.
+                    loiter_radius_m: float = DEFAULT_LOITER_RADIUS_M, alt_m: float | None = None) -> None:
+        """Fly through ``waypoints`` (K, 2) (ENU m), then circle the last one, at ``alt_m``
+        (m above the origin; default: the altitude commanded before).
 
         Waypoint ``k`` is reported as reached with ``seq = k + 1`` (item 0 is home, as in
         a MAVLink mission).
         """
         acc = self.acceptance_m if acceptance_m is None else float(acceptance_m)
         wps = np.asarray(waypoints, dtype=float).reshape(-1, 2)
-        route = tuple(NavPoint(float(x), float(y), seq=k + 1, acceptance_m=acc, loiter_radius_m=loiter_radius_m)
+        route = tuple(NavPoint(float(x), float(y), seq=k + 1, acceptance_m=acc, loiter_radius_m=loiter_radius_m,
+                               alt_m=None if alt_m is None else float(alt_m))
                       for k, (x, y) in enumerate(wps))
         self.navigator.set_route(i, route)
 

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.mission import agent_altitudes
+
 from ..brain import Brain, MissionOrder, VehicleState
 from ..feeds import FeedValidator, make_adapter
 from ..mavlink.events import LinkLost, LinkRestored, VehicleDiscovered
@@ -33,6 +35,7 @@ from ..runfolder import (
     RunRecord,
     RunRecorder,
     mission_event,
+    order_churn,
     read_history,
     replan_event,
     track_line,
@@ -176,6 +179,7 @@ class _Station:
         self.uploads = UploadScheduler(
             lambda sysid, items: hub.upload_mission(sysid, items, set_current=1, verify=options.verify),
             self.items_of, busy=lambda sysid: sysid in self.reconciler, on_sent=self._sent)
+        self.altitudes = agent_altitudes(scenario.mission, scenario.planner)
         self.started: set[int] = set()
         self.heard_ever: set[int] = set()
         self.heard_at_start: set[int] | None = None   # None while discovering
@@ -193,7 +197,7 @@ class _Station:
         return self.options.wall_timeout_s - (self.clock() - self.wall0)
 
     def items_of(self, order: MissionOrder) -> tuple:
-        return build_mission(self.frame, order.waypoints, alt_m=self.scenario.mission.agents[order.agent].alt,
+        return build_mission(self.frame, order.waypoints, alt_m=float(self.altitudes[order.agent]),
                              acceptance_radius_m=self.scenario.planner.acceptance_radius_m)
 
     def _assignment(self) -> dict:

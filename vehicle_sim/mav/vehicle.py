@@ -51,7 +51,7 @@ from planner.geodesy import LocalFrame
 
 from ..guidance import DEFAULT_LOITER_RADIUS_M
 from ..navigator import NavPoint
-from .mission_server import MISSION, StoredItem, MissionServer
+from .mission_server import MISSION, MissionServer, StoredItem
 from .signing import LinkSigner
 
 __all__ = ["MODES", "Vehicle"]
@@ -220,8 +220,20 @@ class Vehicle:
                 radius, direction = abs(float(it.param3)), (1 if it.param3 > 0 else -1)
             pts.append(NavPoint(float(xy[0]), float(xy[1]), seq=it.seq, acceptance_m=acc,
                                 loiter=cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM, loiter_radius_m=radius,
-                                direction=direction))
+                                direction=direction, alt_m=self._item_alt(it)))
         return tuple(pts)
+
+    def _item_alt(self, it) -> float | None:
+        """An item's altitude above the origin (m), or None to keep the current one.
+
+        Relative and terrain frames are taken above home (flat ground at the origin);
+        absolute frames less the origin's altitude. This aircraft does not land, so an
+        altitude at or below the ground (a 0 some ground stations send for "unchanged")
+        keeps the altitude it has.
+        """
+        absolute = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
+        alt = float(it.z) - (self.frame.alt0 if it.frame in absolute else 0.0)
+        return alt if math.isfinite(alt) and alt > 0 else None
 
     def _fly_auto(self) -> None:
         """Point the navigator at the mission from the current item."""

@@ -28,7 +28,12 @@ def test_offline_run_folder_and_track_replay(write_scenario, tmp_path):
     seeds = metrics["seeds"]
     assert [r["seed"] for r in seeds["runs"]] == [3, 4]
     assert seeds["summary"]["completion_rate"] == 1.0
-    assert seeds["price_of_uncertainty"] >= 0.5
+    # Tracker-driven over truth-planned time to complete, per seed, on this scenario (seeds
+    # 1-20): 0.997-1.409, mean 1.10; here the mean of seeds 3 and 4 (1.30 and 1.01). Below
+    # 0.95 truth planning would be doing worse than the trackers (it cannot, by more than a
+    # lucky capture); above 1.45 (the two worst seeds of 20 average 1.36) tracking or
+    # planning on estimates got slower.
+    assert 0.95 <= seeds["price_of_uncertainty"] <= 1.45
     report = (out / "report.md").read_text()
     assert "Price of uncertainty" in report and "![truth](truth.png)" in report
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
@@ -43,7 +48,7 @@ def test_offline_run_folder_and_track_replay(write_scenario, tmp_path):
     tracks = tmp_path / "tracks.jsonl"
     proc = run_cli("track", feed, "--scenario", path, "--out", tracks)
     assert proc.returncode == 0, proc.stderr
-    assert "60 scans tracked; rejected: json 1, seq-order 1" in proc.stderr
+    assert "60 scans tracked (json recording); rejected: json 1, seq-order 1" in proc.stderr
     lines = [json.loads(x) for x in tracks.read_text().splitlines()]
     assert len(lines) == 60
     assert [ln["t"] for ln in lines] == [json.loads(x)["t"] for x in feed_lines[:60]]

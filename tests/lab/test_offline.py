@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from gcs.report import write_report
 from lab.offline import run_offline
@@ -43,17 +44,40 @@ def blocked_cells_touched(grid, p0, p1):
 AGENTS = ((100.0, 300.0), (100.0, 900.0))
 TARGETS = ((1800.0, 400.0, -3.0, 0.0), (1750.0, 850.0, 0.0, -2.0))
 
+# Measured on this scenario (default brain, seeds 1-20; runs are deterministic per seed,
+# whatever the machine): all complete; capture times 62.5-102.5 s; time to complete
+# 72.5-102.5 s (mean 80.2, sd 9.3); target OSPA 7.7-11.3 m (mean 9.9, sd 1.0); target
+# cardinality error 0.010-0.081 (mean 0.031, sd 0.022). Per-run bounds are the worst seed
+# plus about three standard deviations, so they hold for seeds not measured; means over
+# the seeds of the slow test have half the spread (4 seeds) and tighter bounds.
+MAX_CAPTURE_S = 130.0        # 102.5 + 3 x 9.3
+MAX_OSPA_M = 14.0            # 11.3 + 3 x 1.0
+MAX_CARD_ERROR = 0.15        # 0.081 + 3 x 0.022
+
+
+def earliest_capture_s(radius_m, speed=25.0):
+    """No agent can reach a target sooner than flying straight at it, the target coming
+    straight back: (distance - acceptance radius) / (agent speed + target speed)."""
+    return [min((np.hypot(tx - ax, ty - ay) - radius_m) / (speed + np.hypot(vx, vy)) for ax, ay in AGENTS)
+            for tx, ty, vx, vy in TARGETS]
+
+
+def assert_within_measured_spread(m):
+    assert m["completed"], m
+    # Both targets were reached, each by its agent, not sooner than physics allows (a
+    # judge counting captures too early fails here) and not later than measured allows.
+    for t, soonest in zip(m["capture_t_s"], earliest_capture_s(50.0)):   # the default radius
+        assert t is not None and soonest <= t < MAX_CAPTURE_S, (m["capture_t_s"], soonest)
+    assert m["t_complete_s"] == max(m["capture_t_s"])
+    assert m["targets"]["cardinality_error_mean"] < MAX_CARD_ERROR
+    assert m["targets"]["ospa_mean_m"] < MAX_OSPA_M
+
 
 def test_small_mission_completes_and_every_planned_leg_avoids_obstacles(write_scenario, tmp_path):
     path = write_scenario(agents=AGENTS, targets=TARGETS)
     run = run_offline(path, seed=11)
     m = run.metrics
-    assert m["completed"], m
-    # Both targets were reached, each by its agent, before the time limit.
-    assert all(t is not None and t < 200 for t in m["capture_t_s"])
-    assert m["t_complete_s"] == max(m["capture_t_s"])
-    assert m["targets"]["cardinality_error_mean"] < 0.5
-    assert m["targets"]["ospa_mean_m"] < 40.0
+    assert_within_measured_spread(m)
     assert run.orders, "no mission was issued"
     for o in run.orders:
         wps = o.waypoints
@@ -68,6 +92,19 @@ def test_small_mission_completes_and_every_planned_leg_avoids_obstacles(write_sc
         assert (tmp_path / "run" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["run"]["completed"] is True
+
+
+@pytest.mark.slow
+def test_mission_figures_over_seeds_stay_in_the_measured_spread(write_scenario):
+    path = write_scenario(agents=AGENTS, targets=TARGETS)
+    runs = [run_offline(path, seed=s, keep_history=False).metrics for s in (1, 2, 3, 4)]
+    for m in runs:
+        assert_within_measured_spread(m)
+    # Means over 4 seeds: the 20-seed mean plus about four standard errors (sd / 2).
+    # Measured on these seeds: 86.1 s, 9.5 m, 0.023.
+    assert np.mean([m["t_complete_s"] for m in runs]) < 100.0                        # 80.2 + 4 x 4.7
+    assert np.mean([m["targets"]["ospa_mean_m"] for m in runs]) < 12.0              # 9.9 + 4 x 0.5
+    assert np.mean([m["targets"]["cardinality_error_mean"] for m in runs]) < 0.075  # 0.031 + 4 x 0.011
 
 
 def test_killed_agent_target_is_reassigned_and_mission_completes(write_scenario):

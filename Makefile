@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python -m pip install --quiet --no-deps MAVProxy pyserial
-	$(BIN)/python -m planner.warmup
+	$(BIN)/python -m lab.warmup
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -28,7 +28,7 @@ demo: $(STAMP)
 # The kernels' cache is checked first (instant when warm; after an edit of the kernels it
 # compiles them once, so no test pays for it).
 test: $(STAMP)
-	$(BIN)/python -m planner.warmup
+	$(BIN)/python -m lab.warmup
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

@@ -199,6 +199,8 @@ def distance_field(blocked, src_r, src_c, goal_cells):
     complete : bool
         True when the search ran until the queue was empty (no early exit).
     """
+    # One compiled loop on purpose (about 120 lines): Dial's buckets, the neighbour
+    # expansion and the early exit share the bucket arrays in the hottest loop of planning.
     n_rows, n_cols = blocked.shape
     # Work on a copy with a blocked one-cell border: neighbours are then plain index
     # offsets with no bounds tests, the inner loop's main cost after the queue.

@@ -1,10 +1,10 @@
-"""Compile the grid kernels ahead of the first plan: ``python -m planner.warmup``.
+"""Compile the grid kernels ahead of the first plan (``python -m lab.warmup`` runs this).
 
 The kernels (:mod:`planner._grid_search`) are compiled by numba on first use and cached on
 disk (``cache=True``: beside the module, or under ``NUMBA_CACHE_DIR``). A cold cache costs
 several seconds on the first plan, which an operator would see as aircraft circling while
-the ground station compiles. ``make install`` runs this once, so the first plan of the
-first run loads machine code instead; the ground station's demo also plans before it
+the ground station compiles. ``make install`` runs it once (through :mod:`lab.warmup`), so
+the first plan of the first run loads machine code instead; the demo also plans before it
 launches the simulator.
 
 Every kernel is reached through the public functions with the argument types of real use,

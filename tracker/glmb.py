@@ -187,6 +187,29 @@ class GLMBFilter:
         r = np.bincount(inv[self._hyp_idx], weights=w, minlength=keys.shape[0])
         return {(int(k[0]), int(k[1])): float(min(1.0, v)) for k, v in zip(keys, r) if v > 0}
 
+    def hypotheses(self) -> list[tuple[float, list[TrackEstimate]]]:
+        """Every hypothesis of the current density, heaviest first.
+
+        For questions the single-hypothesis estimate cannot answer, such as the posterior
+        probability that a label follows one target rather than another.
+
+        Returns
+        -------
+        list of (float, list of TrackEstimate)
+            Normalised weight and the hypothesis's tracks, sorted by label; a track's
+            ``existence`` is that of its label (as in :attr:`estimates`).
+        """
+        existence = self.existence_probabilities()
+        out = []
+        for h, w in enumerate(self.weights):
+            tracks = []
+            for t in self._hyp_idx[self._hyp_ptr[h] : self._hyp_ptr[h + 1]]:
+                label = (int(self._labels[t, 0]), int(self._labels[t, 1]))
+                tracks.append(TrackEstimate(label=label, mean=self._means[t], cov=self._covs[t], existence=existence.get(label, 0.0)))
+            tracks.sort(key=lambda e: e.label)
+            out.append((float(w), tracks))
+        return out
+
     # ------------------------------------------------------------------ the filter
     def _gate(self, ndim: int) -> float:
         if ndim not in self._gates:
@@ -213,6 +236,10 @@ class GLMBFilter:
         list of TrackEstimate
             The estimates after the scan, sorted by label.
         """
+        # One function on purpose (about 160 lines): its numbered stages hand a dozen flat
+        # arrays (the hypotheses in compressed-row layout) to each other; split, each part
+        # would take and return most of them without becoming testable alone. The stages
+        # are tested through the filter against closed forms and exact enumeration.
         t = float(t)
         if not math.isfinite(t):
             raise ValueError("t must be finite")

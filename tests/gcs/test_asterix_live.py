@@ -24,7 +24,10 @@ def test_demo_on_a_radar_over_multicast_completes_and_replays_exactly(tmp_path):
                                         targets=((1800.0, 400.0, -3.0, 0.0), (1750.0, 850.0, 0.0, -2.0)),
                                         duration=300.0))
     out = tmp_path / "run"
-    proc = _cli("demo", path, "--speedup", "20", "--out", out, "--feed-multicast", "239.255.48.35")
+    # Speedup 10, not 20: at 20 the ground station fell behind the radar feed on this 2-core
+    # machine (status line x13-x17) and the mission did not complete in its 300 s, with the
+    # previous release's code as well; at 10 it completes with the figures below.
+    proc = _cli("demo", path, "--speedup", "10", "--out", out, "--feed-multicast", "239.255.48.35")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert "asterix feed on 239.255.48.35" in proc.stdout and "mission complete" in proc.stdout
     # The status line counts what docs/asterix.md promises: datagrams, plots, north markers.

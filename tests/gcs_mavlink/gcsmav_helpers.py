@@ -10,7 +10,7 @@ from pathlib import Path
 import gcs.mavlink  # noqa: F401  (sets MAVLINK20 before anything imports mavutil)
 from gcs.mavlink.wire import to_wire
 from gcs.missions import build_mission
-from lab.ports import free_port_base, udp_port_is_free
+from lab.ports import free_port_base, udp_port_is_free  # noqa: F401 - re-exported to the tests
 from vehicle_sim.runtime import RuntimeOptions, SimRuntime
 from vehicle_sim.scenario import load_sim_scenario
 from vehicle_sim.world import World

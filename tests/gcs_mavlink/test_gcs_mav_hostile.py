@@ -11,7 +11,6 @@ import threading
 import time
 
 import numpy as np
-import pytest
 
 from gcs.mavlink import (DuplicateSysid, LinkLost, Mavlink1Peer, MavlinkHub, VehicleDiscovered)
 from gcs.mavlink._pymavlink import mavlink as m2
@@ -227,7 +226,10 @@ def test_seeded_corpus_flood_while_a_simulated_vehicle_talks_and_an_upload_verif
             v = hub.vehicle(1)
             assert (v.link_ok, v.mode, v.armed, v.mavlink_version, v.compid, v.autopilot) == \
                 (True, "AUTO", True, 2, 1, m2.MAV_AUTOPILOT_ARDUPILOTMEGA)
-            assert v.alt_rel_m == pytest.approx(120.0)
+            # Descending from 120 m toward the mission's 100 m at 5 m/s: what the hub holds is
+            # the simulator's truth within 1.5 s of sinking.
+            assert 100.0 - 1e-6 <= v.alt_rel_m <= 120.0 + 1e-6
+            assert abs(v.alt_rel_m - sim.world.fleet.alt[0]) < 5.0 * 1.5
             xy = sim.frame.latlon_to_xy(np.array([v.lat, v.lon]))
             assert np.hypot(*(xy - sim.world.agent_xy[0])) < 25.0 * 1.5  # within one 1.5 s of flight
             evs = hub.events()

@@ -5,10 +5,7 @@ own loopback tests: test_live_demo, test_live_restart, test_asterix_live)."""
 from __future__ import annotations
 
 import json
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -62,20 +59,20 @@ def test_every_documented_command_line_parses():
             pytest.fail(f"documented command does not parse: {line}: {exc}")
 
 
-def _run(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "lab.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT, env=dict(os.environ, MAVLINK20="1"))
+def test_the_quick_documented_commands_run_once(tmp_path, capsys):
+    from lab.cli import main
 
+    def run(*args):
+        rc = main([str(a) for a in args])
+        out, err = capsys.readouterr()
+        assert rc == 0, err
+        return out
 
-def test_the_quick_documented_commands_run_once(tmp_path):
-    plan = _run("plan", SCENARIO, "--json", "--export", tmp_path / "wp", "--plot", tmp_path / "plan.png")
-    assert plan.returncode == 0, plan.stderr
-    assert json.loads(plan.stdout)["assignments"] and (tmp_path / "plan.png").stat().st_size > 0
+    plan = run("plan", SCENARIO, "--json", "--export", tmp_path / "wp", "--plot", tmp_path / "plan.png")
+    assert json.loads(plan)["assignments"] and (tmp_path / "plan.png").stat().st_size > 0
     assert sorted(p.name for p in (tmp_path / "wp").iterdir()) == ["agent1.waypoints"]
-    off = _run("offline", SCENARIO, "--seeds", "1", "--duration", "60", "--out", tmp_path / "off")
-    assert off.returncode == 0, off.stderr
+    run("offline", SCENARIO, "--seeds", "1", "--duration", "60", "--out", tmp_path / "off")
     assert (tmp_path / "off" / "report.md").exists() and (tmp_path / "off" / "feed.jsonl").stat().st_size > 0
-    track = _run("track", tmp_path / "off" / "feed.jsonl", "--scenario", SCENARIO, "--out", tmp_path / "t.jsonl")
-    assert track.returncode == 0, track.stderr
+    run("track", tmp_path / "off" / "feed.jsonl", "--scenario", SCENARIO, "--out", tmp_path / "t.jsonl")
     n_feed = len((tmp_path / "off" / "feed.jsonl").read_text().splitlines())
     assert len((tmp_path / "t.jsonl").read_text().splitlines()) == n_feed > 10

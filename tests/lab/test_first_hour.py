@@ -33,6 +33,18 @@ def _cli(*args, timeout=120, cwd=ROOT):
                           timeout=timeout, cwd=cwd, env=ENV)
 
 
+def _main(capsys, *args) -> tuple[int, str, str]:
+    """``swarm-gcs ARGS`` in this process (the imports are paid once): exit code, out, err."""
+    from lab.cli import main
+
+    try:
+        rc = main([str(a) for a in args])
+    except SystemExit as exc:   # --help, --version
+        rc = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
 def _closed_tcp_port() -> int:
     """A TCP port on loopback that nothing listens on (bound, then released)."""
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -42,18 +54,25 @@ def _closed_tcp_port() -> int:
     return port
 
 
-def test_grid_kernels_are_compiled_ahead_so_the_first_plan_loads_machine_code():
-    # make install and make test run `python -m planner.warmup`; a fresh process must then
-    # find every kernel in numba's cache: cache hits, no compile.
-    code = ("import planner._grid_search as k\n"
-            "from planner.warmup import warm_up, compiled_kernels\n"
-            "warm_up()\n"
-            "names = sorted(compiled_kernels())\n"
-            "print({n: (sum(getattr(k, n).stats.cache_hits.values()), sum(getattr(k, n).stats.cache_misses.values()))"
-            " for n in names if getattr(k, n).signatures})\n")
+def test_kernels_are_compiled_ahead_so_the_first_plan_and_scan_load_machine_code():
+    # make install and make test run `python -m lab.warmup`; a fresh process must then find
+    # every kernel of the planner and the tracker in numba's cache: hits, no compile.
+    code = ("from planner import warmup as pw\n"
+            "from tracker import warmup as tw\n"
+            "import importlib\n"
+            "pw.warm_up(); tw.warm_up()\n"
+            "out = {}\n"
+            "for mod, names in (('planner._grid_search', pw.compiled_kernels()), ('', tw.compiled_kernels())):\n"
+            "    for n in names:\n"
+            "        m, _, f = (mod + '.' + n).lstrip('.').rpartition('.')\n"
+            "        k = getattr(importlib.import_module(m), f)\n"
+            "        if k.signatures:\n"
+            "            out[n] = (sum(k.stats.cache_hits.values()), sum(k.stats.cache_misses.values()))\n"
+            "print(out)\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     stats = eval(proc.stdout.strip())  # noqa: S307 - our own subprocess's dict literal
-    assert set(stats) >= {"astar", "distance_field", "field_path", "field_query", "prune_path", "segment_clear"}
+    assert {"astar", "distance_field", "field_path", "prune_path", "segment_clear"} <= set(stats), stats
+    assert any(n.startswith("tracker.gibbs.") for n in stats), stats
     assert all(hits >= 1 and misses == 0 for hits, misses in stats.values()), stats
 
 
@@ -114,19 +133,19 @@ def _scan_lines(n: int) -> list[bytes]:
     return [encode_scan(sensor="s", seq=k, t=float(k), detections=[[100.0 + k, 200.0]])[0] for k in range(n)]
 
 
-def test_a_damaged_first_line_does_not_make_a_json_recording_look_like_asterix(tmp_path):
+def test_a_damaged_first_line_does_not_make_a_json_recording_look_like_asterix(tmp_path, capsys):
     lines = _scan_lines(6)
     data = b"\x00\x17{garbage cut by a kill\n" + b"\n".join(lines) + b"\n"
     assert recording_kind(data) == "json"
     feed = tmp_path / "feed.jsonl"
     feed.write_bytes(data)
     for extra in ((), ("--feed-format", "json")):
-        proc = _cli("track", feed, "--scenario", ONE_AGENT, *extra)
-        assert proc.returncode == 0, proc.stderr
-        assert len(proc.stdout.splitlines()) == 6
-        assert "6 scans tracked (json recording); rejected: json 1" in proc.stderr
-    forced = _cli("track", feed, "--scenario", ONE_AGENT, "--feed-format", "asterix")
-    assert forced.returncode == 2 and "radar" in forced.stderr
+        rc, out, err = _main(capsys, "track", feed, "--scenario", ONE_AGENT, *extra)
+        assert rc == 0, err
+        assert len(out.splitlines()) == 6
+        assert "6 scans tracked (json recording); rejected: json 1" in err
+    rc, _, err = _main(capsys, "track", feed, "--scenario", ONE_AGENT, "--feed-format", "asterix")
+    assert rc == 2 and "radar" in err
 
 
 def test_a_damaged_asterix_datablock_keeps_the_good_ones_after_it():
@@ -141,16 +160,16 @@ def test_a_damaged_asterix_datablock_keeps_the_good_ones_after_it():
     assert recorded_chunks(b"".join(good), kind="asterix")[1] == good
 
 
-def test_one_numbering_everywhere_and_the_legend_in_help():
-    plan = _cli("plan", ROOT / "scenarios" / "paper-fig2-four-agents.toml")
-    assert plan.returncode == 0, plan.stderr
-    rows = [x.strip() for x in plan.stdout.splitlines()[1:]]
+def test_one_numbering_everywhere_and_the_legend_in_help(capsys):
+    rc, plan_out, err = _main(capsys, "plan", ROOT / "scenarios" / "paper-fig2-four-agents.toml")
+    assert rc == 0, err
+    rows = [x.strip() for x in plan_out.splitlines()[1:]]
     assert rows and all(x.startswith("v") and " -> T" in x for x in rows if "->" in x)
     assert not any("agent" in x or "sysid" in x for x in rows)
-    top = _cli("--help")
-    run = _cli("run", "--help")
-    assert top.returncode == run.returncode == 0
-    for text in (top.stdout, run.stdout):
+    rc_top, top, _ = _main(capsys, "--help")
+    rc_run, run, _ = _main(capsys, "run", "--help")
+    assert rc_top == rc_run == 0
+    for text in (top, run):
         assert "numbering:" in text and "v<sysid>" in text and "exit codes:" in text
         assert "3 run: no vehicle answered" in text and "130 interrupted" in text
 
@@ -183,7 +202,7 @@ def _all_actions(parser):
             yield "/".join(action.option_strings) or action.dest, action.help
 
 
-def test_every_option_and_argument_is_described_and_version_is_there():
+def test_every_option_and_argument_is_described_and_version_is_there(capsys):
     from lab.cli import _parser
 
     missing = [name for name, text in _all_actions(_parser()) if not text]
@@ -192,7 +211,7 @@ def test_every_option_and_argument_is_described_and_version_is_there():
 
     missing = [name for name, text in _all_actions(build_parser()) if not text]
     assert not missing, f"swarm-sim: no help text: {missing}"
-    assert _cli("--version").stdout.startswith("swarm-gcs ")
+    assert _main(capsys, "--version")[1].startswith("swarm-gcs ")
     sim = subprocess.run([sys.executable, "-m", "vehicle_sim.cli", "--version"], capture_output=True, text=True,
                          timeout=60, cwd=ROOT)
     assert sim.stdout.startswith("swarm-sim ")

@@ -11,30 +11,55 @@ from hypothesis import strategies as st
 from planner.assignment import InfeasibleAssignmentError, assign_targets
 
 
+def _kept_targets(cost, n_keep):
+    """Targets "drop-farthest" keeps, found by checking every subset of ``n_keep`` targets.
+
+    The documented rule: every dropped target is farther from its nearest agent than every
+    kept one (unreachable counts as farthest; at equal distance the larger index goes).
+    Exactly one subset satisfies it.
+    """
+    m = cost.shape[1]
+    nearest = [min(cost[:, j]) for j in range(m)]
+
+    def farther(d, j):  # is target d to be dropped before target j?
+        return nearest[d] > nearest[j] or (nearest[d] == nearest[j] and d > j)
+
+    valid = [kept for kept in itertools.combinations(range(m), n_keep)
+             if all(farther(d, j) for d in set(range(m)) - set(kept) for j in kept)]
+    assert len(valid) == 1, valid
+    return valid[0]
+
+
+def _matchings(cost, agents, targets):
+    """Every injective partial map from ``agents`` to ``targets`` over finite pairs, as pair lists."""
+    if not agents:
+        yield []
+        return
+    a, rest = agents[0], agents[1:]
+    yield from _matchings(cost, rest, targets)  # agent a takes nothing
+    for t in targets:
+        if math.isfinite(cost[a, t]):
+            for tail in _matchings(cost, rest, [u for u in targets if u != t]):
+                yield [(a, t)] + tail
+
+
 def brute_force(cost, spare_agents, extra_targets):
-    """Best (number of finite pairs, -total) over every injective agent->target map."""
+    """The documented objective by exhaustive search: (number of finite pairs, total cost).
+
+    Among the allowed targets, the one-to-one assignment with the most finite pairs, then
+    the least total; with more agents than targets and ``"closest"``, every agent left
+    without a pair that can reach some target adds its cheapest target.
+    """
     n, m = cost.shape
-    cols = list(range(m))
+    targets = list(range(m))
     if m > n and extra_targets == "drop-farthest":
-        nearest = cost.min(axis=0)
-        order = sorted(range(m), key=lambda j: (nearest[j], j), reverse=True)
-        cols = sorted(order[m - n:])
-    best = None
-    k = min(n, len(cols))
-    for agents in itertools.permutations(range(n), k):
-        for targets in itertools.permutations(cols, k):
-            pairs = [(a, t) for a, t in zip(agents, targets) if math.isfinite(cost[a, t])]
-            key = (len(pairs), -sum(cost[a, t] for a, t in pairs))
-            if best is None or key > best[0]:
-                best = (key, pairs)
-    n_pairs, neg_total = best[0]
-    total = -neg_total
+        targets = list(_kept_targets(cost, n))
+    best = max(_matchings(cost, list(range(n)), targets), key=lambda ps: (len(ps), -sum(cost[a, t] for a, t in ps)))
+    total = sum(cost[a, t] for a, t in best)
     if n > m and spare_agents == "closest":
-        used = {a for a, _ in best[1]}
-        for a in range(n):
-            if a not in used and np.isfinite(cost[a]).any():
-                total += cost[a].min()
-    return n_pairs, total
+        matched = {a for a, _ in best}
+        total += sum(min(cost[a]) for a in range(n) if a not in matched and np.isfinite(cost[a]).any())
+    return len(best), total
 
 
 @st.composite
@@ -68,10 +93,14 @@ def test_matches_brute_force(cost, policy):
     distinct = len(set(t[chosen].tolist()))
     assert distinct == n_pairs  # every target at most once among the Hungarian pairs
     if n > m and spare == "closest":
-        # Every spare agent that can reach something goes to its closest target.
-        counts = np.bincount(t[chosen], minlength=m)
-        assert counts.max() >= 1
-    elif n > m:
+        # Every agent that can reach something has a target, and of the agents sharing a
+        # target all but (at most) its one-to-one partner are spares at their closest target.
+        assert set(chosen.tolist()) == set(np.flatnonzero(np.isfinite(cost).any(axis=1)).tolist())
+        for j in set(t[chosen].tolist()):
+            sharing = chosen[t[chosen] == j]
+            assert sum(cost[a, j] > cost[a].min() for a in sharing) <= 1, (j, sharing)
+    else:
+        # Nobody but the one-to-one pairs has a target.
         assert len(chosen) == n_pairs
     assigned = set(t[chosen].tolist())
     assert result.unassigned_targets == tuple(j for j in range(m) if j not in assigned)
@@ -99,6 +128,10 @@ def test_drop_farthest_leaves_out_the_far_targets():
     drop = assign_targets(np.array([[1.0, 30.0, 40.0], [2.0, 35.0, 1.0]]), extra_targets="drop-farthest")
     # Nearest distances per target: 1, 30, 1 -> target 1 is dropped.
     assert 1 in drop.unassigned_targets and drop.target_of_agent.tolist() == [0, 2]
+    # Targets 1 and 2 are both 5 from their nearest agent: the larger index is dropped.
+    # (Random costs never tie, so the property-based test cannot see this rule.)
+    tie = assign_targets(np.array([[1.0, 5.0, 5.0], [2.0, 8.0, 9.0]]), extra_targets="drop-farthest")
+    assert tie.target_of_agent.tolist() == [1, 0] and tie.unassigned_targets == (2,)
 
 
 def test_unreachable_pairs_are_never_chosen_and_all_unreachable_is_an_error():

@@ -4,17 +4,42 @@ import re
 
 from lab.bench import tracker as bench
 
+# Upper bounds of each row's mean OSPA (m) and mean |cardinality error| for one seed of the
+# quick run. Measured per seed with --quick (seeds 0-9 of vo-benchmark, 0-5 of 50-targets):
+#   vo-benchmark, ours:      OSPA 10.2-11.7 (mean 10.9, sd 0.4), |card err| 0.07-0.18
+#   vo-benchmark, adaptive:  OSPA 10.3-11.9 (mean 11.2, sd 0.5), |card err| 0.09-0.20
+#   50-targets, ours:        OSPA 10.5-13.8, |card err| 0.33-2.1 (a clutter-sustained false
+#                            track or a lost one lasts tens of scans of the 30 scored; seed 0
+#                            is the worst)
+#   50-targets, adaptive:    OSPA 10.3-11.4, |card err| 0.30-0.80
+# The bounds sit about 2-3 m and a few spreads above the worst seed: the run is seeded, so
+# they leave room for changes of the filter's random stream, not for a filter that tracks worse.
+BOUNDS = {
+    ("vo-benchmark", "GLMB (ours)"): (13.0, 0.35),
+    ("vo-benchmark", "GLMB + adaptive birth"): (13.5, 0.4),
+    ("50-targets", "GLMB (ours)"): (16.0, 3.0),
+    ("50-targets", "GLMB + adaptive birth"): (13.5, 1.2),
+}
+
 
 def test_bench_quick_without_peer_prints_table(capsys):
     assert bench.main(["--quick", "--no-peer", "--seeds", "1"]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith(("vo-benchmark", "50-targets"))]
     assert len(rows) == 4  # two cases x (configured births, adaptive birth)
+    seen = set()
     for line in rows:
+        case = line.split()[0]
+        name = next(n for c, n in BOUNDS if c == case and n in line)
+        seen.add((case, name))
         med, mx, ospa_m, card = (float(v) for v in line.split()[-4:])
-        assert 0 < med <= mx
-        assert 0 <= ospa_m <= 100.0 and 0 <= card
-    vo = [line for line in rows if line.startswith("vo-benchmark") and "GLMB (ours)" in line][0]
-    # The standard benchmark is tracked well even on one short run.
-    assert float(vo.split()[-2]) < 14.0
+        # Seconds per scan: measured medians 0.014-0.09 and maxima up to 0.27 on this shared
+        # 2-core machine; ten times that is a slowdown, not load.
+        assert med < 0.5 and mx < 5.0, line
+        # The floor is the Kalman filter's own error (about 9 m per track here, docs/tracker.md):
+        # a mean OSPA below 8 m means the scoring is broken, not that tracking improved.
+        ospa_max, card_max = BOUNDS[(case, name)]
+        assert 8.0 < ospa_m < ospa_max, line
+        assert card < card_max, line
+    assert seen == set(BOUNDS)
     assert re.search(r"OSPA: c = 100 m, p = 1", out)

@@ -63,16 +63,37 @@ def test_gibbs_is_reproducible_and_rng_driven():
     assert not np.array_equal(a, c)
 
 
-def test_gibbs_starts_from_greedy_solution():
+def test_gibbs_starts_from_a_local_optimum_of_the_greedy_solution():
     with np.errstate(divide="ignore"):  # eta = 0: measurement 1 outside row 0's gate
         log_eta = np.log(np.array([
-            [0.9, 0.1, 5.0, 0.0],   # takes measurement 0
+            [0.9, 0.1, 5.0, 0.0],   # greedy: takes measurement 0
             [0.2, 0.8, 9.0, 3.0],   # would prefer 0 but it is held: takes 1 (3 > 0.8)
-            [0.5, 0.3, 2.0, 2.0],   # both held: dead (0.5 > 0.3)
+            [0.5, 0.3, 2.0, 2.0],   # both held: absent (0.5 > 0.3); weight 5 * 3 * 0.5 = 7.5
         ]))
+    # Row order made the greedy choice: the climb by pairs (rows 1 and 2: 0.8 * 2 > 3 * 0.5,
+    # then rows 0 and 1: 0.9 * 9 > 5 * 0.8) ends at the best assignment, weight 16.2.
     samples, cost = sample_dense(log_eta, 1, rng=np.random.default_rng(0))
-    np.testing.assert_array_equal(samples[0], [1, 2, -1])
-    assert cost[0] == pytest.approx(np.log(5.0 * 3.0 * 0.5))
+    np.testing.assert_array_equal(samples[0], [-1, 1, 2])
+    assert cost[0] == pytest.approx(np.log(0.9 * 9.0 * 2.0))
+    exact = _enumerate(log_eta)
+    assert max(exact, key=exact.get) == (-1, 1, 2)
+
+
+def test_gibbs_exchanges_measurements_between_rows():
+    # Two tracks close together: each row strongly prefers a measurement, missing or dying
+    # is a million times less likely. A single-row update can only pass a measurement from
+    # one row to the other through such a miss, so without exchange moves the chain stays
+    # in the assignment it starts from (frequency of the other: 0 instead of 0.3).
+    log_eta = np.log(np.array([
+        [1e-6, 1e-6, 1000.0, 600.0],
+        [1e-6, 1e-6, 700.0, 1000.0],
+    ]))
+    exact = _enumerate(log_eta)
+    samples, _ = sample_dense(log_eta, 20001, rng=np.random.default_rng(4))
+    freq = np.mean([tuple(s) == (2, 1) for s in samples[1:]])
+    assert exact[(2, 1)] == pytest.approx(0.42 / 1.42, abs=1e-6)
+    # Binomial standard error below 0.004 for 20,000 (correlated) samples; 0.02 is a margin.
+    assert freq == pytest.approx(exact[(2, 1)], abs=0.02)
 
 
 def test_several_hypotheses_use_only_their_rows():

@@ -10,7 +10,7 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink.mavutil is first imported
 
 from pymavlink import mavutil, mavwp  # noqa: E402
 
-from lab.ports import free_port_base, udp_port_is_free  # noqa: E402
+from lab.ports import free_port_base, udp_port_is_free  # noqa: E402, F401 - re-exported to the tests
 from vehicle_sim.runtime import RuntimeOptions, SimRuntime  # noqa: E402
 from vehicle_sim.world import World  # noqa: E402
 

@@ -70,9 +70,12 @@ def test_ninety_degree_heading_change_settles(design):
         x = loop.step(x, cmd)
         hist.append(x[0, 4])
     hist = np.degrees(hist)
-    # within 2 degrees after 10 s and stays there, small overshoot, rates die out
+    # within 2 degrees after 10 s and stays there, rates die out
     assert np.all(np.abs(hist[1000:] - 90.0) < 2.0)
-    assert hist.max() < 92.0
+    # docs/vehicle_sim.md: under 0.5 degrees of overshoot. Measured 0.368 degrees for both
+    # designs (at t = 10.3 s); the loop is linear and deterministic, so the documented bound
+    # leaves its 0.13 degree margin to round-off and small changes of the gains.
+    assert hist.max() < 90.5
     assert abs(hist[-1] - 90.0) < 0.1
     assert np.abs(x[0, :4]).max() < 1e-3
 

@@ -371,7 +371,8 @@ def _cmd_run(args) -> int:
             _error(str(exc))
             return EXIT_USAGE
         try:
-            run = run_live(scenario, args.scenario, feed, hub, opts)
+            with _first_ctrl_c_stops() as stop:
+                run = run_live(scenario, args.scenario, feed, hub, opts, stop=stop)
         except JournalError as exc:
             _error(str(exc))
             return EXIT_USAGE
@@ -381,6 +382,30 @@ def _cmd_run(args) -> int:
     if run.ended_by == "interrupted":
         return EXIT_INTERRUPTED
     return EXIT_OK if run.heard else EXIT_NO_VEHICLE
+
+
+class _first_ctrl_c_stops:
+    """A ``threading.Event`` the first Ctrl-C sets (the run ends cleanly, as interrupted,
+    with its run folder written); a second Ctrl-C raises KeyboardInterrupt as usual."""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self.event = threading.Event()
+
+        def on_sigint(signum, frame):
+            if self.event.is_set():
+                raise KeyboardInterrupt
+            self.event.set()
+
+        self._old = signal.signal(signal.SIGINT, on_sigint)
+        return self.event
+
+    def __exit__(self, *exc) -> None:
+        import signal
+
+        signal.signal(signal.SIGINT, self._old)
 
 
 def _cmd_demo(args) -> int:

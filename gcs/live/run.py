@@ -93,7 +93,7 @@ class LiveRun:
 
 
 def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOptions, *,
-             out_stream=sys.stdout, clock=time.monotonic) -> LiveRun:
+             out_stream=sys.stdout, clock=time.monotonic, stop=None) -> LiveRun:
     """Fly the scenario's mission with the vehicles on ``hub``, the scans from ``feed``.
 
     Parameters
@@ -110,12 +110,16 @@ def run_live(scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOp
         Where the status lines go (None: nowhere).
     clock : callable
         Wall clock (``time.monotonic``).
+    stop : threading.Event, optional
+        Set it to end the run as interrupted (the command line sets it on Ctrl-C): checked
+        in every loop, so unlike an exception it cannot be lost in a finaliser.
 
     Returns
     -------
     LiveRun
     """
-    station = _Station(scenario, Path(scenario_path), feed, hub, options, out_stream=out_stream, clock=clock)
+    station = _Station(scenario, Path(scenario_path), feed, hub, options, out_stream=out_stream, clock=clock,
+                       stop=stop)
     try:
         if station.discover():
             station.first_plan()
@@ -150,8 +154,9 @@ class _Station:
     """
 
     def __init__(self, scenario: Scenario, scenario_path: Path, feed, hub, options: LiveOptions, *,
-                 out_stream, clock) -> None:
+                 out_stream, clock, stop=None) -> None:
         self.scenario, self.feed, self.hub, self.options, self.clock = scenario, feed, hub, options, clock
+        self._stop = stop
         self.out = Path(options.out)
         self.frame = scenario.mission.area.origin
         self.n = len(scenario.mission.agents)
@@ -190,6 +195,13 @@ class _Station:
         if self._out_stream is not None:
             print(text, file=self._out_stream, flush=True)
 
+    def stopped(self) -> bool:
+        """Whether the run was asked to stop (then it ends as interrupted)."""
+        if self._stop is not None and self._stop.is_set():
+            self.run.ended_by = "interrupted"
+            return True
+        return False
+
     def wall_left(self) -> float:
         """Wall seconds until ``wall_timeout_s`` (inf without one)."""
         if self.options.wall_timeout_s is None:
@@ -227,7 +239,7 @@ class _Station:
         """Wait until every scenario vehicle answered, ``discover_s`` passed, or the wall
         timeout; False when the wall timeout ended the run already."""
         deadline = self.clock() + min(self.options.discover_s, max(self.wall_left(), 0.0))
-        while self.clock() < deadline and len(self._heard()) < self.n:
+        while self.clock() < deadline and len(self._heard()) < self.n and not self.stopped():
             for e in self.hub.events():
                 self.on_hub_event(e)
             time.sleep(0.1)
@@ -239,6 +251,8 @@ class _Station:
         for e in self.hub.events():
             self.on_hub_event(e)
         self.heard_at_start = set(heard)
+        if self.stopped():
+            return False
         if self.wall_left() <= 0:
             self.run.ended_by = "wall timeout"
             return False
@@ -274,6 +288,8 @@ class _Station:
         next_tel = next_status = next_health = self.clock()
         while True:
             now = self.clock()
+            if self.stopped():
+                return
             if self.wall_left() <= 0:
                 self.run.ended_by = "wall timeout"
                 return

@@ -7,9 +7,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from radar_scenarios import radar_scenario_text
 
 ROOT = Path(__file__).parents[2]
+#: Long loopback runs (real processes and sockets): `pytest -m "not slow"` leaves them out.
+pytestmark = pytest.mark.slow
 ENV = dict(os.environ, MAVLINK20="1")
 
 

@@ -106,7 +106,7 @@ def _key_file(path: Path, key: bytes) -> Path:
     return path
 
 
-def test_signed_feed_recorded_by_the_simulator_replays_only_with_the_key(tmp_path):
+def test_signed_feed_recorded_by_the_simulator_replays_only_with_the_key(tmp_path, capsys):
     key = _key_file(tmp_path / "feed.key", KEY)
     other = _key_file(tmp_path / "other.key", b"\x05" * 32)
     sc = ROOT / "scenarios" / "paper-fig1-one-agent.toml"
@@ -119,13 +119,16 @@ def test_signed_feed_recorded_by_the_simulator_replays_only_with_the_key(tmp_pat
     assert len(lines) >= 20 and all('"mac":"' in x for x in lines)
 
     def replay(*extra):
+        # `swarm-gcs run` in this process (each interpreter would import the stack again).
+        from lab.cli import main
+
         out = tmp_path / f"run{len(list(tmp_path.glob('run*')))}"
-        proc = subprocess.run([sys.executable, "-m", "lab.cli", "run", str(sc), "--feed-replay",
-                               str(tmp_path / "sim" / "feed.jsonl"), "--replay-speedup", "inf", "--connect", f"udpin:127.0.0.1:{free_udp_port()}",
-                               "--discover", "0.2", "--no-start", "--out", str(out), *extra],
-                              capture_output=True, text=True, timeout=120, cwd=ROOT, env=env)
-        assert proc.returncode == 3, proc.stdout[-2000:] + proc.stderr[-2000:]
-        assert str(KEY.hex()) not in proc.stdout + proc.stderr
+        rc = main(["run", str(sc), "--feed-replay", str(tmp_path / "sim" / "feed.jsonl"), "--replay-speedup", "inf",
+                   "--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--discover", "0.2", "--no-start",
+                   "--out", str(out), *extra])
+        printed = capsys.readouterr()
+        assert rc == 3, printed.out[-2000:] + printed.err[-2000:]   # 3: no vehicle answered (a feed-only replay)
+        assert str(KEY.hex()) not in printed.out + printed.err
         return json.loads((out / "metrics.json").read_text())["live"]
 
     good = replay("--feed-key", str(key))

@@ -10,10 +10,13 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from lab.ports import free_udp_port
 
 ROOT = Path(__file__).parents[2]
+#: Long loopback runs (real processes and sockets): `pytest -m "not slow"` leaves them out.
+pytestmark = pytest.mark.slow
 SCENARIO = ROOT / "scenarios" / "paper-fig2-four-agents.toml"
 ENV = dict(os.environ, MAVLINK20="1")
 

@@ -13,10 +13,14 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from gcs.runfolder import read_jsonl
 from lab.ports import free_port_base, free_udp_port
 
 ROOT = Path(__file__).parents[2]
+#: Long loopback runs (real processes and sockets): `pytest -m "not slow"` leaves them out.
+pytestmark = pytest.mark.slow
 ENV = dict(os.environ, MAVLINK20="1")
 
 

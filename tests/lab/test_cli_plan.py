@@ -18,13 +18,16 @@ def run_cli(*args, timeout=120):
                           timeout=timeout, cwd=ROOT, env=env)
 
 
-def test_json_output_on_every_bundled_scenario():
+def test_json_output_on_every_bundled_scenario(capsys):
     from gcs.scenario import load_scenario
+    from lab.cli import main
 
     for path in SCENARIOS:
-        proc = run_cli("plan", path, "--json")
-        assert proc.returncode == 0, proc.stderr
-        out = json.loads(proc.stdout)
+        # In this process: ten interpreters importing the stack cost half a minute.
+        rc = main(["plan", str(path), "--json"])
+        captured = capsys.readouterr()
+        assert rc == 0, captured.err
+        out = json.loads(captured.out)
         sc = load_scenario(path)
         agents = [(a.x, a.y) for a in sc.mission.agents]
         targets = [(t.x, t.y) for t in sc.mission.targets]

@@ -6,14 +6,20 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).parents[2]
+#: Long loopback runs (real processes and sockets): `pytest -m "not slow"` leaves them out.
+pytestmark = pytest.mark.slow
 
 
 def test_demo_completes_with_verified_uploads_and_a_complete_run_folder(write_scenario, tmp_path):
     path = write_scenario(agents=((100.0, 300.0), (100.0, 900.0)),
                           targets=((1800.0, 400.0, -3.0, 0.0), (1750.0, 850.0, 0.0, -2.0)), duration=300.0)
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "lab.cli", "demo", str(path), "--speedup", "20", "--verify",
+    # Speedup 10: at 20 this 2-core machine's ground station runs behind the feed (x16-x20)
+    # and vehicle 2 was replanned from stale positions until the end, in one run of three.
+    proc = subprocess.run([sys.executable, "-m", "lab.cli", "demo", str(path), "--speedup", "10", "--verify",
                            "--out", str(out)], capture_output=True, text=True, timeout=240, cwd=ROOT,
                           env=dict(os.environ, MAVLINK20="1"))
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]

@@ -6,7 +6,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).parents[2]
+#: Long loopback runs (real processes and sockets): `pytest -m "not slow"` leaves them out.
+pytestmark = pytest.mark.slow
 
 
 def run_demo(path, out, *, speedup, extra=(), timeout=240):

@@ -7,7 +7,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).parents[2]
+#: Long loopback runs (real processes and sockets): `pytest -m "not slow"` leaves them out.
+pytestmark = pytest.mark.slow
 
 
 def test_rebooted_vehicle_is_found_without_its_mission_planned_again_uploaded_and_restarted(write_scenario, tmp_path):

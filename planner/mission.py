@@ -27,6 +27,7 @@ __all__ = [
     "TargetSpec",
     "RunConfig",
     "agent_altitudes",
+    "turn_radius_m",
     "parse_mission",
     "parse_planner_config",
     "parse_run_config",
@@ -113,6 +114,10 @@ class AgentSpec:
         Body forward speed ``u`` (m/s), held by the longitudinal loop.
     alt : float
         Altitude above the origin (m).
+    bank_limit_deg : float
+        Largest bank angle the autopilot commands (degrees; ArduPlane's ``ROLL_LIMIT_DEG``
+        defaults to 45). With the speed it sets the turn radius the planner plans for
+        (:attr:`turn_radius_m`).
     """
 
     x: float
@@ -120,14 +125,39 @@ class AgentSpec:
     heading_deg: float = 90.0
     speed: float = 25.0
     alt: float = 120.0
+    bank_limit_deg: float = 45.0
 
     def __post_init__(self) -> None:
         if not self.speed > 0:
             raise ValueError("speed must be > 0")
+        if not 5.0 <= self.bank_limit_deg <= 80.0:
+            raise ValueError("bank_limit_deg must be in [5, 80]")
 
     @property
     def heading_rad(self) -> float:
         return math.radians(self.heading_deg)
+
+    @property
+    def turn_radius_m(self) -> float:
+        """Radius (m) of a level coordinated turn at :attr:`speed` and :attr:`bank_limit_deg`."""
+        return turn_radius_m(self.speed, self.bank_limit_deg)
+
+
+#: Standard gravity (m/s^2).
+G0 = 9.80665
+
+
+def turn_radius_m(speed, bank_limit_deg):
+    """Radius of a level coordinated turn, ``R = u^2 / (g tan(phi))`` (m).
+
+    Parameters
+    ----------
+    speed : float or ndarray
+        Air speed (m/s; no wind: ground speed).
+    bank_limit_deg : float or ndarray
+        Bank angle (degrees).
+    """
+    return np.asarray(speed, dtype=float) ** 2 / (G0 * np.tan(np.radians(bank_limit_deg)))
 
 
 @dataclass(frozen=True)
@@ -199,6 +229,18 @@ class PlannerConfig:
         the targets farthest from every agent (paper).
     prune_waypoints : bool
         Line-of-sight pruning of the A* cell path (few waypoints per mission).
+    path_model : {"flyable", "grid"}
+        ``"flyable"`` (the default): each assigned agent's path is searched forward from
+        its position and heading with turns no tighter than its turn radius
+        (:attr:`AgentSpec.turn_radius_m`) and checked against the cells, falling back to
+        the grid path (reported as not flyable, with the reason) where no such path is
+        found. ``"grid"``: the paper's pruned A* cell path.
+    path_clearance_m : float
+        The forward search keeps its path this far from blocked cells where it can (m);
+        where it cannot, it searches again without (see :data:`planner.stat.SEARCH_LADDER`).
+    search_budget : int
+        Nodes one forward search may expand before it gives up (and the grid path is
+        sent, reported as not flyable).
     min_separation_m : float
         The separation minimum between two aircraft (3D distance, m): the simulator's
         safety record counts the time any two live agents spend closer than this.
@@ -216,16 +258,23 @@ class PlannerConfig:
     spare_agents: str = "closest"
     extra_targets: str = "optimal"
     prune_waypoints: bool = True
+    path_model: str = "flyable"
+    path_clearance_m: float = 10.0
+    search_budget: int = 20000
     min_separation_m: float = 50.0
     altitude_layers_m: float = 0.0
 
     def __post_init__(self) -> None:
         if self.spare_agents not in SPARE_AGENT_POLICIES:
             raise ValueError(f"spare_agents must be one of {SPARE_AGENT_POLICIES}")
+        if self.path_model not in PATH_MODELS:
+            raise ValueError(f"path_model must be one of {PATH_MODELS}")
         if self.extra_targets not in EXTRA_TARGET_POLICIES:
             raise ValueError(f"extra_targets must be one of {EXTRA_TARGET_POLICIES}")
         if not (self.replan_period_s > 0 and self.move_threshold_m > 0 and self.acceptance_radius_m > 0):
             raise ValueError("replan_period_s, move_threshold_m and acceptance_radius_m must be > 0")
+        if not (0 <= self.path_clearance_m <= 1000 and self.search_budget >= 1):
+            raise ValueError("path_clearance_m must be in [0, 1000] and search_budget >= 1")
         if not self.min_separation_m > 0:
             raise ValueError("min_separation_m must be > 0")
         if not 0 <= self.altitude_layers_m <= 1000:
@@ -268,6 +317,7 @@ def parse_run_config(root: Table) -> RunConfig:
 
 SPARE_AGENT_POLICIES = ("closest", "loiter")
 EXTRA_TARGET_POLICIES = ("optimal", "drop-farthest")
+PATH_MODELS = ("flyable", "grid")
 
 
 def parse_mission(root: Table) -> Mission:
@@ -314,6 +364,9 @@ def parse_planner_config(root: Table) -> PlannerConfig:
         spare_agents=t.string("spare_agents", defaults.spare_agents, choices=SPARE_AGENT_POLICIES),
         extra_targets=t.string("extra_targets", defaults.extra_targets, choices=EXTRA_TARGET_POLICIES),
         prune_waypoints=t.boolean("prune_waypoints", defaults.prune_waypoints),
+        path_model=t.string("path_model", defaults.path_model, choices=PATH_MODELS),
+        path_clearance_m=t.number("path_clearance_m", defaults.path_clearance_m, min=0.0, max=1000.0),
+        search_budget=t.integer("search_budget", defaults.search_budget, min=1, max=10_000_000),
         min_separation_m=t.number("min_separation_m", defaults.min_separation_m, gt=0.0, max=10000.0),
         altitude_layers_m=t.number("altitude_layers_m", defaults.altitude_layers_m, min=0.0, max=1000.0),
     )
@@ -378,6 +431,7 @@ def _parse_agent(t: Table, area: Area) -> AgentSpec:
         heading_deg=t.number("heading_deg", 90.0, min=-360.0, max=360.0),
         speed=t.number("speed", 25.0, gt=0.0, max=150.0),
         alt=t.number("alt", 120.0, min=0.0, max=5000.0),
+        bank_limit_deg=t.number("bank_limit_deg", AgentSpec.bank_limit_deg, min=5.0, max=80.0),
     )
     t.done()
     return spec

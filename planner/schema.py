@@ -27,6 +27,7 @@ SECTIONS: dict[str, str] = {
     "planner": "planner",
     "sensor": "vehicle_sim",
     "faults": "vehicle_sim",
+    "sim": "vehicle_sim",
     "run": "planner",
     "tracker": "gcs",
 }

@@ -5,6 +5,23 @@ One call does the paper's steps 2-4: the agent x target matrix of A* path length
 assignment on it (:mod:`planner.assignment`), and each assigned agent's path turned into
 waypoints (:mod:`planner.waypoints`). :class:`StatPlanner` keeps the cost fields between
 calls, so a replan after one target moved grows one field.
+
+Given the agents' headings and turn radii, each assigned agent's path is, under
+``path_model = "flyable"``, searched forward from its position and heading with turns
+it can fly (:func:`planner.flyable.forward_path`, steered by the same target field) and
+falls back to the grid path where none is found; under either model the waypoints sent
+are checked against the cells as the aircraft would fly them
+(:func:`planner.flyable.check_flyable`) and the plan says, per agent, whether they are
+flyable and why not.
+
+The cost matrix stays the grid's exact shortest-path lengths: the assignment needs all
+``N x M`` pairs within milliseconds, and a forward search per pair costs a hundred times
+more. It is exact for grid paths and an approximation of flyable ones, bounded on one
+side: a path of length ``L`` that keeps out of blocked cells (and never grazes a cell
+boundary back and forth) passes through a chain of edge-neighbour cells with at most
+``sqrt(2) L / cell_m + 2`` moves, a legal grid path, so ``cost <= sqrt(2) L + 2 cell_m``
+(:func:`flyable_length_bound`); the tests check the bound on random maps and measure how
+close the two are.
 """
 
 from __future__ import annotations
@@ -15,12 +32,29 @@ import numpy as np
 
 from .assignment import assign_targets
 from .astar import GridPath
-from .cost_field import CostFieldCache
+from .cost_field import CostFieldCache, DistanceField
+from .flyable import Flyability, check_flyable, forward_path
 from .grid import OccupancyGrid
 from .mission import PlannerConfig
 from .waypoints import path_to_waypoints
 
-__all__ = ["AgentPlan", "Plan", "StatPlanner"]
+__all__ = ["AgentPlan", "Plan", "StatPlanner", "flyable_length_bound"]
+
+
+def flyable_length_bound(cost_m, cell_m: float):
+    """Shortest length (m) any obstacle-free path can have, given its grid cost (m).
+
+    A path of length ``L`` crosses the grid's lines at most ``(|du| + |dv|) / cell_m +
+    2 <= sqrt(2) L / cell_m + 2`` times (summed over its straight pieces, for a path that
+    does not graze a line back and forth), and the chain of cells it crosses is a legal
+    grid path, so ``cost <= sqrt(2) L + 2 cell_m``.
+    """
+    return np.maximum(0.0, (np.asarray(cost_m, dtype=float) - 2.0 * cell_m) / np.sqrt(2.0))
+
+#: Forward-search attempts, in order: (plan radius factor, clearance scale). The first
+#: keeps a margin on the turn radius and the full clearance; the last plans at the
+#: aircraft's turn radius with no clearance (a U-turn in a street two radii wide).
+SEARCH_LADDER = ((1.2, 1.0), (1.0, 1.0), (1.0, 0.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,16 +69,31 @@ class AgentPlan:
         The A* cell path.
     waypoints : ndarray of shape (W, 2)
         ENU metres from the agent's position to the target's, both included.
+    flyability : Flyability, optional
+        Whether the waypoints are flyable at the agent's turn radius from its heading
+        (None when the plan was made without headings).
+    source : {"grid", "forward"}
+        What drew the waypoints: the grid path, or the forward search.
+    length_m : float, optional
+        Length of the forward search's path (m); None for a grid path.
     """
 
     agent: int
     target: int
     path: GridPath
     waypoints: np.ndarray
+    flyability: Flyability | None = None
+    source: str = "grid"
+    length_m: float | None = None
 
     @property
     def path_m(self) -> float:
-        return self.path.length_m
+        """Length of the path the waypoints follow (m)."""
+        return self.path.length_m if self.length_m is None else self.length_m
+
+    @property
+    def flyable(self) -> bool | None:
+        return None if self.flyability is None else self.flyability.flyable
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,7 +121,9 @@ class Plan:
         """The ``plan --json`` object (docs/run.md)."""
         return {
             "assignments": [
-                {"agent": a.agent, "target": a.target, "path_m": round(a.path_m, 3),
+                {"agent": a.agent, "target": a.target, "path_m": round(a.path_m, 3), "source": a.source,
+                 "flyable": a.flyable,
+                 **({"not_flyable": a.flyability.summary()} if a.flyable is False else {}),
                  "waypoints": [[round(float(x), 3), round(float(y), 3)] for x, y in a.waypoints]}
                 for a in self.assignments
             ],
@@ -113,7 +164,7 @@ class StatPlanner:
         _, target_rc = self._cells("target", target_xy)
         return self.fields.cost_matrix(agent_rc, target_rc)
 
-    def paths(self, agent_xy, goal_xy, pairs) -> tuple[AgentPlan, ...]:
+    def paths(self, agent_xy, goal_xy, pairs, *, headings=None, turn_radius_m=None) -> tuple[AgentPlan, ...]:
         """Paths and waypoints for chosen ``(agent, target)`` pairs.
 
         Parameters
@@ -122,6 +173,11 @@ class StatPlanner:
         goal_xy : array_like of shape (M, 2)
             Where each target's path ends (its position, or an intercept point).
         pairs : iterable of (int, int)
+        headings : array_like of shape (N,), optional
+            Agent headings (rad, clockwise from north). With ``turn_radius_m``, enables
+            the forward search (``path_model = "flyable"``) and the flyability check.
+        turn_radius_m : array_like of shape (N,), optional
+            Agent turn radii (m), e.g. :attr:`planner.mission.AgentSpec.turn_radius_m`.
 
         Returns
         -------
@@ -130,6 +186,10 @@ class StatPlanner:
         """
         agent_xy, agent_rc = self._cells("agent", agent_xy)
         goal_xy, goal_rc = self._cells("goal", goal_xy)
+        kinematic = headings is not None and turn_radius_m is not None
+        if kinematic:
+            headings = np.asarray(headings, dtype=float).reshape(len(agent_xy))
+            radii = np.broadcast_to(np.asarray(turn_radius_m, dtype=float), (len(agent_xy),))
         out = []
         for a, t in pairs:
             path = self.fields.path(agent_rc[a], goal_rc[t])
@@ -137,10 +197,34 @@ class StatPlanner:
                 continue
             wps = path_to_waypoints(self.grid, path.cells, start_xy=agent_xy[a], end_xy=goal_xy[t],
                                     prune=self.config.prune_waypoints)
-            out.append(AgentPlan(int(a), int(t), path, wps))
+            if not kinematic:
+                out.append(AgentPlan(int(a), int(t), path, wps))
+                continue
+            source, length = "grid", None
+            if self.config.path_model == "flyable":
+                found = self._forward(agent_xy[a], float(headings[a]), goal_xy[t], goal_rc[t], agent_rc[a],
+                                      float(radii[a]))
+                if found is not None:
+                    wps, source, length = found.waypoints, "forward", found.length_m
+            check = check_flyable(self.grid, wps, turn_radius_m=float(radii[a]), start_heading=float(headings[a]),
+                                  goal_free_m=self.config.acceptance_radius_m)
+            out.append(AgentPlan(int(a), int(t), path, wps, check, source, length))
         return tuple(out)
 
-    def plan(self, agent_xy, target_xy) -> Plan:
+    def _forward(self, start_xy, heading: float, goal_xy, goal_rc, agent_rc, radius: float):
+        """The forward search along :data:`SEARCH_LADDER`; the first flyable result, else None."""
+        (field,) = self.fields.fields_for(np.asarray([goal_rc]), np.asarray([agent_rc]), keep_only=False)
+        h = _heuristic_cells(field)
+        for factor, clear in SEARCH_LADDER:
+            found = forward_path(self.grid, start_xy, heading, goal_xy, turn_radius_m=radius,
+                                 goal_radius_m=self.config.acceptance_radius_m, heuristic=h,
+                                 plan_radius_factor=factor, clearance_m=clear * self.config.path_clearance_m,
+                                 max_expand=self.config.search_budget)
+            if found is not None:
+                return found
+        return None
+
+    def plan(self, agent_xy, target_xy, *, headings=None, turn_radius_m=None) -> Plan:
         """Assign targets and plan a path for every assigned agent.
 
         Parameters
@@ -149,6 +233,8 @@ class StatPlanner:
             Agent positions, ENU metres (inside the grid).
         target_xy : array_like of shape (M, 2)
             Target positions, ENU metres (inside the grid).
+        headings, turn_radius_m : array_like of shape (N,), optional
+            See :meth:`paths`.
 
         Returns
         -------
@@ -164,6 +250,12 @@ class StatPlanner:
         cost = self.cost_matrix(agent_xy, target_xy)
         result = assign_targets(cost, spare_agents=self.config.spare_agents,
                                 extra_targets=self.config.extra_targets)
-        plans = self.paths(agent_xy, target_xy, result.pairs())
+        plans = self.paths(agent_xy, target_xy, result.pairs(), headings=headings, turn_radius_m=turn_radius_m)
         idle = tuple(int(a) for a in np.flatnonzero(result.target_of_agent < 0))
         return Plan(plans, result.unassigned_targets, idle, cost)
+
+
+def _heuristic_cells(field: DistanceField) -> np.ndarray:
+    """The field's shortest-path lengths (cells), -1 where not settled."""
+    ns = field.n_straight
+    return np.where(ns >= 0, ns + field.n_diagonal * np.sqrt(2.0), -1.0)

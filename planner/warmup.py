@@ -1,6 +1,6 @@
-"""Compile the grid kernels ahead of the first plan (``python -m lab.warmup`` runs this).
+"""Compile the grid and forward-search kernels ahead of the first plan (``python -m lab.warmup`` runs this).
 
-The kernels (:mod:`planner._grid_search`) are compiled by numba on first use and cached on
+The kernels (:mod:`planner._grid_search`, :mod:`planner._forward_search`) are compiled by numba on first use and cached on
 disk (``cache=True``: beside the module, or under ``NUMBA_CACHE_DIR``). A cold cache costs
 several seconds on the first plan, which an operator would see as aircraft circling while
 the ground station compiles. ``make install`` runs it once (through :mod:`lab.warmup`), so
@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from . import _forward_search as forward_kernels
 from . import _grid_search as kernels
 from .astar import astar
 from .grid import OccupancyGrid
@@ -30,10 +31,11 @@ __all__ = ["compiled_kernels", "warm_up"]
 def compiled_kernels() -> dict[str, int]:
     """For each public kernel: how many signatures this process holds compiled or loaded."""
     out = {}
-    for name in dir(kernels):
-        f = getattr(kernels, name)
-        if hasattr(f, "signatures") and not name.startswith("_"):
-            out[name] = len(f.signatures)
+    for module in (kernels, forward_kernels):
+        for name in dir(module):
+            f = getattr(module, name)
+            if hasattr(f, "signatures") and not name.startswith("_"):
+                out[name] = len(f.signatures)
     return out
 
 
@@ -47,6 +49,8 @@ def warm_up() -> float:
     agents = geo.cell_to_world(np.array([[1, 1], [10, 2]]))
     targets = geo.cell_to_world(np.array([[5, 14], [1, 12]]))
     StatPlanner(grid).plan(agents, targets)
+    # With headings and turn radii: the forward search and the flyability check.
+    StatPlanner(grid).plan(agents, targets, headings=np.zeros(2), turn_radius_m=np.full(2, 15.0))
     astar(grid, (1, 1), (5, 14))
     segment_clear(grid, agents[0], targets[0])
     return time.perf_counter() - t0

@@ -142,6 +142,11 @@ class MissionOrder:
         Why this order was issued (the log line).
     plan_index : int
         Which plan this order belongs to (0: the initial plan).
+    flyable : bool or None
+        Whether the planner found the waypoints flyable at the vehicle's turn radius from
+        its heading (:func:`planner.flyable.check_flyable`); None when not checked.
+    not_flyable : str
+        Why not (the legs and the cells they enter), when ``flyable`` is False.
     """
 
     agent: int
@@ -150,6 +155,8 @@ class MissionOrder:
     target_id: int
     reason: str
     plan_index: int
+    flyable: bool | None = None
+    not_flyable: str = ""
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,10 @@ def mission_event(order: MissionOrder, *, items: int | None = None) -> dict:
          "plan": order.plan_index, "reason": order.reason}
     if items is not None:
         e["items"] = int(items)
+    if order.flyable is not None:
+        e["flyable"] = order.flyable
+        if not order.flyable:
+            e["not_flyable"] = order.not_flyable
     e["waypoints"] = [[round(float(x), 2), round(float(y), 2)] for x, y in order.waypoints]
     return e
 

@@ -18,8 +18,12 @@ def test_bundled_scenarios_exist_and_load():
             "paper-fig1-one-agent", "paper-fig2-four-agents"} <= names
     for p in SCENARIOS:
         sc = load_scenario(p)
-        expected = (200, 200) if p.stem.startswith("scale") else (40, 60)
-        assert sc.mission.area.grid.shape == expected
+        if p.stem.startswith("streets"):
+            # Street maps use cells small enough for whole-cell streets (docs/scenario.md).
+            assert sc.mission.area.cell_m <= 25.0
+        else:
+            expected = (200, 200) if p.stem.startswith("scale") else (40, 60)
+            assert sc.mission.area.grid.shape == expected
         assert sc.planner.move_threshold_m == 50.0
 
 

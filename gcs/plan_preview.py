@@ -51,7 +51,10 @@ def initial_plan(scenario: Scenario, *, workers: int | None = None) -> InitialPl
     agent_xy = np.array([[a.x, a.y] for a in scenario.mission.agents], dtype=float)
     present = [k for k, t in enumerate(targets) if t.t_birth <= 0.0 < t.t_death]
     target_xy = np.array([[targets[k].x, targets[k].y] for k in present], dtype=float).reshape(-1, 2)
-    plan = planner.plan(agent_xy, target_xy)
+    # From the launch headings, at each aircraft's turn radius: the first missions are
+    # the flyable ones the station will send, with the same per-agent flyability report.
+    plan = planner.plan(agent_xy, target_xy, headings=[a.heading_rad for a in scenario.mission.agents],
+                        turn_radius_m=[a.turn_radius_m for a in scenario.mission.agents])
     if len(present) == len(targets):
         return InitialPlan(scenario, grid, plan)
     cost = np.full((len(agent_xy), len(targets)), np.inf)

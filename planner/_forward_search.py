@@ -198,8 +198,9 @@ def _heuristic(hfield, u, v, ug, vg):
 
 
 @_jit
-def forward_search(blocked, hfield, u0, v0, psi0, ug, vg, goal_r, radius, n_bins, spacing, clearance,
-                   start_free, goal_free, weight, max_expand, max_len, turn_cost, reverse_cost):
+def forward_search(blocked, hfield, proximity, u0, v0, psi0, ug, vg, goal_r, radius, n_bins, spacing, clearance,
+                   start_free, goal_free, weight, max_expand, max_len, turn_cost, reverse_cost, proximity_cost,
+                   shot_every):
     """Weighted hybrid A* over (u, v, heading bin) with arcs of ``radius`` cells.
 
     Headings are ``psi0 + k * 2 pi / n_bins``: the start heading is exact and every
@@ -209,7 +210,10 @@ def forward_search(blocked, hfield, u0, v0, psi0, ug, vg, goal_r, radius, n_bins
     turn-then-straight shot at the goal is tried; the first clear one ends the search.
     An arc costs ``1 + turn_cost`` times its length and reversing the turn direction
     adds ``reverse_cost`` steps, so among near-equal paths the search prefers straight
-    legs to the zigzag a 22.5-degree lattice otherwise draws.
+    legs to the zigzag a 22.5-degree lattice otherwise draws. A primitive ending in a
+    cell of ``proximity`` p (0 far from obstacles, 1 against one) costs
+    ``proximity_cost * p`` times its length more, which keeps paths in the middle of the
+    free space where there is room, a margin for the guidance's own error.
 
     Returns
     -------
@@ -247,11 +251,14 @@ def forward_search(blocked, hfield, u0, v0, psi0, ug, vg, goal_r, radius, n_bins
         closed[r, c, kk] = 1
         expanded += 1
         psi = psi0 + kb * dpsi
-        ok, arc, ut, vt, psit, total = turn_then_straight(
-            blocked, u, v, psi, ug, vg, radius, spacing, clearance, u0, v0, start_free, goal_free,
-            ok_r, ok_c, max_len - ng[node])
-        if ok:
-            return _trace(nu, nv, nk, npar, node, psi0, dpsi, ut, vt, psit, ug, vg, arc), expanded
+        # The shot costs as much as the three primitives: near the goal try it from every
+        # node, farther away from every ``shot_every``-th.
+        if expanded % shot_every == 1 or shot_every == 1 or math.hypot(ug - u, vg - v) < 4.0 * radius:
+            ok, arc, ut, vt, psit, total = turn_then_straight(
+                blocked, u, v, psi, ug, vg, radius, spacing, clearance, u0, v0, start_free, goal_free,
+                ok_r, ok_c, max_len - ng[node])
+            if ok:
+                return _trace(nu, nv, nk, npar, node, psi0, dpsi, ut, vt, psit, ug, vg, arc), expanded
         if expanded >= max_expand:
             return (BUDGET, np.empty(0), np.empty(0), np.empty(0)), expanded
         for side in (-1, 0, 1):
@@ -269,6 +276,7 @@ def forward_search(blocked, hfield, u0, v0, psi0, ug, vg, goal_r, radius, n_bins
             g1 = ng[node] + step
             if g1 > max_len:
                 continue
+            g1 += step * proximity_cost * proximity[r1, c1]
             if side != 0:
                 g1 += step * turn_cost
                 if side == -nside[node]:

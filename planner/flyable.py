@@ -42,7 +42,8 @@ from . import _forward_search as k
 from .frames import wrap_pi
 from .grid import OccupancyGrid
 
-__all__ = ["Flyability", "ForwardPath", "LegIssue", "check_flyable", "fillet_track", "forward_path"]
+__all__ = ["Flyability", "ForwardPath", "LegIssue", "check_flyable", "fillet_track", "forward_path",
+           "proximity_map"]
 
 
 @dataclass(frozen=True)
@@ -119,6 +120,24 @@ class ForwardPath:
 #: about 2 degrees more bank at 45). Without it the polyline of an arc flown at exactly
 #: the turn radius, vertices on the arc, would never fit (tan > sin).
 TIGHT_TOLERANCE = 0.05
+
+
+def proximity_map(grid: OccupancyGrid, reach_m: float) -> np.ndarray:
+    """Nearness of each cell to the obstacles, ``1 - d / reach_m`` clipped to ``[0, 1]``.
+
+    ``d`` is the distance (m) from the cell's centre to the nearest blocked cell's
+    centre, less half a cell (about the distance to its edge); blocked cells are 1.
+
+    Returns
+    -------
+    ndarray of float64, shape (n_rows, n_cols)
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    if not grid.blocked.any():
+        return np.zeros(grid.shape)
+    d = distance_transform_edt(~grid.blocked) * grid.geometry.cell_m - 0.5 * grid.geometry.cell_m
+    return np.clip(1.0 - d / max(reach_m, 1e-9), 0.0, 1.0)
 
 
 def _arc(p0, psi0: float, side: int, radius: float, length: float, spacing: float) -> tuple[np.ndarray, float]:
@@ -305,7 +324,8 @@ def forward_path(grid: OccupancyGrid, start_xy, start_heading: float, goal_xy, *
                  goal_radius_m: float, heuristic: np.ndarray | None = None, plan_radius_factor: float = 1.2,
                  clearance_m: float = 0.0, start_free_m: float = 0.0, n_bins: int = 16,
                  weight: float = 1.5, max_expand: int = 20000, max_length_m: float | None = None,
-                 turn_cost: float = 0.1, reverse_cost: float = 1.0) -> ForwardPath | None:
+                 turn_cost: float = 0.1, reverse_cost: float = 1.0, proximity: np.ndarray | None = None,
+                 proximity_cost: float = 0.0, shot_every: int = 4) -> ForwardPath | None:
     """Search a path the aircraft can fly from its position and heading to the goal.
 
     Parameters
@@ -343,6 +363,14 @@ def forward_path(grid: OccupancyGrid, start_xy, start_heading: float, goal_xy, *
     turn_cost, reverse_cost : float
         Steering penalties: an arc costs ``1 + turn_cost`` times its length, reversing
         the turn direction ``reverse_cost`` primitive lengths more.
+    proximity : ndarray of float64, shape (n_rows, n_cols), optional
+        Nearness of each cell to obstacles in ``[0, 1]`` (:func:`proximity_map`).
+    proximity_cost : float
+        A primitive ending in a cell of proximity ``p`` costs ``1 + proximity_cost * p``
+        times its length: paths keep to the middle of the free space where there is room.
+    shot_every : int
+        Try the turn-then-straight shot at the goal from every ``shot_every``-th expanded
+        node (and from every node within four turn radii of the goal).
 
     Returns
     -------
@@ -351,8 +379,8 @@ def forward_path(grid: OccupancyGrid, start_xy, start_heading: float, goal_xy, *
     """
     if not (turn_radius_m > 0 and goal_radius_m >= 0 and plan_radius_factor >= 1.0 and weight >= 1.0):
         raise ValueError("turn_radius_m > 0, goal_radius_m >= 0, plan_radius_factor >= 1 and weight >= 1 required")
-    if n_bins < 4 or max_expand < 1:
-        raise ValueError("n_bins >= 4 and max_expand >= 1 required")
+    if n_bins < 4 or max_expand < 1 or shot_every < 1:
+        raise ValueError("n_bins >= 4, max_expand >= 1 and shot_every >= 1 required")
     geom = grid.geometry
     cell = geom.cell_m
     start = np.asarray(start_xy, dtype=float)
@@ -362,11 +390,12 @@ def forward_path(grid: OccupancyGrid, start_xy, start_heading: float, goal_xy, *
     if max_length_m is None:
         max_length_m = 5.0 * math.hypot(*(goal - start)) + 2 * math.pi * turn_radius_m * plan_radius_factor
     hfield = np.full(geom.shape, -1.0) if heuristic is None else np.ascontiguousarray(heuristic, dtype=np.float64)
+    prox = np.zeros(geom.shape) if proximity is None else np.ascontiguousarray(proximity, dtype=np.float64)
     spacing = min(0.2, radius * 0.1)
     (status, us, vs, psis), expanded = k.forward_search(
-        grid.cells_u8, hfield, u0, v0, float(start_heading), ug, vg, goal_radius_m / cell, radius, int(n_bins),
+        grid.cells_u8, hfield, prox, u0, v0, float(start_heading), ug, vg, goal_radius_m / cell, radius, int(n_bins),
         spacing, clearance_m / cell, start_free_m / cell, goal_radius_m / cell, float(weight), int(max_expand),
-        max_length_m / cell, float(turn_cost), float(reverse_cost))
+        max_length_m / cell, float(turn_cost), float(reverse_cost), float(proximity_cost), int(shot_every))
     if status != k.FOUND:
         return None
     def to_world(uv):

@@ -33,7 +33,7 @@ import numpy as np
 from .assignment import assign_targets
 from .astar import GridPath
 from .cost_field import CostFieldCache, DistanceField
-from .flyable import Flyability, check_flyable, forward_path
+from .flyable import Flyability, check_flyable, forward_path, proximity_map
 from .grid import OccupancyGrid
 from .mission import PlannerConfig
 from .waypoints import path_to_waypoints
@@ -52,9 +52,13 @@ def flyable_length_bound(cost_m, cell_m: float):
     return np.maximum(0.0, (np.asarray(cost_m, dtype=float) - 2.0 * cell_m) / np.sqrt(2.0))
 
 #: Forward-search attempts, in order: (plan radius factor, clearance scale). The first
-#: keeps a margin on the turn radius and the full clearance; the last plans at the
-#: aircraft's turn radius with no clearance (a U-turn in a street two radii wide).
-SEARCH_LADDER = ((1.2, 1.0), (1.0, 1.0), (1.0, 0.0))
+#: keeps a 10 % margin on the turn radius and the full clearance; the second plans at
+#: the aircraft's turn radius with no clearance (a U-turn in a street two radii wide).
+SEARCH_LADDER = ((1.1, 1.0), (1.0, 0.0))
+
+#: Extra cost per metre flown against an obstacle (proximity 1), falling linearly to 0 a
+#: turn radius away: the forward path keeps to the middle of a street that has room.
+PROXIMITY_COST = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,6 +152,7 @@ class StatPlanner:
         self.grid = grid
         self.config = config if config is not None else PlannerConfig()
         self.fields = CostFieldCache(grid, workers=workers)
+        self._proximity: np.ndarray | None = None
 
     def _cells(self, name: str, xy) -> tuple[np.ndarray, np.ndarray]:
         geom = self.grid.geometry
@@ -215,11 +220,15 @@ class StatPlanner:
         """The forward search along :data:`SEARCH_LADDER`; the first flyable result, else None."""
         (field,) = self.fields.fields_for(np.asarray([goal_rc]), np.asarray([agent_rc]), keep_only=False)
         h = _heuristic_cells(field)
+        if self._proximity is None:
+            # Centre paths within a turn radius of the walls, where there is room.
+            self._proximity = proximity_map(self.grid, radius)
         for factor, clear in SEARCH_LADDER:
             found = forward_path(self.grid, start_xy, heading, goal_xy, turn_radius_m=radius,
                                  goal_radius_m=self.config.acceptance_radius_m, heuristic=h,
                                  plan_radius_factor=factor, clearance_m=clear * self.config.path_clearance_m,
-                                 max_expand=self.config.search_budget)
+                                 max_expand=self.config.search_budget, proximity=self._proximity,
+                                 proximity_cost=PROXIMITY_COST)
             if found is not None:
                 return found
         return None

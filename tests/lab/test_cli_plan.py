@@ -36,8 +36,15 @@ def test_json_output_on_every_bundled_scenario(capsys):
             wps = np.array(a["waypoints"])
             np.testing.assert_allclose(wps[0], agents[a["agent"]], atol=1e-3)
             np.testing.assert_allclose(wps[-1], targets[a["target"]], atol=1e-3)
-            # The flown polyline can only be shorter than the grid path it was pulled from.
-            assert np.sum(np.hypot(*np.diff(wps, axis=0).T)) <= a["path_m"] + 1e-6
+            polyline = np.sum(np.hypot(*np.diff(wps, axis=0).T))
+            if a["source"] == "grid":
+                # Pruning can only shorten the grid path it was pulled from.
+                assert polyline <= a["path_m"] + 1e-6
+            else:
+                # Forward path: the vertices where each turn's tangents meet lie outside
+                # its arcs, at most 4/pi longer than them (a 90-degree piece: 2R for pi R/2).
+                assert a["path_m"] - 1e-6 <= polyline <= a["path_m"] * 4 / np.pi + 1e-6
+            assert a["flyable"] in (True, False)
             seen_targets.add(a["target"])
         # Every agent has a target; with 4 agents and 5 targets exactly one is unassigned.
         assert sorted(a["agent"] for a in out["assignments"]) == list(range(len(agents)))

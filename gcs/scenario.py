@@ -4,11 +4,12 @@ The whole file is validated before anything runs, so nothing is half-applied:
 
 * the mission definition, ``[planner]`` and ``[run]`` by :mod:`planner.mission`;
 * ``[tracker.agents]`` and ``[tracker.targets]`` here, into :mod:`tracker.config` types;
-* ``[sensor]`` and ``[faults]`` belong to the simulator; the ground station never acts on
-  them (a real sensor and real faults are not configured by a file) and only checks that
-  they are tables. ``swarm-sim`` validates their values. The one exception is a radar
-  (``[sensor] kind = "radar"``): its site, noise and data source are what the ground
-  station needs to place ASTERIX plots, so it reads those keys (:mod:`planner.radar`).
+* ``[sensor]``, ``[faults]`` and ``[sim]`` belong to the simulator; the ground station
+  never acts on them (a real sensor, real faults and a real autopilot's guidance are not
+  configured by a file) and only checks that they are tables. ``swarm-sim`` validates
+  their values. The one exception is a radar (``[sensor] kind = "radar"``): its site,
+  noise and data source are what the ground station needs to place ASTERIX plots, so it
+  reads those keys (:mod:`planner.radar`).
 
 Any problem raises :class:`planner.schema.ScenarioError` naming the dotted key; the
 command line turns it into one message and exit code 2.
@@ -75,11 +76,12 @@ def parse_scenario(doc: dict[str, Any]) -> Scenario:
     tracker_agents = _parse_glmb(tracker.table("agents"), default_births=agents_births)
     tracker_targets = _parse_glmb(tracker.table("targets"), default_births=targets_births)
     tracker.done()
-    # [sensor] and [faults]: checked to be tables; their values are the simulator's to
-    # validate, except a radar's site and noise, which place its plots.
+    # [sensor], [faults] and [sim]: checked to be tables; their values are the simulator's
+    # to validate, except a radar's site and noise, which place its plots.
     sensor = root.table("sensor")
     radar = parse_radar(sensor) if sensor.string("kind", "position") == "radar" else None
     root.table("faults")
+    root.table("sim")
     root.done()
     return Scenario(mission, planner, run, tracker_agents, tracker_targets, doc, radar)
 

@@ -165,7 +165,8 @@ def _fly(args, runtime, world, scenario, out: Path) -> None:
         duration = args.duration if args.duration is not None else scenario.run.duration_s
         n = len(scenario.mission.agents)
         print(f"swarm-sim: {n} vehicles ({_mode(args, n)}), {len(scenario.mission.targets)} targets, "
-              f"speedup {args.speedup:g}, {duration:g} s, run folder {out}", flush=True)
+              f"{scenario.sim.guidance} guidance, speedup {args.speedup:g}, {duration:g} s, run folder {out}",
+              flush=True)
         wall = runtime.run(duration)
         runtime.write_summary()
         rate = world.t / wall if wall > 0 else math.inf

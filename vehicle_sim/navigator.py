@@ -5,14 +5,31 @@ with the MAVLink ``seq`` it came from). Per aircraft the navigator is in one of 
 states:
 
 ``ROUTE``
-    Fly at the active point; within its acceptance radius the point is *reached*
-    (reported with its ``seq``) and the next one becomes active. A ``loiter`` point
-    (``NAV_LOITER_UNLIM``) is reached the same way and then circled forever.
+    Fly toward the active point; when it is *reached* (reported with its ``seq``) the
+    next one becomes active. A ``loiter`` point (``NAV_LOITER_UNLIM``) is reached the
+    same way and then circled forever.
 ``LOITER``
     Circle a centre (after the last point, in LOITER mode, at the end of RTL, or with no
     mission: the start point).
 ``HOLD``
     Keep the current heading (MANUAL mode).
+
+How a point is flown and reached depends on the guidance
+(:class:`vehicle_sim.scenario.SimConfig`):
+
+``"pursuit"`` (the paper's)
+    The heading command is the bearing to the point (:func:`waypoint_heading`); the
+    point is reached inside its acceptance radius.
+``"l1"`` (ArduPlane's)
+    The aircraft follows the leg from the previous point (for the first leg of a route:
+    where the aircraft was when the route was set) to the active one with the L1 law
+    (:func:`l1_heading`), its turn rate capped by its bank limit. A waypoint is reached
+    inside its acceptance radius, or inside ArduPlane's turn distance for the turn onto
+    the next leg (:func:`turn_distance`: ``SimConfig.wp_radius_m``, at most the L1
+    distance, scaled by the turn angle over 90 degrees; 90 degrees after the last
+    point), so the turn starts early; or once the aircraft has passed it along the leg
+    (:func:`passed_point`). A loiter point is reached inside its acceptance radius or
+    when passed.
 
 The distance checks are one array operation for all aircraft; only the (rare) switches
 run per aircraft.
@@ -25,7 +42,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .guidance import DEFAULT_LOITER_RADIUS_M, loiter_heading, waypoint_heading
+from .guidance import (
+    DEFAULT_LOITER_RADIUS_M,
+    l1_distance,
+    l1_heading,
+    lateral_accel_limit,
+    loiter_heading,
+    passed_point,
+    turn_distance,
+    waypoint_heading,
+)
+from .scenario import SimConfig
 
 __all__ = ["HOLD", "LOITER", "NavPoint", "Navigator", "ROUTE", "Reached"]
 
@@ -94,14 +121,28 @@ class Navigator:
     ----------
     start_xy : ndarray (N, 2)
         Launch points (ENU m); each aircraft starts circling its own.
+    config : SimConfig, optional
+        Waypoint guidance; default the paper's pure pursuit.
+    speed : array_like (N,), optional
+        Forward speeds (m/s), for the L1 distance of the turn distance; needed with L1
+        guidance.
+    bank_limit_deg : array_like (N,), optional
+        Bank limits (deg): L1 guidance caps the lateral acceleration at ``g tan(bank)``;
+        needed with L1 guidance.
+    rate_gain : float, optional
+        The heading loop's steady heading rate per radian of held heading error (1/s,
+        :func:`vehicle_sim.guidance.heading_rate_gain`); needed with L1 guidance.
     """
 
-    def __init__(self, start_xy: np.ndarray) -> None:
+    def __init__(self, start_xy: np.ndarray, *, config: SimConfig | None = None, speed=None,
+                 bank_limit_deg=None, rate_gain: float | None = None) -> None:
         start_xy = np.asarray(start_xy, dtype=float).reshape(-1, 2)
         n = start_xy.shape[0]
+        self.config = SimConfig() if config is None else config
         self.mode = np.full(n, LOITER, dtype=np.int8)
         self.point = start_xy.copy()          # active point (ROUTE) or circle centre (LOITER)
-        self.accept = np.full(n, 50.0)
+        self.prev = start_xy.copy()           # start of the active leg (L1 guidance)
+        self.accept = np.full(n, 50.0)        # distance within which the active point is reached
         self.radius = np.full(n, DEFAULT_LOITER_RADIUS_M)
         self.direction = np.ones(n)
         self.hold_heading = np.zeros(n)
@@ -109,16 +150,27 @@ class Navigator:
         self.index = np.zeros(n, dtype=np.int64)  # active index into routes[i]
         self.alt_cmd = np.full(n, np.nan)         # commanded altitude; NaN: none yet
         self.complete = np.zeros(n, dtype=bool)   # the route's last point was reached
+        self._last_xy = start_xy.copy()           # positions at the last update
+        if self.config.l1:
+            if speed is None or bank_limit_deg is None or rate_gain is None:
+                raise ValueError("L1 guidance needs speed, bank_limit_deg and rate_gain")
+            if not rate_gain > 0:
+                raise ValueError("rate_gain must be > 0")
+            self.speed = np.broadcast_to(np.asarray(speed, dtype=float), (n,)).copy()
+            self.accel_limit = lateral_accel_limit(np.broadcast_to(np.asarray(bank_limit_deg, dtype=float), (n,)))
+            self.rate_gain = float(rate_gain)
 
     @property
     def n(self) -> int:
         return self.point.shape[0]
 
     # -- commands ------------------------------------------------------------------------
-    def set_route(self, i: int, route: tuple[NavPoint, ...], *, index: int = 0) -> None:
+    def set_route(self, i: int, route: tuple[NavPoint, ...], *, index: int = 0, from_xy=None) -> None:
         """Fly ``route`` from ``route[index]`` (the index is clamped into the route).
 
         An empty route loiters where the aircraft's current circle centre or point is.
+        ``from_xy`` (ENU m) is where the aircraft is, the start of the first leg with L1
+        guidance (default: its position at the last :meth:`update`).
         """
         route = tuple(route)
         self.routes[i] = route
@@ -129,7 +181,9 @@ class Navigator:
         index = min(max(int(index), 0), len(route) - 1)
         self.index[i] = index
         self.complete[i] = False
-        self._activate(i)
+        here = self._last_xy[i] if from_xy is None else np.asarray(from_xy, dtype=float)
+        self._last_xy[i] = here
+        self._activate(i, prev=here)
 
     def loiter(self, i: int, centre, *, radius_m: float = DEFAULT_LOITER_RADIUS_M, direction: int = 1) -> None:
         """Circle ``centre`` (ENU m)."""
@@ -149,7 +203,7 @@ class Navigator:
 
     # -- stepping ------------------------------------------------------------------------
     def update(self, xy: np.ndarray, t: float, *, active: np.ndarray | None = None) -> list[Reached]:
-        """Switch points for the aircraft inside their acceptance radius.
+        """Switch points for the aircraft that reached theirs.
 
         Parameters
         ----------
@@ -165,8 +219,12 @@ class Navigator:
         list of Reached
             In the order they happened (by aircraft index within one step).
         """
+        self._last_xy[...] = xy
         d = xy - self.point
-        inside = (self.mode == ROUTE) & (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= self.accept * self.accept)
+        route = self.mode == ROUTE
+        inside = route & (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= self.accept * self.accept)
+        if self.config.l1:
+            inside |= route & passed_point(xy, self.prev, self.point)
         if active is not None:
             inside &= active
         if not inside.any():
@@ -182,16 +240,38 @@ class Navigator:
                 self._loiter_at(i, (p.x, p.y), p.loiter_radius_m, p.direction)
             elif self.index[i] + 1 < len(self.routes[i]):
                 self.index[i] += 1
-                self._activate(i)
+                self._activate(i, prev=(p.x, p.y))
             else:
                 # A fixed-wing cannot stop: after the last point it circles it.
                 self.complete[i] = True
                 self._loiter_at(i, (p.x, p.y), p.loiter_radius_m, p.direction)
         return events
 
-    def headings(self, xy: np.ndarray, speed: np.ndarray, current_heading: np.ndarray, *, lag_s: float) -> np.ndarray:
-        """Heading commands (N,) (rad, cw from north) for the current modes."""
-        out = waypoint_heading(xy, self.point)
+    def headings(self, xy: np.ndarray, speed: np.ndarray, current_heading: np.ndarray, *, lag_s: float,
+                 velocity: np.ndarray | None = None) -> np.ndarray:
+        """Heading commands (N,) (rad, cw from north) for the current modes.
+
+        Parameters
+        ----------
+        xy : ndarray (N, 2)
+            Positions (ENU m).
+        speed : ndarray (N,)
+            Forward speeds (m/s), for the loiter feed-forward.
+        current_heading : ndarray (N,)
+            Headings (rad, cw from north).
+        lag_s : float
+            Ramp lag of the heading loop (s), for the loiter feed-forward.
+        velocity : ndarray (N, 2), optional
+            Ground velocities (ENU m/s); needed with L1 guidance.
+        """
+        if self.config.l1:
+            if velocity is None:
+                raise ValueError("L1 guidance needs the ground velocities")
+            c = self.config
+            out = l1_heading(xy, velocity, current_heading, self.prev, self.point, period_s=c.l1_period_s,
+                             damping=c.l1_damping, accel_limit=self.accel_limit, rate_gain=self.rate_gain)
+        else:
+            out = waypoint_heading(xy, self.point)
         loit = self.mode == LOITER
         if loit.any():
             out = np.where(loit, loiter_heading(xy, self.point, self.radius, self.direction,
@@ -202,18 +282,50 @@ class Navigator:
         return out
 
     # -- internals -----------------------------------------------------------------------
-    def _activate(self, i: int) -> None:
-        p = self.routes[i][int(self.index[i])]
+    def _activate(self, i: int, *, prev) -> None:
+        k = int(self.index[i])
+        p = self.routes[i][k]
         if p.alt_m is not None:
             self.alt_cmd[i] = p.alt_m
         self.mode[i] = ROUTE
         self.point[i] = (p.x, p.y)
+        self.prev[i] = prev
         self.accept[i] = p.acceptance_m
         self.radius[i] = p.loiter_radius_m
         self.direction[i] = p.direction
+        if self.config.l1:
+            self._start_leg(i, p, k)
+
+    def _start_leg(self, i: int, p: NavPoint, k: int) -> None:
+        """L1 guidance: the leg's start, and the point's acceptance distance."""
+        here = self._last_xy[i:i + 1]
+        # ArduPlane's set_next_WP: already past the new point's finish line seen from the
+        # old one, the leg starts where the aircraft is (else it would count as passed now).
+        if passed_point(here, self.prev[i:i + 1], self.point[i:i + 1])[0]:
+            self.prev[i] = here[0]
+        if not p.loiter:
+            c = self.config
+            route = self.routes[i]
+            nxt = route[k + 1] if k + 1 < len(route) else None
+            l1 = l1_distance(self.speed[i], period_s=c.l1_period_s, damping=c.l1_damping)
+            turn = float(turn_distance(c.wp_radius_m, _turn_angle(self.prev[i], p, nxt), l1))
+            self.accept[i] = max(p.acceptance_m, turn)
 
     def _loiter_at(self, i: int, centre, radius_m: float, direction: int) -> None:
         self.mode[i] = LOITER
         self.point[i] = np.asarray(centre, dtype=float)
         self.radius[i] = float(radius_m)
         self.direction[i] = float(direction)
+
+
+def _turn_angle(prev: np.ndarray, p: NavPoint, nxt: NavPoint | None) -> float:
+    """Heading change (rad) from the leg ``prev -> p`` to ``p -> nxt``; 90 deg when either leg
+    has no direction or there is no next point (ArduPlane's ``setup_turn_angle``)."""
+    if nxt is None:
+        return 0.5 * math.pi
+    a = (p.x - float(prev[0]), p.y - float(prev[1]))
+    b = (nxt.x - p.x, nxt.y - p.y)
+    if math.hypot(*a) < 1.0 or math.hypot(*b) < 1.0:
+        return 0.5 * math.pi
+    d = math.atan2(b[0], b[1]) - math.atan2(a[0], a[1])
+    return math.atan2(math.sin(d), math.cos(d))

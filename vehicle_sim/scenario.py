@@ -1,11 +1,13 @@
-"""The simulator's view of a scenario file: mission, run, ``[sensor]`` and ``[faults]``.
+"""The simulator's view of a scenario file: mission, run, ``[sensor]``, ``[faults]``, ``[sim]``.
 
 The planner package validates ``[area]``, ``[obstacles]``, ``[[agents]]``,
-``[[targets]]`` and ``[run]``; this module validates the two sections the simulator owns
-(``[sensor]`` and ``[faults]``, see :data:`planner.schema.SECTIONS`) and only checks that
-the sections the ground station owns (``[planner]``, ``[tracker]``) are tables. The
-planner's ``acceptance_radius_m`` is read too, because it is the default acceptance
-radius of mission items that carry none.
+``[[targets]]`` and ``[run]``; this module validates the three sections the simulator
+owns (``[sensor]``, ``[faults]`` and ``[sim]``, see :data:`planner.schema.SECTIONS`) and
+only checks that the sections the ground station owns (``[planner]``, ``[tracker]``) are
+tables. Three of the planner's keys are read too: ``acceptance_radius_m`` (the default
+acceptance radius of mission items that carry none), ``min_separation_m`` (what the
+safety record measures against) and ``altitude_layers_m`` (each aircraft is launched at
+its layer's altitude).
 
 Agents are named by their **0-based index** in ``[[agents]]`` (sysid = index + 1), as in
 the rest of the scenario schema.
@@ -20,6 +22,8 @@ from planner.mission import Mission, PlannerConfig, RunConfig, parse_mission, pa
 from planner.radar import RadarConfig, parse_radar
 from planner.schema import SECTIONS, ScenarioError, Table, load_toml
 
+from .guidance import GUIDANCE_MODES
+
 __all__ = [
     "FaultConfig",
     "KillEvent",
@@ -27,10 +31,12 @@ __all__ = [
     "RebootEvent",
     "SENSOR_KINDS",
     "SensorConfig",
+    "SimConfig",
     "SimScenario",
     "load_sim_scenario",
     "parse_faults",
     "parse_sensor",
+    "parse_sim",
     "parse_sim_scenario",
 ]
 
@@ -179,6 +185,64 @@ class FaultConfig:
         return any(r.down(agent, time) for r in self.reboots)
 
 
+#: ``[sim] l1_period_s`` range (s): ArduPlane's ``NAVL1_PERIOD`` range.
+L1_PERIOD_RANGE_S = (1.0, 60.0)
+#: ``[sim] l1_damping`` range: ArduPlane's ``NAVL1_DAMPING`` range.
+L1_DAMPING_RANGE = (0.6, 1.0)
+#: Largest ``[sim] wp_radius_m`` (m), as ``[planner] acceptance_radius_m``'s.
+WP_RADIUS_MAX_M = 10000.0
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How the simulated autopilots steer along their missions, section ``[sim]``.
+
+    Parameters
+    ----------
+    guidance : {"pursuit", "l1"}
+        ``"pursuit"`` (default, the paper's): the heading command is the bearing to the
+        active waypoint, which is reached inside its acceptance radius. ``"l1"``:
+        ArduPlane's L1 controller follows the line from the previous point to the active
+        one with a lateral acceleration capped by the agent's bank limit
+        (:attr:`planner.mission.AgentSpec.bank_limit_deg`), and switches waypoints with
+        turn anticipation and ArduPlane's passed-point test (see ``docs/vehicle_sim.md``).
+        Loiter circles are flown the same way in both modes.
+    l1_period_s : float
+        L1 period (s), ArduPlane's ``NAVL1_PERIOD`` (default 17, its default; range
+        [1, 60]). Used only with ``guidance = "l1"``.
+    l1_damping : float
+        L1 damping ratio, ArduPlane's ``NAVL1_DAMPING`` (default 0.75, its default; range
+        [0.6, 1]). Used only with ``guidance = "l1"``.
+    wp_radius_m : float
+        Radius the turn distance is taken from (m), ArduPlane's ``WP_RADIUS`` (default 90,
+        its default; >= 0, 0 turns turn anticipation off): a waypoint is reached within
+        ``min(wp_radius_m, L1) * min(turn angle, 90 deg) / 90 deg`` of it, or within its
+        own acceptance radius if that is larger. Used only with ``guidance = "l1"``.
+    """
+
+    guidance: str = "pursuit"
+    l1_period_s: float = 17.0
+    l1_damping: float = 0.75
+    wp_radius_m: float = 90.0
+
+    def __post_init__(self) -> None:
+        if self.guidance not in GUIDANCE_MODES:
+            raise ValueError(f"guidance must be one of {GUIDANCE_MODES}")
+        lo, hi = L1_PERIOD_RANGE_S
+        if not lo <= self.l1_period_s <= hi:
+            raise ValueError(f"l1_period_s must be in [{lo:g}, {hi:g}]")
+        lo, hi = L1_DAMPING_RANGE
+        if not lo <= self.l1_damping <= hi:
+            raise ValueError(f"l1_damping must be in [{lo:g}, {hi:g}]")
+        if not 0.0 <= self.wp_radius_m <= WP_RADIUS_MAX_M:
+            raise ValueError(f"wp_radius_m must be in [0, {WP_RADIUS_MAX_M:g}]")
+
+    @property
+    def l1(self) -> bool:
+        """Whether the L1 guidance is used."""
+        return self.guidance == "l1"
+
+
 @dataclass(frozen=True)
 class SimScenario:
     """Everything the simulator needs from a scenario file.
@@ -190,8 +254,12 @@ class SimScenario:
     sensor : SensorConfig
     faults : FaultConfig
     planner : PlannerConfig
-        Only ``acceptance_radius_m`` (default acceptance radius of mission items) and
-        ``min_separation_m`` (the safety record's separation minimum) are used.
+        Only ``acceptance_radius_m`` (default acceptance radius of mission items),
+        ``min_separation_m`` (the safety record's separation minimum) and
+        ``altitude_layers_m`` (launch altitudes, :func:`planner.mission.agent_altitudes`)
+        are used.
+    sim : SimConfig
+        Waypoint guidance (section ``[sim]``).
     raw : dict
         The parsed TOML document (written back as the run folder's ``scenario.toml``).
     """
@@ -201,6 +269,7 @@ class SimScenario:
     sensor: SensorConfig = field(default_factory=SensorConfig)
     faults: FaultConfig = field(default_factory=FaultConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -296,6 +365,20 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
     return cfg
 
 
+def parse_sim(root: Table) -> SimConfig:
+    """Validate ``[sim]`` (all keys optional, defaults as :class:`SimConfig`)."""
+    t = root.table("sim")
+    d = SimConfig()
+    cfg = SimConfig(
+        guidance=t.string("guidance", d.guidance, choices=GUIDANCE_MODES),
+        l1_period_s=t.number("l1_period_s", d.l1_period_s, min=L1_PERIOD_RANGE_S[0], max=L1_PERIOD_RANGE_S[1]),
+        l1_damping=t.number("l1_damping", d.l1_damping, min=L1_DAMPING_RANGE[0], max=L1_DAMPING_RANGE[1]),
+        wp_radius_m=t.number("wp_radius_m", d.wp_radius_m, min=0.0, max=WP_RADIUS_MAX_M),
+    )
+    t.done()
+    return cfg
+
+
 def parse_sim_scenario(data: dict) -> SimScenario:
     """Validate a parsed scenario document for the simulator.
 
@@ -312,20 +395,22 @@ def parse_sim_scenario(data: dict) -> SimScenario:
     run = parse_run_config(root)
     sensor = parse_sensor(root)
     faults = parse_faults(root, n_agents=len(mission.agents))
+    sim = parse_sim(root)
     # [planner] belongs to the ground station, which validates it (and may add keys the
     # simulator knows nothing of); only its acceptance radius, the default of mission
-    # items that carry none, and the separation minimum its safety record measures
-    # against are read here.
+    # items that carry none, the separation minimum its safety record measures against
+    # and the altitude layers the aircraft are launched at are read here.
     pt = root.table("planner")
     d = PlannerConfig()
     planner_cfg = PlannerConfig(
         acceptance_radius_m=pt.number("acceptance_radius_m", d.acceptance_radius_m, gt=0.0, max=10000.0),
-        min_separation_m=pt.number("min_separation_m", d.min_separation_m, gt=0.0, max=10000.0))
+        min_separation_m=pt.number("min_separation_m", d.min_separation_m, gt=0.0, max=10000.0),
+        altitude_layers_m=pt.number("altitude_layers_m", d.altitude_layers_m, min=0.0, max=1000.0))
     tracker = root.table("tracker")  # the GCS validates its contents
     del tracker
     root.done()
     return SimScenario(mission=mission, run=run, sensor=sensor, faults=faults,
-                       planner=planner_cfg, raw=data)
+                       planner=planner_cfg, sim=sim, raw=data)
 
 
 def load_sim_scenario(path: str | Path) -> SimScenario:

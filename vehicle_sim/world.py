@@ -4,7 +4,9 @@ No sockets, no clocks: a caller advances simulated time with :meth:`World.step` 
 :meth:`World.run_until`, sets missions directly, and reads state arrays. The networked
 simulator (:mod:`vehicle_sim.runtime`) and the GCS's offline runner both drive this one
 class, so both fly the same dynamics. For a given scenario and seed every run is
-identical.
+identical. The waypoint guidance (pure pursuit or L1) is the scenario's ``[sim]``
+(:class:`vehicle_sim.scenario.SimConfig`); each aircraft is launched at the altitude of
+its altitude layer (:func:`planner.mission.agent_altitudes`).
 
 Random streams are spawned from ``numpy.random.SeedSequence(seed)`` in a fixed order:
 ``[targets, sensor, links]``, so e.g. adding packet loss does not change the sensor's
@@ -18,10 +20,11 @@ import math
 import numpy as np
 
 from planner.grid import build_occupancy
+from planner.mission import agent_altitudes
 from planner.radar import RadarGeometry
 
 from .aircraft import Fleet
-from .guidance import DEFAULT_LOITER_RADIUS_M
+from .guidance import DEFAULT_LOITER_RADIUS_M, heading_rate_gain
 from .lqr import HeadingLoop
 from .navigator import HOLD, LOITER, ROUTE, Navigator, NavPoint, Reached
 from .safety import SafetyMonitor
@@ -53,6 +56,9 @@ class World:
     fleet : Fleet
     targets : TargetSet
     navigator : Navigator
+        Flies ``scenario.sim``'s guidance, each agent at its ``bank_limit_deg``.
+    l1 : bool
+        Whether that guidance is L1 (it needs the ground velocities each step).
     safety : SafetyMonitor
     grid : planner.grid.OccupancyGrid
     rng_links : numpy.random.Generator
@@ -71,15 +77,20 @@ class World:
         self.bounds = m.area.bounds_m
         agents = m.agents
         self.start_xy = np.array([[a.x, a.y] for a in agents], dtype=float)
+        # Launched in its altitude layer, so no two agents share an altitude while climbing.
+        start_alt = agent_altitudes(m, scenario.planner)
         self.fleet = Fleet(self.start_xy, [a.heading_rad for a in agents], [a.speed for a in agents],
-                           [a.alt for a in agents], loop=HeadingLoop(BASE_DT, design))
+                           start_alt, loop=HeadingLoop(BASE_DT, design))
         self.targets = TargetSet(m.targets, self.bounds, rng=rng_targets)
-        self.navigator = Navigator(self.start_xy)
+        self.l1 = scenario.sim.l1
+        self.navigator = Navigator(self.start_xy, config=scenario.sim, speed=self.fleet.speed,
+                                   bank_limit_deg=[a.bank_limit_deg for a in agents],
+                                   rate_gain=heading_rate_gain(self.fleet.loop))
         self.grid = build_occupancy(m)
         self.acceptance_m = scenario.planner.acceptance_radius_m
         self.safety = SafetyMonitor(self.grid, len(agents), len(m.targets),
                                     arrival_radius_m=self.acceptance_m, start_xy=self.start_xy,
-                                    agent_alt=np.array([a.alt for a in agents], dtype=float),
+                                    agent_alt=start_alt.copy(),
                                     min_separation_m=scenario.planner.min_separation_m)
         self.n_steps = 0
         self.sensor_on = sensor
@@ -136,7 +147,8 @@ class World:
         for _ in range(n):
             t0 = self.t
             self.targets.step(t0, BASE_DT)
-            psi_des = nav.headings(f.xy, f.speed, f.heading, lag_s=self._lag)
+            psi_des = nav.headings(f.xy, f.speed, f.heading, lag_s=self._lag,
+                                   velocity=f.ground_velocity() if self.l1 else None)
             f.alt_cmd = np.where(np.isnan(nav.alt_cmd), f.alt_cmd, nav.alt_cmd)
             f.step(psi_des)
             self.n_steps += 1
@@ -194,8 +206,9 @@ class World:
 
     # -- missions and modes (what the MAVLink layer or the offline runner calls) ---------
     def set_route(self, i: int, route: tuple[NavPoint, ...], *, index: int = 0) -> None:
-        """Fly ``route`` (a tuple of :class:`NavPoint`) from ``route[index]``."""
-        self.navigator.set_route(i, route, index=index)
+        """Fly ``route`` (a tuple of :class:`NavPoint`) from ``route[index]``; with L1
+        guidance the first leg starts where the aircraft is now."""
+        self.navigator.set_route(i, route, index=index, from_xy=self.fleet.xy[i])
 
     def set_mission(self, i: int, waypoints, *, acceptance_m: float | None = None,
                     loiter_radius_m: float = DEFAULT_LOITER_RADIUS_M, alt_m: float | None = None) -> None:
@@ -210,7 +223,7 @@ class World:
         route = tuple(NavPoint(float(x), float(y), seq=k + 1, acceptance_m=acc, loiter_radius_m=loiter_radius_m,
                                alt_m=None if alt_m is None else float(alt_m))
                       for k, (x, y) in enumerate(wps))
-        self.navigator.set_route(i, route)
+        self.set_route(i, route)
 
     def loiter(self, i: int, centre=None, *, radius_m: float = DEFAULT_LOITER_RADIUS_M) -> None:
         """Circle ``centre`` (ENU m; default: where the aircraft is)."""
@@ -219,8 +232,8 @@ class World:
     def return_to_launch(self, i: int, *, home=None) -> None:
         """Fly to ``home`` (default the launch point) and circle it."""
         home = self.start_xy[i] if home is None else np.asarray(home, dtype=float)
-        self.navigator.set_route(i, (NavPoint(float(home[0]), float(home[1]), seq=-1, acceptance_m=self.acceptance_m,
-                                              loiter=True),))
+        self.set_route(i, (NavPoint(float(home[0]), float(home[1]), seq=-1, acceptance_m=self.acceptance_m,
+                                    loiter=True),))
 
     def hold_heading(self, i: int) -> None:
         """Keep the current heading (MANUAL)."""

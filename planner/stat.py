@@ -6,13 +6,12 @@ assignment on it (:mod:`planner.assignment`), and each assigned agent's path tur
 waypoints (:mod:`planner.waypoints`). :class:`StatPlanner` keeps the cost fields between
 calls, so a replan after one target moved grows one field.
 
-Given the agents' headings and turn radii, each assigned agent's path is, under
-``path_model = "flyable"``, searched forward from its position and heading with turns
-it can fly (:func:`planner.flyable.forward_path`, steered by the same target field) and
-falls back to the grid path where none is found; under either model the waypoints sent
-are checked against the cells as the aircraft would fly them
-(:func:`planner.flyable.check_flyable`) and the plan says, per agent, whether they are
-flyable and why not.
+Given the agents' headings and turn radii, the waypoints sent are checked against the
+cells as the aircraft would fly them (:func:`planner.flyable.check_flyable`) and the plan
+says, per agent, whether they are flyable and why not. Under ``path_model = "flyable"``
+an agent whose grid path fails the check gets a path searched forward from its position
+and heading with turns it can fly (:func:`planner.flyable.forward_path`, steered by the
+same target field) when one is found.
 
 The cost matrix stays the grid's exact shortest-path lengths: the assignment needs all
 ``N x M`` pairs within milliseconds, and a forward search per pair costs a hundred times
@@ -206,13 +205,18 @@ class StatPlanner:
                 out.append(AgentPlan(int(a), int(t), path, wps))
                 continue
             source, length = "grid", None
-            if self.config.path_model == "flyable":
+            check = check_flyable(self.grid, wps, turn_radius_m=float(radii[a]), start_heading=float(headings[a]),
+                                  goal_free_m=self.config.acceptance_radius_m)
+            # The grid path, when it passes the check: its few long legs are what a line-following
+            # autopilot tracks best (measured, docs/planner.md); the forward path where it fails.
+            if self.config.path_model == "flyable" and not check.flyable:
                 found = self._forward(agent_xy[a], float(headings[a]), goal_xy[t], goal_rc[t], agent_rc[a],
                                       float(radii[a]))
                 if found is not None:
-                    wps, source, length = found.waypoints, "forward", found.length_m
-            check = check_flyable(self.grid, wps, turn_radius_m=float(radii[a]), start_heading=float(headings[a]),
-                                  goal_free_m=self.config.acceptance_radius_m)
+                    fwd = check_flyable(self.grid, found.waypoints, turn_radius_m=float(radii[a]),
+                                        start_heading=float(headings[a]), goal_free_m=self.config.acceptance_radius_m)
+                    if fwd.flyable or not check.flyable:
+                        wps, source, length, check = found.waypoints, "forward", found.length_m, fwd
             out.append(AgentPlan(int(a), int(t), path, wps, check, source, length))
         return tuple(out)
 

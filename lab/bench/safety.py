@@ -7,6 +7,8 @@ and the ground station's brain in lockstep) over the seeds, once per configurati
 * ``today``: ``[planner] path_model = "grid"`` (the paper's pruned A* cell path),
   ``[sim] guidance = "pursuit"``, the scenario's own ``altitude_layers_m`` (0 in the
   paper's files);
+* ``grid/l1``: the same grid paths flown with ``guidance = "l1"`` and
+  ``altitude_layers_m = 60``, which separates the guidance's share from the planner's;
 * ``flyable/pursuit``: ``path_model = "flyable"``, ``guidance = "pursuit"``,
   ``altitude_layers_m = 60``;
 * ``flyable/l1``: ``path_model = "flyable"``, ``guidance = "l1"``,
@@ -92,6 +94,7 @@ class Config:
 
 CONFIGS = (
     Config("today", "grid", "pursuit", None),
+    Config("grid/l1", "grid", "l1", LAYERS_M),
     Config("flyable/pursuit", "flyable", "pursuit", LAYERS_M),
     Config("flyable/l1", "flyable", "l1", LAYERS_M),
 )

@@ -141,7 +141,8 @@ class _Lockstep:
         for o in orders:
             if self.world.agent_alive[o.agent]:
                 # Item 0 of a mission is home, not flown: the world takes items 1.. .
-                self.world.set_mission(o.agent, o.waypoints[1:], alt_m=float(self.altitudes[o.agent]))
+                kw = {} if o.loiter_radius_m is None else {"loiter_radius_m": float(o.loiter_radius_m)}
+                self.world.set_mission(o.agent, o.waypoints[1:], alt_m=float(self.altitudes[o.agent]), **kw)
             self.run.orders.append(o)
             self.run.events.append(mission_event(o))
 

@@ -41,6 +41,7 @@ import numpy as np
 from . import _forward_search as k
 from .frames import wrap_pi
 from .grid import OccupancyGrid
+from .waypoints import segment_clear
 
 __all__ = ["Flyability", "ForwardPath", "LegIssue", "check_flyable", "fillet_track", "forward_path",
            "proximity_map"]
@@ -402,18 +403,25 @@ def forward_path(grid: OccupancyGrid, start_xy, start_heading: float, goal_xy, *
         return np.column_stack([geom.xmin + uv[:, 0] * cell, geom.ymin + uv[:, 1] * cell])
 
     track = to_world(_dense(us, vs, psis, radius, spacing))
-    wps = to_world(_turn_vertices(us, vs, psis, radius))
     track[0], track[-1] = start, goal
-    wps[0], wps[-1] = start, goal
+    ends = [tuple(int(v) for v in geom.world_to_cell(p)) for p in (start, goal)]
+    # The vertices lie outside the arcs: a guidance that flies at them (pursuit) flies the
+    # polyline, so it must be clear too; finer pieces bring the vertices onto the arcs.
+    for piece in (0.5 * math.pi, 0.25 * math.pi, 0.125 * math.pi):
+        wps = to_world(_turn_vertices(us, vs, psis, radius, piece))
+        wps[0], wps[-1] = start, goal
+        if all(segment_clear(grid, a, b, allow_cells=ends) for a, b in zip(wps[:-1], wps[1:])):
+            break
     length = float(np.sum(np.hypot(*np.diff(track, axis=0).T)))
     return ForwardPath(track, wps, length, int(expanded))
 
 
-def _turn_vertices(us, vs, psis, radius: float) -> np.ndarray:
+def _turn_vertices(us, vs, psis, radius: float, max_piece: float = 0.5 * math.pi) -> np.ndarray:
     """Waypoints (grid units) whose fillet track is the search's path.
 
     The path is straight runs joined by arcs of ``radius``; each arc (split into pieces
-    of at most 90 degrees, so every vertex stays near the arc) becomes the one vertex
+    of at most ``max_piece`` radians, so every vertex stays near the arc: within
+    ``radius (sec(max_piece / 2) - 1)``, 41 % of it at 90 degrees) becomes the one vertex
     where the tangents at its ends meet, ``radius * tan(turn / 2)`` past its start.
     An autopilot that anticipates its turns flies that vertex as the same arc (at its
     own, tighter radius, slightly nearer the vertex); straight runs add nothing.
@@ -433,7 +441,7 @@ def _turn_vertices(us, vs, psis, radius: float) -> np.ndarray:
                 break
             total += d
             j += 1
-        pieces = max(1, int(math.ceil(abs(total) / (0.5 * math.pi) - 1e-9)))
+        pieces = max(1, int(math.ceil(abs(total) / max_piece - 1e-9)))
         theta = total / pieces
         for m in range(pieces):
             psi_a = psis[i] + m * theta

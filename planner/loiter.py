@@ -101,7 +101,7 @@ def _blocked_fraction(grid: OccupancyGrid, centre, radius: float) -> float:
 
 
 def plan_loiter(grid: OccupancyGrid, target_xy, *, min_radius_m: float, direction: int = 1,
-                taken=(), separation_m: float = 50.0) -> LoiterPlan:
+                taken=(), separation_m: float = 50.0, max_offset_m: float | None = None) -> LoiterPlan:
     """The loiter over a target that crosses the fewest blocked cells.
 
     Parameters
@@ -117,6 +117,9 @@ def plan_loiter(grid: OccupancyGrid, target_xy, *, min_radius_m: float, directio
         Circles already given to other aircraft at this altitude.
     separation_m : float
         The separation minimum (m).
+    max_offset_m : float, optional
+        Largest distance (m) of the centre from the target: the aircraft flies to the
+        centre first, so within the capture radius of the target it counts as arrived.
 
     Returns
     -------
@@ -139,6 +142,8 @@ def plan_loiter(grid: OccupancyGrid, target_xy, *, min_radius_m: float, directio
         for m in range(n_dir):
             ang = 2 * math.pi * m / n_dir
             for radius in sorted(radii):
+                if max_offset_m is not None and offset * radius > max_offset_m:
+                    continue
                 centre = target + offset * radius * np.array([math.sin(ang), math.cos(ang)])
                 sep = all(circles_separated(centre, radius, direction, c, r, d, separation_m) for c, r, d in taken)
                 frac = _blocked_fraction(grid, centre, radius)

@@ -229,12 +229,13 @@ class PlannerConfig:
         the targets farthest from every agent (paper).
     prune_waypoints : bool
         Line-of-sight pruning of the A* cell path (few waypoints per mission).
-    path_model : {"flyable", "grid"}
-        ``"flyable"`` (the default): each assigned agent's path is searched forward from
-        its position and heading with turns no tighter than its turn radius
-        (:attr:`AgentSpec.turn_radius_m`) and checked against the cells, falling back to
-        the grid path (reported as not flyable, with the reason) where no such path is
-        found. ``"grid"``: the paper's pruned A* cell path.
+    path_model : {"grid", "flyable"}
+        ``"grid"`` (the default): the paper's pruned A* cell path. ``"flyable"``: an
+        agent whose grid path fails the flyability check (:func:`planner.flyable.check_flyable`)
+        gets a path searched forward from its position and heading with turns no tighter
+        than its turn radius (:attr:`AgentSpec.turn_radius_m`) where one is found. Either
+        way every path sent is checked and reported per agent. The default is the grid
+        path because it flew better in the safety benchmark (docs/planner.md).
     path_clearance_m : float
         The forward search keeps its path this far from blocked cells where it can (m);
         where it cannot, it searches again without (see :data:`planner.stat.SEARCH_LADDER`).
@@ -258,7 +259,7 @@ class PlannerConfig:
     spare_agents: str = "closest"
     extra_targets: str = "optimal"
     prune_waypoints: bool = True
-    path_model: str = "flyable"
+    path_model: str = "grid"
     path_clearance_m: float = 10.0
     search_budget: int = 20000
     min_separation_m: float = 50.0

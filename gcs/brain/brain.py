@@ -6,13 +6,17 @@ optionally without the detections the agents explain); every ``replan_period_s``
 time the agents' and targets' estimates are compared with what the last plan was made
 from, and a replan assigns and plans again when a target moved at least
 ``move_threshold_m``, appeared or vanished, or an agent was lost (the paper's trigger,
-extended). Only the agents whose target changed, or whose target moved, get a new mission.
+extended). Only the agents whose target changed, or whose target moved and whose path
+changed with it, get a new mission.
 
-Decisions beyond the paper, each documented in :class:`BrainConfig`: plans start from a
-lead point ahead of each fixed-wing; an assignment is kept unless the new one is better
-by a margin; moving targets are met where they will be (intercept); an agent that reached
-its target stays on it (a captured target is no longer reassigned); a vehicle whose link is
-lost keeps its target for ``link_grace_s`` and is never sent a mission while offline.
+Decisions beyond the paper, each documented in :class:`BrainConfig` (the pure parts in
+:mod:`gcs.brain.stability`): plans start from a lead point ahead of each fixed-wing; the
+assignment kept from the last plan is repaired and kept unless a fresh one saves enough
+seconds of flight, turns included; an agent keeping its target is sent a new mission only
+when its path changed; moving targets are met where they will be (intercept); an agent
+that reached its target stays on it (a captured target is no longer reassigned); a vehicle
+whose link is lost keeps its target for ``link_grace_s`` and is never sent a mission while
+offline.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ import numpy as np
 from planner.assignment import InfeasibleAssignmentError, assign_targets
 from planner.frames import heading_vector
 from planner.grid import OccupancyGrid, build_occupancy
+from planner.loiter import plan_loiter
+from planner.mission import agent_altitudes
 from planner.replan import PlanBasis, replan_decision
 from planner.stat import StatPlanner
 from planner.waypoints import segment_clear
@@ -34,9 +40,13 @@ from .config import BrainConfig
 from .identity import AgentRegistry, TargetRegistry
 from .intercept import intercept_points
 from .records import MissionOrder, ReplanRecord, ScanInput, VehicleState
+from .stability import keep_or_switch, path_change, repair_kept, switch_cost_s, turn_time_s
 from .trackers import TrackerPair
 
-__all__ = ["Brain"]
+__all__ = ["Brain", "LOITER_RADIUS_FACTOR"]
+
+#: Loiter radius over a target as a multiple of the agent's turn radius.
+LOITER_RADIUS_FACTOR = 1.25
 
 
 class Brain:
@@ -70,6 +80,13 @@ class Brain:
         self.truth_oracle = truth_oracle
         n = len(mission.agents)
         self.speeds = np.array([a.speed for a in mission.agents], dtype=float)
+        self.turn_radii = np.array([a.turn_radius_m for a in mission.agents], dtype=float)
+        # A loiter a quarter wider than the tightest turn, and never inside the capture
+        # radius: 80 m at 25 m/s and 45 degrees of bank.
+        self.loiter_radii = np.maximum(LOITER_RADIUS_FACTOR * self.turn_radii,
+                                       scenario.planner.acceptance_radius_m)
+        self.altitudes = agent_altitudes(mission, scenario.planner)
+        self._loiters: dict[int, tuple] = {}      # agent -> (centre, radius, direction) of its loiter
         self.alts = np.array([a.alt for a in mission.agents], dtype=float)
         self._start_xy = np.array([[a.x, a.y] for a in mission.agents], dtype=float)
         self._start_heading = np.array([a.heading_rad for a in mission.agents], dtype=float)
@@ -91,6 +108,7 @@ class Brain:
         self._aims: dict[int, np.ndarray] = {}     # agent -> where its current mission ends
         self._missed: dict[int, float] = {}        # agent -> distance to its target, at its aim point
         self._redo: dict[int, str] = {}            # agent -> why its mission must be sent again
+        self._flown: dict[int, np.ndarray] = {}    # agent -> waypoints of the last mission sent to it
 
     # -- inputs --------------------------------------------------------------------------
     def start(self, t0: float = 0.0) -> list[MissionOrder]:
@@ -299,8 +317,6 @@ class Brain:
     def _replan(self, t: float, reasons, *, initial: bool = False, decision=None,
                 redo: set[int] = frozenset()) -> list[MissionOrder]:
         t_start = time.perf_counter()  # compute time of the decision, for the log; decisions never read it
-        cfg = self.config
-        planner_cfg = self.scenario.planner
         alive = self.planning_agents()
         # Agents that reached their target stay on it, and so do offline agents in their
         # grace period (they fly their last mission and cannot be re-tasked); the others
@@ -313,61 +329,32 @@ class Brain:
         free_agents = [i for i in alive if i not in locked]
         free_targets = [k for k, tid in enumerate(ids) if tid not in set(locked.values())]
         states = {i: self.agent_state(i, t) for i in alive}
-        start_xy = np.array([states[i][0] if initial else self._lead_point(states[i][0], states[i][1], self.speeds[i])
-                             for i in free_agents]).reshape(-1, 2)
-        xmin, ymin, xmax, ymax = self.bounds
-        start_xy = np.clip(start_xy, [xmin, ymin], [xmax, ymax])
         new_assignment: dict[int, int] = dict(locked)
         aims: dict[int, np.ndarray] = {i: txy[where[tid]] for i, tid in locked.items()}
         kept = False
         if free_agents and free_targets:
-            f_xy, f_v = txy[free_targets], tv[free_targets]
-            cost = self.planner.cost_matrix(start_xy, f_xy)
-            if cfg.intercept and not initial:
-                aim, length = intercept_points(start_xy, self.speeds[free_agents], f_xy, f_v, cost,
-                                               bounds=self.bounds, iterations=cfg.intercept_iterations,
-                                               horizon_s=cfg.intercept_horizon_s)
-            else:
-                aim = np.broadcast_to(f_xy[None, :, :], cost.shape + (2,))
-                length = cost
-            try:
-                cand = assign_targets(length, spare_agents=planner_cfg.spare_agents,
-                                      extra_targets=planner_cfg.extra_targets)
-                pairs = cand.pairs()
-            except InfeasibleAssignmentError:
-                pairs = []
-            pairs, kept = self._keep_or_switch(pairs, length, free_agents, [ids[k] for k in free_targets])
+            f_ids = [ids[k] for k in free_targets]
+            pairs, aim, kept = self._assign(free_agents, txy[free_targets], tv[free_targets], f_ids, states,
+                                            initial=initial)
             for a, k in pairs:
                 agent = free_agents[a]
-                new_assignment[agent] = ids[free_targets[k]]
+                new_assignment[agent] = f_ids[k]
                 aims[agent] = aim[a, k]
-        # Who gets a new mission: new or changed assignments, and agents whose target moved.
-        moved = set(decision.moved) if decision is not None else set()
-        orders = []
         self._plan_index += 0 if initial else 1
-        for agent in sorted(new_assignment):
-            tid = new_assignment[agent]
-            old = self.assignment.get(agent)
-            if agent in self.offline:
-                continue   # no link: nothing can be sent; it rejoins through on_link()
-            if (not initial and old == tid and tid not in moved and agent not in redo
-                    and agent not in getattr(decision, "agents_joined", ())):
-                continue
-            why = ("initial plan" if initial else
-                   f"assigned target {tid}" + (f" (was {old})" if old is not None and old != tid else "")
-                   + "; " + "; ".join(reasons))
-            order = self._order(agent, tid, aims[agent], states[agent], t, why, lead=not initial)
-            if order is not None:
-                orders.append(order)
-                self._aims[agent] = order.waypoints[-1].copy()
+        orders, planned = self._issue(t, new_assignment, aims, states, reasons, initial=initial, decision=decision,
+                                      redo=redo)
         self.assignment = new_assignment
-        # The basis of a target is where it was when its agents' missions were planned: a
-        # target whose missions were not re-issued keeps its old basis, so slow drift
+        # The basis of a target is where it was when its agents' missions were last planned
+        # (sent, or found equal to the one flown), or when a plan left it unassigned: a
+        # target whose missions were not planned again keeps its old basis, so slow drift
         # accumulates until it crosses the threshold instead of being forgotten at every
-        # replan another target triggers.
-        ordered = {o.target_id for o in orders}
+        # replan another target triggers. An unassigned target that moved would otherwise
+        # fire a replan at every check.
+        assigned = set(new_assignment.values())
+        moved = set(decision.moved) if decision is not None else set()
+        fresh = planned | {tid for tid in moved if tid not in assigned}
         old = dict(zip(self._basis.target_ids, self._basis.target_xy)) if self._basis is not None else {}
-        basis_xy = np.array([old[tid] if tid in old and tid not in ordered else txy[k] for k, tid in enumerate(ids)])
+        basis_xy = np.array([old[tid] if tid in old and tid not in fresh else txy[k] for k, tid in enumerate(ids)])
         self._basis = PlanBasis(target_ids=ids, target_xy=basis_xy.reshape(-1, 2), agent_ids=tuple(alive))
         self.orders.extend(orders)
         self.replans.append(ReplanRecord(t=t, plan_index=self._plan_index, reasons=tuple(reasons),
@@ -375,34 +362,157 @@ class Brain:
                                          compute_s=time.perf_counter() - t_start))
         return orders
 
-    def _keep_or_switch(self, pairs, length, free_agents, free_ids):
-        """Keep the previous assignment unless the new one is better by the margin."""
-        prev = [(a, free_ids.index(self.assignment[ag])) for a, ag in enumerate(free_agents)
-                if ag in self.assignment and self.assignment[ag] in free_ids]
-        prev = [(a, k) for a, k in prev if np.isfinite(length[a, k])]
-        if not prev or not pairs:
-            return pairs, False
-        new_targets = {k for _, k in pairs}
-        old_targets = {k for _, k in prev}
-        # The old assignment must still cover as much as the new one, agents and targets.
-        if len(prev) < len(pairs) or len(old_targets) < len(new_targets):
-            return pairs, False
-        total_new = sum(length[a, k] for a, k in pairs)
-        total_old = sum(length[a, k] for a, k in prev)
-        if total_new < total_old * (1.0 - self.config.switch_margin):
-            return pairs, False
-        return prev, True
+    def _assign(self, free_agents, f_xy, f_v, f_ids, states, *, initial: bool):
+        """Targets for the free agents: ``(pairs (agent row, target column), aim (N, M, 2), kept)``.
+
+        The initial plan is the paper's (path lengths to the nominal positions). A replan
+        plans from the lead points, to the intercept points, in seconds of flight with the
+        turn of every agent sent to another target (:mod:`gcs.brain.stability`), and keeps
+        the last assignment, repaired, unless the fresh one is worth the switch.
+        """
+        cfg = self.config
+        planner_cfg = self.scenario.planner
+        policies = dict(spare_agents=planner_cfg.spare_agents, extra_targets=planner_cfg.extra_targets)
+        xy = np.array([states[i][0] for i in free_agents]).reshape(-1, 2)
+        heading = np.array([states[i][1] for i in free_agents], dtype=float)
+        speeds = self.speeds[free_agents]
+        start_xy = xy if initial else np.array([self._lead_point(p, h, u) for p, h, u in zip(xy, heading, speeds)])
+        xmin, ymin, xmax, ymax = self.bounds
+        start_xy = np.clip(start_xy.reshape(-1, 2), [xmin, ymin], [xmax, ymax])
+        cost = self.planner.cost_matrix(start_xy, f_xy)
+        if cfg.intercept and not initial:
+            aim, length = intercept_points(start_xy, speeds, f_xy, f_v, cost, bounds=self.bounds,
+                                           iterations=cfg.intercept_iterations, horizon_s=cfg.intercept_horizon_s)
+        else:
+            aim = np.broadcast_to(f_xy[None, :, :], cost.shape + (2,))
+            length = cost
+        if initial:
+            try:
+                return assign_targets(length, **policies).pairs(), aim, False
+            except InfeasibleAssignmentError:
+                return [], aim, False
+        flight = length / speeds[:, None]
+        previous = np.array([f_ids.index(self.assignment[i]) if self.assignment.get(i) in f_ids else -1
+                             for i in free_agents], dtype=np.int64)
+        cost_s = switch_cost_s(flight, turn_time_s(xy, heading, aim, speeds, self.turn_radii[free_agents]), previous)
+        try:
+            candidate = assign_targets(cost_s, **policies).target_of_agent
+        except InfeasibleAssignmentError:
+            candidate = np.full(len(free_agents), -1, dtype=np.int64)
+        # An agent whose target vanished or is out of reach from its lead point keeps
+        # nothing; the others keep theirs, and the open agents are given open targets.
+        # Comparing only what survived with a fresh assignment would let one such agent
+        # adopt the fresh one for the whole swarm.
+        rows = np.arange(len(free_agents))
+        reachable = np.isfinite(cost_s[rows, np.maximum(previous, 0)])
+        kept = repair_kept(np.where((previous >= 0) & reachable, previous, -1), cost_s, **policies)
+        choice = keep_or_switch(candidate, kept, cost_s, flight, gain_s=cfg.reassign_gain_s,
+                                margin=cfg.switch_margin)
+        pairs = [(int(a), int(k)) for a, k in enumerate(choice.choice) if k >= 0]
+        return pairs, aim, bool((previous >= 0).any() and not choice.switched)
+
+    def _issue(self, t, new_assignment, aims, states, reasons, *, initial: bool, decision, redo):
+        """The missions to send, and the targets whose agents' missions were planned.
+
+        New or changed assignments, failed or lost uploads (``redo``) and joining agents
+        are always sent. An agent keeping a target that moved gets a new mission only when
+        its path changed (:meth:`_path_changed`); otherwise the one it flies is as good.
+        """
+        moved = set(decision.moved) if decision is not None else set()
+        joined = set(decision.agents_joined) if decision is not None else set()
+        orders, planned = [], set()
+        for agent in sorted(new_assignment):
+            tid = new_assignment[agent]
+            old = self.assignment.get(agent)
+            if agent in self.offline:
+                continue   # no link: nothing can be sent; it rejoins through on_link()
+            keeping = not initial and old == tid and agent not in redo and agent not in joined
+            if keeping and tid not in moved:
+                continue
+            why = ("initial plan" if initial else
+                   f"assigned target {tid}" + (f" (was {old})" if old is not None and old != tid else "")
+                   + "; " + "; ".join(reasons))
+            loiters = getattr(self, "_loiters", {})
+            flown_loiter = loiters.get(agent)       # _order records the loiter it plans
+            order = self._order(agent, tid, aims[agent], states[agent], t, why, lead=not initial)
+            if order is None:
+                continue
+            planned.add(tid)
+            if keeping and not self._path_changed(agent, order, states[agent][0]):
+                # Not sent: the vehicle still flies its old mission and circles its old loiter,
+                # which the other agents' loiters must go on avoiding.
+                if flown_loiter is not None:
+                    loiters[agent] = flown_loiter
+                continue
+            orders.append(order)
+            self._aims[agent] = order.waypoints[-1].copy()
+            self._flown[agent] = order.waypoints.copy()
+        return orders, planned
+
+    def _path_changed(self, agent: int, order: MissionOrder, xy) -> bool:
+        """Whether ``order`` is worth sending to ``agent``, which keeps its target.
+
+        Yes when its aim, within the next ``path_window_s`` of flight, moved at least the move
+        threshold, or when over that window the new path is more than ``path_change_m`` from
+        the flown one and faster, by more than ``path_gain_s``, than staying on the flown one
+        to the window's end and going on to the new aim from there
+        (:func:`gcs.brain.stability.path_change`). Through a dense obstacle field successive
+        plans often take another route of about the same length; that is not worth an upload.
+        """
+        flown = self._flown.get(agent)
+        if flown is None:
+            return True
+        cfg = self.config
+        change = path_change(order.waypoints, flown, xy, window_m=float(self.speeds[agent]) * cfg.path_window_s)
+        if change.aim_moved(self.scenario.planner.move_threshold_m):
+            return True
+        if change.distance_m <= cfg.path_change_m:
+            return False
+        xmin, ymin, xmax, ymax = self.bounds
+        ends = np.clip(change.window_ends, [xmin, ymin], [xmax, ymax])
+        rest = self.planner.cost_matrix(ends, order.waypoints[-1:])[:, 0]     # new, flown: on to the new aim
+        saving_s = (change.window_lengths_m[1] + rest[1] - change.window_lengths_m[0] - rest[0]) / self.speeds[agent]
+        return bool(saving_s > cfg.path_gain_s)
 
     def _order(self, agent, tid, aim, state, t, why, *, lead: bool) -> MissionOrder | None:
         xy, heading, _ = state
         start = self._lead_point(xy, heading, self.speeds[agent]) if lead else xy
-        plans = self.planner.paths(np.array([start]), np.array([aim]), [(0, 0)])
+        # The lead point is on the current heading, so the path leaves it on that heading.
+        plans = self.planner.paths(np.array([start]), np.array([aim]), [(0, 0)], headings=[heading],
+                                   turn_radius_m=[self.turn_radii[agent]])
         if not plans:
             return None
-        wps = plans[0].waypoints
+        plan = plans[0]
+        wps = plan.waypoints
         if lead:
             wps = np.vstack([xy[None, :], wps])
         if len(wps) < 2:
             wps = np.vstack([xy[None, :], aim[None, :]])
+        loiter = self._loiter_for(agent, aim, wps[-2])
+        wps = np.vstack([wps[:-1], loiter.centre[None, :]])
         return MissionOrder(agent=agent, t=t, waypoints=wps, target_id=int(tid), reason=why,
-                            plan_index=self._plan_index)
+                            plan_index=self._plan_index, flyable=plan.flyable,
+                            not_flyable=plan.flyability.summary() if plan.flyable is False else "",
+                            loiter_radius_m=loiter.radius_m, loiter_note="" if loiter.clear else loiter.summary())
+
+    def _loiter_for(self, agent: int, aim: np.ndarray, leg_from: np.ndarray):
+        """The loiter over ``aim``: off blocked cells where it can be, and apart from the
+        loiters of the other agents at this agent's altitude (two aircraft never circle
+        one circle at one altitude). A centre moved off the aim must keep the mission's
+        last leg (from ``leg_from``) clear of blocked cells, or the loiter stays centred."""
+        sep = self.scenario.planner.min_separation_m
+        # Every other agent's last ordered loiter counts, in this replan's orders too (an
+        # agent no longer assigned keeps its entry: conservative, never too close).
+        taken = [c for a, c in self._loiters.items()
+                 if a != agent and a not in self.lost and abs(self.altitudes[a] - self.altitudes[agent]) < sep]
+        # The aircraft flies to the centre before circling: keep it inside the capture radius.
+        reach = 0.8 * self.scenario.planner.acceptance_radius_m
+        loiter = plan_loiter(self.grid, aim, min_radius_m=self.loiter_radii[agent], taken=taken, separation_m=sep,
+                             max_offset_m=reach)
+        ends = [tuple(int(v) for v in self.grid.geometry.world_to_cell(p)) for p in (leg_from, loiter.centre)]
+        if not np.array_equal(loiter.centre, aim) and not segment_clear(self.grid, leg_from, loiter.centre,
+                                                                          allow_cells=ends):
+            loiter = plan_loiter(self.grid, aim, min_radius_m=self.loiter_radii[agent], taken=taken,
+                                 separation_m=sep, max_offset_m=0.0)
+        self._loiters[agent] = (loiter.centre, loiter.radius_m, loiter.direction)
+        return loiter

@@ -35,9 +35,44 @@ class BrainConfig:
     lead_time_s : float
         Replans start from the point the vehicle reaches after this long on its current
         heading, so the first waypoint is ahead of a fixed-wing, not behind it.
+    reassign_gain_s : float
+        Hysteresis of the assignment, in seconds of flight: a fresh assignment replaces the
+        one kept from the last plan (repaired: an agent whose target vanished or fell out of
+        reach is given one of the targets nobody keeps) only when it saves more than this
+        much total flight time, path lengths over each agent's speed, counting for every
+        agent it sends to another target the time it spends turning onto the new aim point
+        (:func:`gcs.brain.stability.turn_time_s`: heading error times
+        :attr:`planner.mission.AgentSpec.turn_radius_m` over speed). An assignment that
+        assigns more agents or more targets wins outright. Near-equal assignments (grid
+        artefacts, a moved lead point, tracker noise) then do not flip the swarm.
     switch_margin : float
-        Keep the current assignment unless the new one is shorter by this fraction, so
-        the swarm does not dither between near-equal assignments.
+        A relative test on top of ``reassign_gain_s``: the saving must also exceed this
+        fraction of the flight time the switching agents have left on their kept targets.
+        The estimates' error grows with the time to go (an intercept point is a velocity
+        estimate extrapolated up to ``intercept_horizon_s``; a reborn track's velocity
+        restarts at zero and moves its aim hundreds of metres), so the margin does too. A
+        fraction of the switching agents' time, not of the whole swarm's as before: a real
+        improvement for a few agents of a large swarm still counts.
+    path_change_m : float
+        An agent that keeps its target gets a new mission only if the new path differs from
+        the one it flies by more than this (m) and is faster by more than ``path_gain_s``,
+        or if its aim point, within the window, moved at least the scenario's
+        ``move_threshold_m``. The distance is the largest from a point of either path to the
+        other (sampled every 10 m), both taken from the aircraft forward (the flown one from
+        the end of its leg nearest the aircraft) and cut to the next ``path_window_s`` of
+        flight (:func:`gcs.brain.stability.path_change`). A failed upload, a mission lost
+        or changed over a link outage, an agent joining or reaching its aim point without
+        its target always send.
+    path_gain_s : float
+        Seconds a path beyond ``path_change_m`` must save over staying on the flown path to
+        the end of the window and flying on to the new aim from there (grid path lengths):
+        through a dense obstacle field successive plans often take another route of about
+        the same length, which is not worth an upload.
+    path_window_s : float
+        How much of each path the comparison covers (s of flight at the agent's speed). A
+        far aim point that moved shows within it as a change of the path's direction;
+        flying a while towards a stale far aim costs a detour second order in the angle,
+        and the aim is compared on its own once it is within the window.
     intercept : bool
         Aim at where a moving target will be when the agent gets there (beyond the paper).
     intercept_iterations : int
@@ -63,7 +98,11 @@ class BrainConfig:
     confirm_scans: int = 3
     drop_scans: int = 5
     lead_time_s: float = 3.0
-    switch_margin: float = 0.1
+    reassign_gain_s: float = 10.0
+    switch_margin: float = 0.25
+    path_change_m: float = 50.0
+    path_gain_s: float = 5.0
+    path_window_s: float = 60.0
     intercept: bool = True
     intercept_iterations: int = 12
     intercept_horizon_s: float = 30.0
@@ -82,3 +121,7 @@ class BrainConfig:
             raise ValueError("intercept_horizon_s must be > 0")
         if not self.lead_time_s >= 0 or not 0 <= self.switch_margin < 1:
             raise ValueError("lead_time_s must be >= 0 and switch_margin in [0, 1)")
+        if not 0 <= self.reassign_gain_s < float("inf") or not 0 <= self.path_gain_s < float("inf"):
+            raise ValueError("reassign_gain_s and path_gain_s must be finite and >= 0")
+        if not 0 < self.path_change_m < float("inf") or not 0 < self.path_window_s < float("inf"):
+            raise ValueError("path_change_m and path_window_s must be finite and > 0")

@@ -147,6 +147,13 @@ class MissionOrder:
         its heading (:func:`planner.flyable.check_flyable`); None when not checked.
     not_flyable : str
         Why not (the legs and the cells they enter), when ``flyable`` is False.
+    loiter_radius_m : float or None
+        Radius of the loiter over the target (m); None: the mission's default. The
+        loiter's centre is ``waypoints[-1]``, which may sit beside the aim point to keep
+        the circle off blocked cells (:func:`planner.loiter.plan_loiter`).
+    loiter_note : str
+        Why the loiter is not clear (blocked cells under it, or another loiter too close
+        at this altitude), when it is not.
     """
 
     agent: int
@@ -157,6 +164,8 @@ class MissionOrder:
     plan_index: int
     flyable: bool | None = None
     not_flyable: str = ""
+    loiter_radius_m: float | None = None
+    loiter_note: str = ""
 
 
 @dataclass(frozen=True)

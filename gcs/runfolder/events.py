@@ -28,6 +28,10 @@ def mission_event(order: MissionOrder, *, items: int | None = None) -> dict:
          "plan": order.plan_index, "reason": order.reason}
     if items is not None:
         e["items"] = int(items)
+    if order.loiter_radius_m is not None:
+        e["loiter_radius_m"] = round(float(order.loiter_radius_m), 1)
+    if order.loiter_note:
+        e["loiter_note"] = order.loiter_note
     if order.flyable is not None:
         e["flyable"] = order.flyable
         if not order.flyable:

@@ -60,12 +60,13 @@ def test_replan_starts_ahead_of_the_aircraft_even_when_the_target_is_behind(writ
 
 @pytest.mark.parametrize("margin,expected", [(0.3, {0: 0, 1: 1}), (0.0, {0: 1, 1: 0})])
 def test_assignment_is_kept_unless_clearly_better(write_scenario, margin, expected):
-    brain = make_brain(write_scenario, switch_margin=margin, intercept=False)
+    # No absolute gain (reassign_gain_s, default 10 s): the relative margin alone decides.
+    brain = make_brain(write_scenario, switch_margin=margin, reassign_gain_s=0.0, intercept=False)
     brain.start(0.0)
     pos = np.array([[300.0, 300.0], [300.0, 900.0]])
     heading = np.array([math.pi / 2, math.pi / 2])
     # The targets cross (8 m/s north and south); after t = 37.5 s swapping agents is a few
-    # per cent shorter: worth it with no margin, not with a 30 % margin.
+    # per cent shorter (0.65 s, turns counted): worth it with no margin, not with a 30 % margin.
     for k in range(46):
         t = float(k)
         targets = np.array([[1700.0, 300.0 + 8.0 * t], [1700.0, 900.0 - 8.0 * t]])

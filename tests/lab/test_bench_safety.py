@@ -129,7 +129,8 @@ def test_rows_hold_the_runs_numbers(bench):
         assert f"{row['transit_entries_median']:g}/{row['transit_entries_max']:g}" in line
         assert f"{row['min_separation_3d_m']:.1f}" in line and f"{row['completed_seeds']}/2" in line
         assert f"{row['uploads_per_vehicle_min_median']:.3f}" in line
-    assert "[1/6]" in bench["stderr"] and "[6/6]" in bench["stderr"]   # progress, one line per run
+    n = 2 * len(safety.CONFIGS)
+    assert f"[1/{n}]" in bench["stderr"] and f"[{n}/{n}]" in bench["stderr"]   # progress, one line per run
 
 
 def test_variants_carry_each_configuration_and_leave_the_source_alone(bench):

@@ -72,3 +72,10 @@ def test_circles_separated_closed_forms():
     assert circles_separated((0, 0), 80, 1, (0, 0), 130, 1, 50)          # concentric, 50 apart
     assert circles_separated((0, 0), 80, 1, (0, 0), 130, -1, 50)         # any phase: gap 50
     assert not circles_separated((0, 0), 80, 1, (0, 0), 100, 1, 50)      # too close a gap
+
+
+def test_the_centre_stays_within_max_offset():
+    grid = open_map((0, 60, 32, 60))
+    target = np.array([750.0, 750.0])
+    p = plan_loiter(grid, target, min_radius_m=R, max_offset_m=20.0)
+    assert np.hypot(*(p.centre - target)) <= 20.0 + 1e-9

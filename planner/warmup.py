@@ -21,6 +21,7 @@ import numpy as np
 from . import _forward_search as forward_kernels
 from . import _grid_search as kernels
 from .astar import astar
+from .flyable import forward_path, proximity_map
 from .grid import OccupancyGrid
 from .stat import StatPlanner
 from .waypoints import segment_clear
@@ -29,13 +30,14 @@ __all__ = ["compiled_kernels", "warm_up"]
 
 
 def compiled_kernels() -> dict[str, int]:
-    """For each public kernel: how many signatures this process holds compiled or loaded."""
+    """For each public kernel (``module.name``): how many signatures this process holds
+    compiled or loaded."""
     out = {}
     for module in (kernels, forward_kernels):
         for name in dir(module):
             f = getattr(module, name)
             if hasattr(f, "signatures") and not name.startswith("_"):
-                out[name] = len(f.signatures)
+                out[f"{module.__name__}.{name}"] = len(f.signatures)
     return out
 
 
@@ -49,8 +51,11 @@ def warm_up() -> float:
     agents = geo.cell_to_world(np.array([[1, 1], [10, 2]]))
     targets = geo.cell_to_world(np.array([[5, 14], [1, 12]]))
     StatPlanner(grid).plan(agents, targets)
-    # With headings and turn radii: the forward search and the flyability check.
+    # With headings and turn radii: the flyability check, and the forward search (reached
+    # directly: the planner runs it only where a grid path fails the check).
     StatPlanner(grid).plan(agents, targets, headings=np.zeros(2), turn_radius_m=np.full(2, 15.0))
+    forward_path(grid, agents[0], 0.0, targets[0], turn_radius_m=15.0, goal_radius_m=10.0,
+                 proximity=proximity_map(grid, 15.0), proximity_cost=0.5)
     astar(grid, (1, 1), (5, 14))
     segment_clear(grid, agents[0], targets[0])
     return time.perf_counter() - t0

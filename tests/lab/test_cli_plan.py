@@ -38,8 +38,9 @@ def test_json_output_on_every_bundled_scenario(capsys):
             np.testing.assert_allclose(wps[-1], targets[a["target"]], atol=1e-3)
             polyline = np.sum(np.hypot(*np.diff(wps, axis=0).T))
             if a["source"] == "grid":
-                # Pruning can only shorten the grid path it was pulled from.
-                assert polyline <= a["path_m"] + 1e-6
+                # Pruning can only shorten the grid path it was pulled from; its ends are the
+                # exact positions, each within half a cell diagonal of its cell's centre.
+                assert polyline <= a["path_m"] + np.sqrt(2.0) * sc.mission.area.cell_m + 1e-6
             else:
                 # Forward path: the vertices where each turn's tangents meet lie outside
                 # its arcs, at most 4/pi longer than them (a 90-degree piece: 2R for pi R/2).

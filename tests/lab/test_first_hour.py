@@ -62,7 +62,7 @@ def test_kernels_are_compiled_ahead_so_the_first_plan_and_scan_load_machine_code
             "import importlib\n"
             "pw.warm_up(); tw.warm_up()\n"
             "out = {}\n"
-            "for mod, names in (('planner._grid_search', pw.compiled_kernels()), ('', tw.compiled_kernels())):\n"
+            "for mod, names in (('', pw.compiled_kernels()), ('', tw.compiled_kernels())):\n"
             "    for n in names:\n"
             "        m, _, f = (mod + '.' + n).lstrip('.').rpartition('.')\n"
             "        k = getattr(importlib.import_module(m), f)\n"
@@ -71,7 +71,9 @@ def test_kernels_are_compiled_ahead_so_the_first_plan_and_scan_load_machine_code
             "print(out)\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     stats = eval(proc.stdout.strip())  # noqa: S307 - our own subprocess's dict literal
-    assert {"astar", "distance_field", "field_path", "prune_path", "segment_clear"} <= set(stats), stats
+    grid = {f"planner._grid_search.{n}" for n in ("astar", "distance_field", "field_path", "prune_path", "segment_clear")}
+    assert grid <= set(stats), stats
+    assert "planner._forward_search.forward_search" in stats, stats
     assert any(n.startswith("tracker.gibbs.") for n in stats), stats
     assert all(hits >= 1 and misses == 0 for hits, misses in stats.values()), stats
 

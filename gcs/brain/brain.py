@@ -453,11 +453,13 @@ class Brain:
         """Whether ``order`` is worth sending to ``agent``, which keeps its target.
 
         Yes when its aim, within the next ``path_window_s`` of flight, moved at least the move
-        threshold, or when over that window the new path is more than ``path_change_m`` from
-        the flown one and faster, by more than ``path_gain_s``, than staying on the flown one
-        to the window's end and going on to the new aim from there
-        (:func:`gcs.brain.stability.path_change`). Through a dense obstacle field successive
-        plans often take another route of about the same length; that is not worth an upload.
+        threshold scaled by the aim's distance over the window's length
+        (:meth:`gcs.brain.stability.PathChange.aim_moved`), or when over that window the new
+        path is more than ``path_change_m`` from the flown one and faster, by more than
+        ``path_gain_s``, than staying on the flown one to the window's end and going on to
+        the new aim from there (:func:`gcs.brain.stability.path_change`). Through a dense
+        obstacle field successive plans often take another route of about the same length;
+        that is not worth an upload.
         """
         flown = self._flown.get(agent)
         if flown is None:

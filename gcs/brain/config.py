@@ -57,7 +57,9 @@ class BrainConfig:
         An agent that keeps its target gets a new mission only if the new path differs from
         the one it flies by more than this (m) and is faster by more than ``path_gain_s``,
         or if its aim point, within the window, moved at least the scenario's
-        ``move_threshold_m``. The distance is the largest from a point of either path to the
+        ``move_threshold_m`` times the aim's distance over the window's length (the whole
+        threshold at the window's edge, less nearer: an aim not corrected is missed by the
+        whole shift). The distance is the largest from a point of either path to the
         other (sampled every 10 m), both taken from the aircraft forward (the flown one from
         the end of its leg nearest the aircraft) and cut to the next ``path_window_s`` of
         flight (:func:`gcs.brain.stability.path_change`). A failed upload, a mission lost

@@ -5,17 +5,18 @@ replan (docs/brain.md, "Decisions").
 
 Assignment hysteresis, in seconds of flight. Each option (the assignment kept from the last
 plan, or a fresh one) costs the flight time of its pairs (path length over the agent's
-speed) plus, for every agent sent to another target than before, the time a fixed-wing
-spends turning onto the new aim point (:func:`turn_time_s`). The fresh assignment replaces
-the kept one only when it covers more agents or targets, or saves more than a fixed gain
-(:func:`keep_or_switch`). The kept assignment is first *repaired* (:func:`repair_kept`): its
-agents whose target vanished or became unreachable get one of the targets nobody keeps, so
-it is compared whole and not thrown away because one agent lost its target.
+speed) plus, for every agent sent to another target than before, the time it spends turning
+onto the new aim point (:func:`turn_time_s`, :func:`switch_cost_s`). The fresh assignment
+replaces the kept one only when it covers more targets or agents, or saves more than a fixed
+gain and a fraction of the switching agents' remaining flight (:func:`keep_or_switch`). The
+kept assignment is first *repaired* (:func:`repair_kept`): its agents whose target vanished
+or became unreachable get one of the targets nobody keeps, so it is compared whole and not
+thrown away because one agent lost its target.
 
 Uploads: an agent that keeps its target is sent a new mission only if the new path differs
 from the one it flies (:func:`path_change`): the symmetric, sampled distance between the two
 polylines over the next stretch of flight, and how far the aim point moved once it is within
-that stretch.
+that stretch (:meth:`PathChange.aim_moved`).
 """
 
 from __future__ import annotations
@@ -36,10 +37,9 @@ def turn_time_s(xy, heading, aim, speed, turn_radius_m) -> np.ndarray:
     """Time a fixed-wing spends turning from its heading onto the bearing of each aim point.
 
     The arc flown at the turn radius, ``R |dpsi| / u``, with ``dpsi`` the heading error to the
-    aim wrapped to ``(-pi, pi]`` (the short way round). It ignores that a turn also displaces
-    the aircraft, so for reversals it is a lower bound of the detour and for small
-    corrections an upper bound; either way it is the order of what a switch costs in the air
-    and what the grid path lengths leave out.
+    aim wrapped to ``(-pi, pi]`` (the short way round). It leaves out that a turn also
+    displaces the aircraft (by a turn radius or two), so it is an estimate, not a bound: the
+    order of what a change of target costs in the air and the grid path lengths leave out.
 
     Parameters
     ----------
@@ -70,8 +70,14 @@ def turn_time_s(xy, heading, aim, speed, turn_radius_m) -> np.ndarray:
 
 
 def switch_cost_s(flight_s, turn_s, previous) -> np.ndarray:
-    """Cost (s) of sending each agent to each target: flight time, plus the turn when the
-    target is not the agent's previous one.
+    """Cost (s) of sending each agent to each target: flight time, plus the turn onto the aim
+    point when the target is not the agent's previous one.
+
+    A target an agent keeps carries no turn: the agent was sent there and flies its path
+    there. So a switch is charged the turns of the agents whose target changes, and a switch
+    back to a target an agent has just left pays its turn again. (Charging every pair its
+    turn from the present heading makes the kept assignment pay for the turns it is still
+    flying; on the fast-target scenario that switched twice as often.)
 
     Parameters
     ----------
@@ -154,8 +160,8 @@ class SwitchDecision:
 def keep_or_switch(candidate, kept, cost_s, flight_s, *, gain_s: float, margin: float = 0.0) -> SwitchDecision:
     """Keep the (repaired) previous assignment unless the fresh one is worth the switch.
 
-    The fresh assignment wins outright when it assigns more agents or more distinct targets.
-    At equal coverage it wins only when it saves more than ``gain_s`` seconds in total,
+    The fresh assignment wins outright when it assigns more distinct targets, or as many and
+    more agents; it loses when it covers less. At equal coverage it wins only when it saves more than ``gain_s`` seconds in total,
     turns included, and more than ``margin`` times the flight time the switching agents
     have left on their kept targets.
 
@@ -180,11 +186,12 @@ def keep_or_switch(candidate, kept, cost_s, flight_s, *, gain_s: float, margin: 
     kept = np.asarray(kept, np.int64)
     if not (kept >= 0).any():
         return SwitchDecision(candidate, bool((candidate >= 0).any()), float("nan"))
-    cover_c = ((candidate >= 0).sum(), len(set(candidate[candidate >= 0].tolist())))
-    cover_k = ((kept >= 0).sum(), len(set(kept[kept >= 0].tolist())))
-    if cover_c[0] > cover_k[0] or cover_c[1] > cover_k[1]:
+    # Coverage first, as the assignment itself ranks it: distinct targets, then agents.
+    cover_c = (len(set(candidate[candidate >= 0].tolist())), int((candidate >= 0).sum()))
+    cover_k = (len(set(kept[kept >= 0].tolist())), int((kept >= 0).sum()))
+    if cover_c > cover_k:
         return SwitchDecision(candidate, True, float("inf"))
-    if cover_c[0] < cover_k[0] or cover_c[1] < cover_k[1] or np.array_equal(candidate, kept):
+    if cover_c < cover_k or np.array_equal(candidate, kept):
         return SwitchDecision(kept, False, 0.0)
     cost_s = np.asarray(cost_s, float)
     rows = np.arange(len(kept))
@@ -295,8 +302,10 @@ class PathChange:
         to the window.
     aim_shift_m : float
         How far the aim point (the last waypoint) moved.
-    aim_in_window : bool
-        Whether either aim point is within the window of the aircraft (straight distance).
+    aim_distance_m : float
+        Straight distance from the aircraft to the nearer of the two aim points.
+    window_m : float
+        Length of path compared (m).
     window_ends : ndarray of shape (2, 2)
         Where the new path and the flown one leave the window (their ends when shorter), ENU m.
     window_lengths_m : ndarray of shape (2,)
@@ -305,13 +314,23 @@ class PathChange:
 
     distance_m: float
     aim_shift_m: float
-    aim_in_window: bool
+    aim_distance_m: float
+    window_m: float
     window_ends: np.ndarray
     window_lengths_m: np.ndarray
 
     def aim_moved(self, aim_move_m: float) -> bool:
-        """The aim point is within the window and moved at least ``aim_move_m``."""
-        return self.aim_in_window and self.aim_shift_m >= aim_move_m
+        """The aim point is within the window and moved at least ``aim_move_m`` scaled by its
+        distance over the window's length.
+
+        At the window's edge that is ``aim_move_m``, the same change of bearing the path
+        comparison sees beyond the window (``atan(aim_move_m / window_m)``); nearer, less:
+        an aim that is not corrected is missed by the whole shift, and the nearer it is the
+        fewer replans are left to correct it.
+        """
+        if self.aim_distance_m > self.window_m:
+            return False
+        return self.aim_shift_m >= aim_move_m * self.aim_distance_m / self.window_m
 
 
 def path_change(new, flown, xy, *, window_m: float, step_m: float = 10.0) -> PathChange:
@@ -322,7 +341,7 @@ def path_change(new, flown, xy, *, window_m: float, step_m: float = 10.0) -> Pat
     shows there as a change of direction (a shift ``s`` at distance ``D`` moves the end of
     the window by about ``s * window_m / D``). Flying a while towards a stale far aim costs
     little: the detour is second order in the angle. The aim point is compared on its own
-    once it is within the window.
+    once it is within the window (:meth:`PathChange.aim_moved`).
 
     Parameters
     ----------
@@ -346,9 +365,9 @@ def path_change(new, flown, xy, *, window_m: float, step_m: float = 10.0) -> Pat
     xy = np.asarray(xy, float).reshape(2)
     ahead = np.vstack([xy, new]) if np.hypot(*(new[0] - xy)) > 1e-6 else new
     cut = (truncate_path(ahead, window_m), truncate_path(remaining_path(flown, xy), window_m))
-    in_window = min(np.hypot(*(new[-1] - xy)), np.hypot(*(flown[-1] - xy))) <= window_m
-    return PathChange(path_distance_m(*cut, step_m=step_m), float(np.hypot(*(new[-1] - flown[-1]))), bool(in_window),
-                      np.array([c[-1] for c in cut]), np.array([path_length_m(c) for c in cut]))
+    near = float(min(np.hypot(*(new[-1] - xy)), np.hypot(*(flown[-1] - xy))))
+    return PathChange(path_distance_m(*cut, step_m=step_m), float(np.hypot(*(new[-1] - flown[-1]))), near,
+                      float(window_m), np.array([c[-1] for c in cut]), np.array([path_length_m(c) for c in cut]))
 
 
 def path_length_m(polyline) -> float:

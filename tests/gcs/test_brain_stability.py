@@ -52,9 +52,14 @@ def test_turn_cost_of_a_hand_worked_case():
 
 
 def test_the_turn_is_charged_only_to_agents_that_change_target():
+    # Agent 0 keeps target 0 (no turn charged) and would turn 4 s for target 1; agent 1 had
+    # no target, so every target is a change for it.
     flight = np.array([[100.0, 120.0], [130.0, 90.0]])
     turn = np.array([[3.0, 4.0], [5.0, 6.0]])
     np.testing.assert_allclose(switch_cost_s(flight, turn, [0, -1]), [[100.0, 124.0], [135.0, 96.0]])
+    # Swapping two agents that keep their targets is charged both turns.
+    swap = keep_or_switch([1, 0], [0, 1], switch_cost_s(flight, turn, [0, 1]), flight, gain_s=0.0, margin=0.0)
+    assert swap.gain_s == pytest.approx((100.0 + 90.0) - (120.0 + 4.0 + 130.0 + 5.0))
 
 
 # -- the assignment -------------------------------------------------------------------------
@@ -117,15 +122,15 @@ def test_an_agent_that_lost_its_target_is_given_another_without_reshuffling_the_
 
 def test_a_real_improvement_larger_than_the_gain_switches():
     flight = np.array([[100.0, 60.0], [60.0, 100.0]])     # swapping saves 80 s of flight
-    turn = np.full((2, 2), 2.0)
+    turn = np.array([[0.0, 3.0], [3.0, 0.0]])              # and costs each agent a 3 s turn
     previous = np.array([0, 1])
     cost = switch_cost_s(flight, turn, previous)
     candidate = assign_targets(cost).target_of_agent
     np.testing.assert_array_equal(candidate, [1, 0])
     choice = keep_or_switch(candidate, previous, cost, flight, gain_s=10.0, margin=0.1)
-    assert choice.switched and choice.gain_s == pytest.approx(80.0 - 2 * 2.0)
+    assert choice.switched and choice.gain_s == pytest.approx(80.0 - 2 * 3.0)
     np.testing.assert_array_equal(choice.choice, [1, 0])
-    # Saving 8 s (less the turns) is not worth it with a 10 s gain, nor 76 s with a 50 %
+    # Saving 8 s (2 s after the turns) is not worth it with a 10 s gain, nor 74 s with a 50 %
     # relative margin of the 200 s the two agents have left.
     near = np.array([[100.0, 96.0], [96.0, 100.0]])
     cost = switch_cost_s(near, turn, previous)

@@ -142,6 +142,9 @@ class _Lockstep:
             if self.world.agent_alive[o.agent]:
                 # Item 0 of a mission is home, not flown: the world takes items 1.. .
                 kw = {} if o.loiter_radius_m is None else {"loiter_radius_m": float(o.loiter_radius_m)}
+                # What the live ground station writes into param2 (gcs/missions/items.py).
+                kw["acceptance_m"] = (self.sc.planner.acceptance_radius_m if o.acceptance_m is None
+                                      else o.acceptance_m[1:])
                 self.world.set_mission(o.agent, o.waypoints[1:], alt_m=float(self.altitudes[o.agent]), **kw)
             self.run.orders.append(o)
             self.run.events.append(mission_event(o))

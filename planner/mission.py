@@ -229,8 +229,12 @@ class PlannerConfig:
         the targets farthest from every agent (paper).
     prune_waypoints : bool
         Line-of-sight pruning of the A* cell path (few waypoints per mission).
-    path_model : {"grid", "flyable"}
-        ``"grid"`` (the default): the paper's pruned A* cell path. ``"flyable"``: an
+    path_model : {"grid", "fitted", "flyable"}
+        ``"grid"`` (the default): the paper's pruned A* cell path. ``"fitted"``: the
+        grid path's waypoints and per-waypoint acceptance distances chosen so that
+        ArduPlane's L1 controller, as :func:`planner.flight_model.fly_l1` predicts it,
+        flies the mission clear of blocked cells (:func:`planner.flight_model.fit_waypoints`);
+        its check is that prediction. ``"flyable"``: an
         agent whose grid path fails the flyability check (:func:`planner.flyable.check_flyable`)
         gets a path searched forward from its position and heading with turns no tighter
         than its turn radius (:attr:`AgentSpec.turn_radius_m`) where one is found. Either
@@ -318,7 +322,7 @@ def parse_run_config(root: Table) -> RunConfig:
 
 SPARE_AGENT_POLICIES = ("closest", "loiter")
 EXTRA_TARGET_POLICIES = ("optimal", "drop-farthest")
-PATH_MODELS = ("flyable", "grid")
+PATH_MODELS = ("fitted", "flyable", "grid")
 
 
 def parse_mission(root: Table) -> Mission:

@@ -25,6 +25,7 @@ close the two are.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +33,8 @@ import numpy as np
 from .assignment import assign_targets
 from .astar import GridPath
 from .cost_field import CostFieldCache, DistanceField
-from .flyable import Flyability, check_flyable, forward_path, proximity_map
+from .flight_model import FIT_MARGIN_M, G0, fit_waypoints, resample, sight_keep
+from .flyable import Flyability, LegIssue, check_flyable, forward_path, proximity_map
 from .grid import OccupancyGrid
 from .mission import PlannerConfig
 from .waypoints import path_to_waypoints
@@ -79,6 +81,10 @@ class AgentPlan:
         What drew the waypoints: the grid path, or the forward search.
     length_m : float, optional
         Length of the forward search's path (m); None for a grid path.
+    acceptance_m : ndarray of shape (W,), optional
+        Per-waypoint acceptance distances (m) fitted to the L1 flight model
+        (``path_model = "fitted"``; 0: the autopilot's own turn distance); None: the
+        mission's one acceptance radius.
     """
 
     agent: int
@@ -88,6 +94,7 @@ class AgentPlan:
     flyability: Flyability | None = None
     source: str = "grid"
     length_m: float | None = None
+    acceptance_m: np.ndarray | None = None
 
     @property
     def path_m(self) -> float:
@@ -168,7 +175,8 @@ class StatPlanner:
         _, target_rc = self._cells("target", target_xy)
         return self.fields.cost_matrix(agent_rc, target_rc)
 
-    def paths(self, agent_xy, goal_xy, pairs, *, headings=None, turn_radius_m=None) -> tuple[AgentPlan, ...]:
+    def paths(self, agent_xy, goal_xy, pairs, *, headings=None, turn_radius_m=None,
+              speeds=None, origins=None, turn_rates=None) -> tuple[AgentPlan, ...]:
         """Paths and waypoints for chosen ``(agent, target)`` pairs.
 
         Parameters
@@ -182,6 +190,16 @@ class StatPlanner:
             the forward search (``path_model = "flyable"``) and the flyability check.
         turn_radius_m : array_like of shape (N,), optional
             Agent turn radii (m), e.g. :attr:`planner.mission.AgentSpec.turn_radius_m`.
+        speeds : array_like of shape (N,), optional
+            Agent ground speeds (m/s); with headings and turn radii, ``path_model =
+            "fitted"`` fits each path to the L1 flight model at that speed and the bank
+            the turn radius implies.
+        origins : array_like of shape (N, 2), optional
+            Where each aircraft is, when ``agent_xy`` is a lead point ahead of it: the
+            fitted path's predicted flight starts there.
+        turn_rates : array_like of shape (N,), optional
+            Each aircraft's turn rate at the start (rad/s, clockwise positive), for the
+            prediction.
 
         Returns
         -------
@@ -204,6 +222,12 @@ class StatPlanner:
             if not kinematic:
                 out.append(AgentPlan(int(a), int(t), path, wps))
                 continue
+            if self.config.path_model == "fitted" and speeds is not None:
+                out.append(self._fitted(a, t, path, agent_xy[a], goal_xy[t], float(headings[a]), float(radii[a]),
+                                        float(np.broadcast_to(speeds, (len(agent_xy),))[a]),
+                                        None if origins is None else np.asarray(origins, dtype=float)[a],
+                                        0.0 if turn_rates is None else float(np.asarray(turn_rates)[a])))
+                continue
             source, length = "grid", None
             check = check_flyable(self.grid, wps, turn_radius_m=float(radii[a]), start_heading=float(headings[a]),
                                   goal_free_m=self.config.acceptance_radius_m)
@@ -219,6 +243,51 @@ class StatPlanner:
                         wps, source, length, check = found.waypoints, "forward", found.length_m, fwd
             out.append(AgentPlan(int(a), int(t), path, wps, check, source, length))
         return tuple(out)
+
+    def _fitted(self, a: int, t: int, path, start_xy, goal_xy, heading: float, radius: float,
+                speed: float, origin, rate: float) -> AgentPlan:
+        """The grid path fitted to the L1 flight model (:func:`planner.flight_model.fit_waypoints`)."""
+        chain = path_to_waypoints(self.grid, path.cells, start_xy=start_xy, end_xy=goal_xy, prune=False)
+        pruned = path_to_waypoints(self.grid, path.cells, start_xy=start_xy, end_xy=goal_xy, prune=True)
+        keep = _indices_in(chain, pruned)
+        bank = math.degrees(math.atan(speed * speed / (G0 * radius)))
+        kw = dict(speed=speed, bank_limit_deg=bank, start_heading=heading, goal_free_m=self.config.acceptance_radius_m,
+                  origin=origin, start_turn_rate=rate)
+        references = {"fitted": (chain, keep)}
+
+        def forward():
+            # The grid path ignores the heading; where its start cannot be flown (a reversal
+            # in a dense field), the forward search's track, which starts on it.
+            found = self._forward(start_xy, heading, goal_xy, self.grid.geometry.world_to_cell(goal_xy),
+                                  self.grid.geometry.world_to_cell(start_xy), radius)
+            if found is None:
+                return None
+            track = resample(found.track, 0.5 * self.grid.geometry.cell_m)
+            return track, sight_keep(self.grid, track)
+
+        # The first clear fit, with the margin, then without (dense fields leave no room for
+        # it); else the one whose predicted first entry comes latest.
+        best = None
+        for margin in (FIT_MARGIN_M, 0.0):
+            for source in ("fitted", "fitted-forward"):
+                if source not in references:
+                    references[source] = forward()
+                if references[source] is None:
+                    continue
+                fit = fit_waypoints(self.grid, *references[source], margin_m=margin, **kw)
+                if fit.clear:
+                    best = (fit, source)
+                    break
+                if margin == 0.0 and (best is None or fit.better_than(best[0])):
+                    best = (fit, source)
+            if best is not None and best[0].clear:
+                break
+        fit, source = best
+        issues = () if fit.clear else (LegIssue(fit.entry_leg, "the predicted L1 track enters blocked cell "
+                                                 f"{fit.entry_cell if fit.entry_cell else 'outside the area'}",
+                                                 fit.entry_cell),)
+        check = Flyability(fit.clear, issues, radius)
+        return AgentPlan(int(a), int(t), path, fit.waypoints, check, source, None, fit.acceptance_m)
 
     def _forward(self, start_xy, heading: float, goal_xy, goal_rc, agent_rc, radius: float):
         """The forward search along :data:`SEARCH_LADDER`; the first flyable result, else None."""
@@ -237,7 +306,7 @@ class StatPlanner:
                 return found
         return None
 
-    def plan(self, agent_xy, target_xy, *, headings=None, turn_radius_m=None) -> Plan:
+    def plan(self, agent_xy, target_xy, *, headings=None, turn_radius_m=None, speeds=None) -> Plan:
         """Assign targets and plan a path for every assigned agent.
 
         Parameters
@@ -246,7 +315,7 @@ class StatPlanner:
             Agent positions, ENU metres (inside the grid).
         target_xy : array_like of shape (M, 2)
             Target positions, ENU metres (inside the grid).
-        headings, turn_radius_m : array_like of shape (N,), optional
+        headings, turn_radius_m, speeds : array_like of shape (N,), optional
             See :meth:`paths`.
 
         Returns
@@ -263,9 +332,22 @@ class StatPlanner:
         cost = self.cost_matrix(agent_xy, target_xy)
         result = assign_targets(cost, spare_agents=self.config.spare_agents,
                                 extra_targets=self.config.extra_targets)
-        plans = self.paths(agent_xy, target_xy, result.pairs(), headings=headings, turn_radius_m=turn_radius_m)
+        plans = self.paths(agent_xy, target_xy, result.pairs(), headings=headings, turn_radius_m=turn_radius_m,
+                           speeds=speeds)
         idle = tuple(int(a) for a in np.flatnonzero(result.target_of_agent < 0))
         return Plan(plans, result.unassigned_targets, idle, cost)
+
+
+def _indices_in(chain: np.ndarray, points: np.ndarray) -> list[int]:
+    """Index in ``chain`` of each of ``points`` (a subsequence of it), in order."""
+    out, j = [], 0
+    for p in points:
+        while j < len(chain) - 1 and not np.allclose(chain[j], p):
+            j += 1
+        out.append(j)
+        j += 1
+    out[-1] = len(chain) - 1
+    return sorted(set(out))
 
 
 def _heuristic_cells(field: DistanceField) -> np.ndarray:

@@ -1,6 +1,7 @@
 """Compile the grid and forward-search kernels ahead of the first plan (``python -m lab.warmup`` runs this).
 
-The kernels (:mod:`planner._grid_search`, :mod:`planner._forward_search`) are compiled by numba on first use and cached on
+The kernels (:mod:`planner._grid_search`, :mod:`planner._forward_search`,
+:mod:`planner._flight_kernel`) are compiled by numba on first use and cached on
 disk (``cache=True``: beside the module, or under ``NUMBA_CACHE_DIR``). A cold cache costs
 several seconds on the first plan, which an operator would see as aircraft circling while
 the ground station compiles. ``make install`` runs it once (through :mod:`lab.warmup`), so
@@ -18,11 +19,13 @@ import time
 
 import numpy as np
 
+from . import _flight_kernel as flight_kernels
 from . import _forward_search as forward_kernels
 from . import _grid_search as kernels
 from .astar import astar
 from .flyable import forward_path, proximity_map
 from .grid import OccupancyGrid
+from .mission import PlannerConfig
 from .stat import StatPlanner
 from .waypoints import segment_clear
 
@@ -33,7 +36,7 @@ def compiled_kernels() -> dict[str, int]:
     """For each public kernel (``module.name``): how many signatures this process holds
     compiled or loaded."""
     out = {}
-    for module in (kernels, forward_kernels):
+    for module in (kernels, forward_kernels, flight_kernels):
         for name in dir(module):
             f = getattr(module, name)
             if hasattr(f, "signatures") and not name.startswith("_"):
@@ -54,6 +57,9 @@ def warm_up() -> float:
     # With headings and turn radii: the flyability check, and the forward search (reached
     # directly: the planner runs it only where a grid path fails the check).
     StatPlanner(grid).plan(agents, targets, headings=np.zeros(2), turn_radius_m=np.full(2, 15.0))
+    # The paths fitted to the L1 flight model (its kernel and the clearance test).
+    StatPlanner(grid, PlannerConfig(path_model="fitted")).plan(agents, targets, headings=np.zeros(2),
+                                                               turn_radius_m=np.full(2, 15.0), speeds=np.full(2, 10.0))
     forward_path(grid, agents[0], 0.0, targets[0], turn_radius_m=15.0, goal_radius_m=10.0,
                  proximity=proximity_map(grid, 15.0), proximity_cost=0.5)
     astar(grid, (1, 1), (5, 14))

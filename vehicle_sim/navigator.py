@@ -27,7 +27,9 @@ How a point is flown and reached depends on the guidance
     inside its acceptance radius, or inside ArduPlane's turn distance for the turn onto
     the next leg (:func:`turn_distance`: ``SimConfig.wp_radius_m``, at most the L1
     distance, scaled by the turn angle over 90 degrees; 90 degrees after the last
-    point), so the turn starts early; or once the aircraft has passed it along the leg
+    point), so the turn starts early, unless the mission item gives its own acceptance
+    distance (``param2 > 0``), which then replaces the turn distance as in ArduPlane's
+    ``verify_nav_wp``; or once the aircraft has passed it along the leg
     (:func:`passed_point`). A loiter point is reached inside its acceptance radius or
     when passed.
 
@@ -72,6 +74,10 @@ class NavPoint:
         reported as reached).
     acceptance_m : float
         Reached within this distance (m), > 0.
+    acceptance_given : bool
+        The mission item set ``acceptance_m`` (MAVLink ``param2 > 0``). With L1 guidance
+        it then replaces the turn distance, as in ArduPlane's ``verify_nav_wp``; otherwise
+        the turn distance applies (``acceptance_m`` is the default then).
     loiter : bool
         Circle here once reached (``NAV_LOITER_UNLIM``) instead of moving on.
     loiter_radius_m : float
@@ -87,6 +93,7 @@ class NavPoint:
     y: float
     seq: int = -1
     acceptance_m: float = 50.0
+    acceptance_given: bool = False
     loiter: bool = False
     loiter_radius_m: float = DEFAULT_LOITER_RADIUS_M
     direction: int = 1
@@ -309,7 +316,7 @@ class Navigator:
             nxt = route[k + 1] if k + 1 < len(route) else None
             l1 = l1_distance(self.speed[i], period_s=c.l1_period_s, damping=c.l1_damping)
             turn = float(turn_distance(c.wp_radius_m, _turn_angle(self.prev[i], p, nxt), l1))
-            self.accept[i] = max(p.acceptance_m, turn)
+            self.accept[i] = p.acceptance_m if p.acceptance_given else turn
 
     def _loiter_at(self, i: int, centre, radius_m: float, direction: int) -> None:
         self.mode[i] = LOITER

@@ -218,9 +218,14 @@ class World:
         Waypoint ``k`` is reported as reached with ``seq = k + 1`` (item 0 is home, as in
         a MAVLink mission).
         """
-        acc = self.acceptance_m if acceptance_m is None else float(acceptance_m)
         wps = np.asarray(waypoints, dtype=float).reshape(-1, 2)
-        route = tuple(NavPoint(float(x), float(y), seq=k + 1, acceptance_m=acc, loiter_radius_m=loiter_radius_m,
+        # As a mission item's param2: > 0 is the waypoint's acceptance distance (with L1
+        # guidance it replaces the turn distance, as in ArduPlane); 0 or None leaves the default.
+        given = np.zeros(len(wps)) if acceptance_m is None else np.broadcast_to(
+            np.asarray(acceptance_m, dtype=float), (len(wps),))
+        route = tuple(NavPoint(float(x), float(y), seq=k + 1,
+                               acceptance_m=float(given[k]) if given[k] > 0 else self.acceptance_m,
+                               acceptance_given=bool(given[k] > 0), loiter_radius_m=loiter_radius_m,
                                alt_m=None if alt_m is None else float(alt_m))
                       for k, (x, y) in enumerate(wps))
         self.set_route(i, route)

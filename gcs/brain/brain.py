@@ -87,6 +87,8 @@ class Brain:
                                        scenario.planner.acceptance_radius_m)
         self.altitudes = agent_altitudes(mission, scenario.planner)
         self._loiters: dict[int, tuple] = {}      # agent -> (centre, radius, direction) of its loiter
+        self._last_heading: dict[int, tuple[float, float]] = {}   # agent -> (t, heading) of its last report
+        self._turn_rate: dict[int, float] = {}   # agent -> turn rate from its last two reports (rad/s)
         self.alts = np.array([a.alt for a in mission.agents], dtype=float)
         self._start_xy = np.array([[a.x, a.y] for a in mission.agents], dtype=float)
         self._start_heading = np.array([a.heading_rad for a in mission.agents], dtype=float)
@@ -137,8 +139,24 @@ class Brain:
             # declare the agents lost in a mode whose point is not to depend on it.
             return
         self.agents.on_telemetry(state.agent, state.t, (state.x, state.y), state.heading)
+        # Turn rate from successive headings (rad/s), for the flight prediction of the next
+        # mission: an aircraft circling when it arrives rolls out first.
+        last = self._last_heading.get(state.agent)
+        if last is not None and 0.0 < state.t - last[0] <= 2.0:
+            dh = math.remainder(state.heading - last[1], 2.0 * math.pi)
+            self._turn_rate[state.agent] = dh / (state.t - last[0])
+        elif last is None or state.t - last[0] > 2.0:
+            self._turn_rate[state.agent] = 0.0
+        if last is None or state.t > last[0]:
+            self._last_heading[state.agent] = (state.t, state.heading)
         if state.agent in self.lost:
             self.lost.discard(state.agent)  # it is back; the next check plans it in
+
+    def turn_rate(self, agent: int) -> float:
+        """``agent``'s turn rate (rad/s, clockwise positive) from its last two telemetry
+        reports at most 2 s apart; 0 without them. The fitted path's flight prediction
+        starts from it (``path_model = "fitted"``)."""
+        return self._turn_rate.get(agent, 0.0)
 
     def on_link(self, agent: int, *, ok: bool, t: float | None = None, mission_intact: bool = True) -> None:
         """The MAVLink layer's view of a vehicle's link.
@@ -481,21 +499,28 @@ class Brain:
         start = self._lead_point(xy, heading, self.speeds[agent]) if lead else xy
         # The lead point is on the current heading, so the path leaves it on that heading.
         plans = self.planner.paths(np.array([start]), np.array([aim]), [(0, 0)], headings=[heading],
-                                   turn_radius_m=[self.turn_radii[agent]])
+                                   turn_radius_m=[self.turn_radii[agent]], speeds=[self.speeds[agent]],
+                                   origins=np.array([xy]) if lead else None,
+                                   turn_rates=[self.turn_rate(agent)])
         if not plans:
             return None
         plan = plans[0]
         wps = plan.waypoints
+        acceptance = plan.acceptance_m
         if lead:
             wps = np.vstack([xy[None, :], wps])
+            # The lead point is on the heading: flown straight, reached on ArduPlane's own rule.
+            acceptance = None if acceptance is None else np.concatenate([[0.0], acceptance])
         if len(wps) < 2:
             wps = np.vstack([xy[None, :], aim[None, :]])
+            acceptance = None
         loiter = self._loiter_for(agent, aim, wps[-2])
         wps = np.vstack([wps[:-1], loiter.centre[None, :]])
         return MissionOrder(agent=agent, t=t, waypoints=wps, target_id=int(tid), reason=why,
                             plan_index=self._plan_index, flyable=plan.flyable,
                             not_flyable=plan.flyability.summary() if plan.flyable is False else "",
-                            loiter_radius_m=loiter.radius_m, loiter_note="" if loiter.clear else loiter.summary())
+                            loiter_radius_m=loiter.radius_m, loiter_note="" if loiter.clear else loiter.summary(),
+                            acceptance_m=acceptance)
 
     def _loiter_for(self, agent: int, aim: np.ndarray, leg_from: np.ndarray):
         """The loiter over ``aim``: off blocked cells where it can be, and apart from the

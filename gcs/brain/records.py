@@ -154,6 +154,10 @@ class MissionOrder:
     loiter_note : str
         Why the loiter is not clear (blocked cells under it, or another loiter too close
         at this altitude), when it is not.
+    acceptance_m : ndarray of shape (W,) or None
+        Per-waypoint acceptance distances (m; MAVLink ``param2``, 0: the autopilot's own
+        turn distance) fitted to the L1 flight model (``path_model = "fitted"``); None:
+        the scenario's ``acceptance_radius_m`` on every waypoint.
     """
 
     agent: int
@@ -166,6 +170,7 @@ class MissionOrder:
     not_flyable: str = ""
     loiter_radius_m: float | None = None
     loiter_note: str = ""
+    acceptance_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -211,7 +211,7 @@ class _Station:
     def items_of(self, order: MissionOrder) -> tuple:
         return build_mission(self.frame, order.waypoints, alt_m=float(self.altitudes[order.agent]),
                              acceptance_radius_m=self.scenario.planner.acceptance_radius_m,
-                             loiter_radius_m=order.loiter_radius_m)
+                             loiter_radius_m=order.loiter_radius_m, waypoint_acceptance_m=order.acceptance_m)
 
     def _assignment(self) -> dict:
         return {str(a + 1): tid for a, tid in sorted(self.brain.assignment.items())}

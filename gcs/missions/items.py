@@ -85,7 +85,7 @@ class MissionItem:
 
 
 def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_radius_m: float,
-                  loiter_radius_m: float | None = None) -> tuple[MissionItem, ...]:
+                  loiter_radius_m: float | None = None, waypoint_acceptance_m=None) -> tuple[MissionItem, ...]:
     """Mission items for one agent's plan.
 
     Parameters
@@ -101,6 +101,9 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
         Written into each waypoint's param2.
     loiter_radius_m : float, optional
         Loiter radius at the target; defaults to ``acceptance_radius_m``.
+    waypoint_acceptance_m : array_like of shape (W,), optional
+        Per-waypoint param2 instead of ``acceptance_radius_m`` (m, 0 to 255; 0 leaves the
+        autopilot's own: ArduPlane's turn distance). Entries 0 and W - 1 are unused.
 
     Returns
     -------
@@ -113,12 +116,17 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
     if not acceptance_radius_m > 0:
         raise ValueError("acceptance_radius_m must be > 0")
     loiter = acceptance_radius_m if loiter_radius_m is None else loiter_radius_m
+    per_wp = np.full(len(wps), float(acceptance_radius_m))
+    if waypoint_acceptance_m is not None:
+        per_wp = np.asarray(waypoint_acceptance_m, dtype=float).reshape(-1)
+        if per_wp.shape != (len(wps),) or not np.all((per_wp >= 0) & (per_wp <= 255)):
+            raise ValueError(f"waypoint_acceptance_m needs {len(wps)} values in [0, 255] m")
     latlon = frame.xy_to_latlon(wps)
     items = [MissionItem(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 0.0, 0.0,
                          float(latlon[0, 0]), float(latlon[0, 1]), float(frame.alt0), current=1)]
     for i in range(1, len(wps) - 1):
         items.append(MissionItem(i, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
-                                 0.0, float(acceptance_radius_m), 0.0, 0.0,
+                                 0.0, float(per_wp[i]), 0.0, 0.0,
                                  float(latlon[i, 0]), float(latlon[i, 1]), float(alt_m)))
     items.append(MissionItem(len(wps) - 1, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_LOITER_UNLIM,
                              0.0, 0.0, float(loiter), 0.0,

@@ -12,7 +12,9 @@ and the ground station's brain in lockstep) over the seeds, once per configurati
 * ``flyable/pursuit``: ``path_model = "flyable"``, ``guidance = "pursuit"``,
   ``altitude_layers_m = 60``;
 * ``flyable/l1``: ``path_model = "flyable"``, ``guidance = "l1"``,
-  ``altitude_layers_m = 60``.
+  ``altitude_layers_m = 60``;
+* ``fitted/l1``: ``path_model = "fitted"`` (the grid path's waypoints and acceptance
+  distances fitted to the L1 flight model), ``guidance = "l1"``, ``altitude_layers_m = 60``.
 
 A configuration is applied by editing the parsed TOML of the scenario and writing it as a
 new file in the benchmark's folder (``OUT/<scenario>/<config>/scenario.toml``); the bundled
@@ -73,7 +75,7 @@ class Config:
     ----------
     name : str
         The row's label (``today``, ``flyable/pursuit``, ``flyable/l1``).
-    path_model : {"grid", "flyable"}
+    path_model : {"grid", "fitted", "flyable"}
         ``[planner] path_model``.
     guidance : {"pursuit", "l1"}
         ``[sim] guidance`` (written only when the schema has ``[sim]``).
@@ -97,6 +99,7 @@ CONFIGS = (
     Config("grid/l1", "grid", "l1", LAYERS_M),
     Config("flyable/pursuit", "flyable", "pursuit", LAYERS_M),
     Config("flyable/l1", "flyable", "l1", LAYERS_M),
+    Config("fitted/l1", "fitted", "l1", LAYERS_M),
 )
 
 

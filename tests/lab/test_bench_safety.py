@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import re
 import statistics
 import tomllib
 from pathlib import Path
@@ -130,7 +131,8 @@ def test_rows_hold_the_runs_numbers(bench):
         assert f"{row['min_separation_3d_m']:.1f}" in line and f"{row['completed_seeds']}/2" in line
         assert f"{row['uploads_per_vehicle_min_median']:.3f}" in line
     n = 2 * len(safety.CONFIGS)
-    assert f"[1/{n}]" in bench["stderr"] and f"[{n}/{n}]" in bench["stderr"]   # progress, one line per run
+    # Progress, one line per run (the count right-aligned).
+    assert re.search(rf"\[\s*1/{n}\]", bench["stderr"]) and f"[{n}/{n}]" in bench["stderr"]
 
 
 def test_variants_carry_each_configuration_and_leave_the_source_alone(bench):

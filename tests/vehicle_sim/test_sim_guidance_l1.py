@@ -298,16 +298,20 @@ def test_pursuit_knows_no_bank_limit():
 
 
 # -- switching: turn anticipation and the passed point ----------------------------------
-@pytest.mark.parametrize("turn_deg,expect_m", [(90.0, 90.0), (120.0, 90.0), (60.0, 60.0), (30.0, 50.0), (0.0, 50.0)])
-def test_a_waypoint_is_reached_at_the_larger_of_its_radius_and_the_turn_distance(turn_deg, expect_m):
-    # Turn distance = min(90, L1 = 101 m) * turn / 90 deg; the item's own 50 m when larger.
+@pytest.mark.parametrize("turn_deg,expect_m", [(90.0, 90.0), (120.0, 90.0), (60.0, 60.0), (30.0, 30.0)])
+def test_a_waypoint_is_reached_at_its_turn_distance_unless_the_item_gives_its_own(turn_deg, expect_m):
+    # ArduPlane's verify_nav_wp: turn distance = min(WP_RADIUS 90, L1 = 101 m) * turn / 90
+    # deg when the item has no acceptance distance (param2 = 0); the item's own when it has.
     a = math.radians(turn_deg)
-    route = _route([(0.0, 600.0), (600.0 * math.sin(a), 600.0 + 600.0 * math.cos(a))])
+    points = [(0.0, 600.0), (600.0 * math.sin(a), 600.0 + 600.0 * math.cos(a))]
+    route = tuple(NavPoint(float(x), float(y), seq=k + 1) for k, (x, y) in enumerate(points))
     _, _, _, reached = _flight(L1, route, seconds=23.0)   # 600 m at 25 m/s: 24 s to the point
     assert reached[0][0] == 1 and reached[0][2] == pytest.approx(expect_m, abs=0.3)
-    # wp_radius_m = 0: no anticipation, the item's own radius.
-    _, _, _, reached = _flight(SimConfig(guidance="l1", wp_radius_m=0.0), route, seconds=23.0)
-    assert reached[0][2] == pytest.approx(50.0, abs=0.3)
+    for given in (20.0, 120.0):
+        route = tuple(NavPoint(float(x), float(y), seq=k + 1, acceptance_m=given, acceptance_given=True)
+                      for k, (x, y) in enumerate(points))
+        _, _, _, reached = _flight(L1, route, seconds=23.6)    # 580 m: 23.2 s
+        assert reached[0][2] == pytest.approx(given, abs=0.3)
 
 
 def test_a_point_out_of_reach_is_passed_not_circled():

@@ -213,12 +213,13 @@ class Vehicle:
                 continue  # "no position" (e.g. a takeoff at the current location)
             xy = self.frame.latlon_to_xy(np.array([it.lat, it.lon]))
             acc = acc_default
-            if cmd == mavlink.MAV_CMD_NAV_WAYPOINT and math.isfinite(it.param2) and it.param2 > 0:
+            given = cmd == mavlink.MAV_CMD_NAV_WAYPOINT and math.isfinite(it.param2) and it.param2 > 0
+            if given:
                 acc = float(it.param2)
             radius, direction = DEFAULT_LOITER_RADIUS_M, 1
             if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM and math.isfinite(it.param3) and it.param3 != 0:
                 radius, direction = abs(float(it.param3)), (1 if it.param3 > 0 else -1)
-            pts.append(NavPoint(float(xy[0]), float(xy[1]), seq=it.seq, acceptance_m=acc,
+            pts.append(NavPoint(float(xy[0]), float(xy[1]), seq=it.seq, acceptance_m=acc, acceptance_given=given,
                                 loiter=cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM, loiter_radius_m=radius,
                                 direction=direction, alt_m=self._item_alt(it)))
         return tuple(pts)

@@ -1,0 +1,357 @@
+"""How ArduPlane's L1 controller flies a waypoint mission, and waypoints fitted to it.
+
+:func:`fly_l1` predicts the track: a point-mass aircraft at constant speed whose turn rate
+follows the L1 law's lateral acceleration demand (ArduPlane's ``AP_L1_Control``:
+``a = 4 zeta^2 V^2 / L1 sin(eta)``, ``L1 = zeta T V / pi``), capped at ``g tan(bank)`` and
+reached through a first-order roll-in lag. Waypoints switch as ArduPlane's
+``verify_nav_wp`` switches them: inside the item's acceptance distance (MAVLink
+``param2``) when it has one, else inside the turn distance (``WP_RADIUS``, at most
+``L1``, scaled by the turn angle over 90 degrees), or once past the line through the
+waypoint square to its leg. This is the same law the simulator flies with
+``[sim] guidance = "l1"`` (``vehicle_sim/guidance.py``); there the heading loop is the
+paper's LQR, here a lag, and ``tests/planner/test_flight_model.py`` measures the
+difference.
+
+:func:`fit_waypoints` chooses, from the grid path's chain of cell centres, the waypoints
+and per-waypoint acceptance distances whose predicted track keeps out of blocked cells:
+it starts from the line-of-sight waypoints and, while the track enters a cell, tries the
+local repairs (a chain point inserted on the leg where the track enters, near the entry
+or the leg's middle; the turn before it started earlier or later) and keeps the one that
+moves the first entry furthest along, until the track is clear or nothing helps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _flight_kernel as k
+from . import _forward_search as fk
+from .grid import OccupancyGrid
+
+__all__ = ["FittedPath", "FlownTrack", "FIT_MARGIN_M", "L1Model", "entries", "fit_waypoints", "fly_l1", "resample",
+           "sight_keep"]
+
+G0 = 9.80665
+
+#: Acceptance distances are whole metres in ArduPlane (one byte of its command): 1-255.
+MAX_ACCEPTANCE_M = 255.0
+
+#: The fitted track keeps this far from blocked cells (m): the prediction's error against
+#: the simulated aircraft (paper airframe, LQR heading loop) is up to a few metres in
+#: transit (tests/planner/test_flight_model.py), and a track on a cell's edge enters it.
+FIT_MARGIN_M = 5.0
+
+
+@dataclass(frozen=True)
+class L1Model:
+    """ArduPlane's navigation settings the prediction needs (its defaults).
+
+    Parameters
+    ----------
+    period_s : float
+        ``NAVL1_PERIOD`` (s), > 0.
+    damping : float
+        ``NAVL1_DAMPING``, in (0, 1.5].
+    wp_radius_m : float
+        ``WP_RADIUS`` (m), > 0: the turn distance of a 90-degree turn, at most ``L1``.
+    roll_lag_s : float
+        Time constant (s) of the turn rate's response to the demand, >= 0.
+    dt_s : float
+        Integration step (s), > 0.
+    """
+
+    period_s: float = 17.0
+    damping: float = 0.75
+    wp_radius_m: float = 90.0
+    roll_lag_s: float = 1.0
+    dt_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        if not (self.period_s > 0 and 0 < self.damping <= 1.5 and self.wp_radius_m > 0 and self.dt_s > 0):
+            raise ValueError("L1Model needs period_s > 0, 0 < damping <= 1.5, wp_radius_m > 0, dt_s > 0")
+        if not self.roll_lag_s >= 0:
+            raise ValueError("roll_lag_s must be >= 0")
+
+    def l1_distance_m(self, speed: float) -> float:
+        """``L1 = damping * period * V / pi`` (m)."""
+        return self.damping * self.period_s * float(speed) / math.pi
+
+
+@dataclass(frozen=True, eq=False)
+class FlownTrack:
+    """A predicted track.
+
+    Parameters
+    ----------
+    xy : ndarray of shape (K, 2)
+        Positions (ENU m), one per ``dt_s``, from the start.
+    active : ndarray of int, shape (K,)
+        Index of the waypoint flown toward at each sample (1 .. W-1).
+    dt_s : float
+    """
+
+    xy: np.ndarray
+    active: np.ndarray
+    dt_s: float
+
+
+def fly_l1(waypoints, *, speed: float, bank_limit_deg: float, start_heading: float, acceptance_m=None,
+           model: L1Model | None = None, goal_radius_m: float = 50.0, max_time_s: float | None = None,
+           start_turn_rate: float = 0.0) -> FlownTrack:
+    """Predict how ArduPlane's L1 flies ``waypoints[1:]`` from ``waypoints[0]``.
+
+    Parameters
+    ----------
+    waypoints : array_like of shape (W, 2)
+        ENU m, W >= 2; the first is where the aircraft is.
+    speed : float, keyword-only
+        Ground speed (m/s), > 0.
+    bank_limit_deg : float, keyword-only
+        Bank limit (deg), in (0, 90).
+    start_heading : float, keyword-only
+        Heading at the start (rad, clockwise from north).
+    acceptance_m : array_like of shape (W,), optional
+        Each waypoint's acceptance distance (m); 0 (the default for all) leaves
+        ArduPlane's turn distance. Entry 0 is unused.
+    model : L1Model, optional
+    goal_radius_m : float
+        The flight ends once the last waypoint is this close (or passed).
+    max_time_s : float, optional
+        Longest flight (s); default three times the path's length at ``speed``, plus a minute.
+    start_turn_rate : float
+        Turn rate at the start (rad/s, positive clockwise): an aircraft circling when the
+        mission arrives rolls out of its turn first.
+
+    Returns
+    -------
+    FlownTrack
+    """
+    model = L1Model() if model is None else model
+    wps = np.ascontiguousarray(np.asarray(waypoints, dtype=float).reshape(-1, 2))
+    if len(wps) < 2:
+        raise ValueError("a flight needs at least two waypoints")
+    if not (speed > 0 and 0 < bank_limit_deg < 90):
+        raise ValueError("speed must be > 0 and bank_limit_deg in (0, 90)")
+    acc = np.zeros(len(wps)) if acceptance_m is None else np.asarray(acceptance_m, dtype=float).reshape(len(wps))
+    if max_time_s is None:
+        max_time_s = 3.0 * float(np.sum(np.hypot(*np.diff(wps, axis=0).T))) / speed + 60.0
+    steps = int(math.ceil(max_time_s / model.dt_s))
+    out_xy, out_active = k.empty_outputs(steps)
+    n = k.fly(wps, np.ascontiguousarray(acc), float(wps[0, 0]), float(wps[0, 1]), float(start_heading),
+              float(start_turn_rate), float(speed),
+              G0 * math.tan(math.radians(bank_limit_deg)), model.l1_distance_m(speed), model.damping,
+              model.wp_radius_m, model.roll_lag_s, model.dt_s, steps, float(goal_radius_m), out_xy, out_active)
+    return FlownTrack(out_xy[:n].copy(), out_active[:n].copy(), model.dt_s)
+
+
+def entries(grid: OccupancyGrid, track: FlownTrack, *, goal_xy, goal_free_m: float,
+            margin_m: float = 0.0) -> np.ndarray:
+    """Which samples are inside a blocked cell, closer than ``margin_m`` to one, or outside
+    the grid, in transit; (K,) bool.
+
+    Exempt: samples within ``goal_free_m`` of ``goal_xy`` (the aircraft circles its
+    target there) and the start's own cell (an aircraft that overshot into an obstacle
+    flies out of it).
+    """
+    geom = grid.geometry
+    xy = track.xy
+    ok_r, ok_c = (int(v) for v in geom.world_to_cell(xy[0]))
+    uv = np.ascontiguousarray(geom.to_grid_units(xy))
+    hit = fk.points_hit(grid.cells_u8, uv, float(margin_m) / geom.cell_m, ok_r, ok_c)
+    hit &= np.hypot(*(xy - np.asarray(goal_xy, dtype=float)).T) > goal_free_m
+    return hit
+
+
+@dataclass(frozen=True, eq=False)
+class FittedPath:
+    """Result of :func:`fit_waypoints`.
+
+    Parameters
+    ----------
+    waypoints : ndarray of shape (W, 2)
+        ENU m, from the start to the goal.
+    acceptance_m : ndarray of shape (W,)
+        Per-waypoint acceptance distance (m, whole metres in 1-255), 0 where ArduPlane's
+        own turn distance is kept (and for the start).
+    track : FlownTrack
+        The predicted flight of the result.
+    clear : bool
+        The predicted track enters no blocked cell in transit.
+    entry_leg : int
+        Leg (``j``: waypoint ``j`` to ``j + 1``) of the first entry, -1 when clear.
+    entry_cell : (int, int) or None
+        The first blocked cell entered.
+    rounds : int
+        Repairs kept.
+    first_entry_s : float
+        Predicted flight time (s) to the first entry; ``inf`` when clear.
+    """
+
+    waypoints: np.ndarray
+    acceptance_m: np.ndarray
+    track: FlownTrack
+    clear: bool
+    entry_leg: int
+    entry_cell: tuple[int, int] | None
+    rounds: int
+    first_entry_s: float = math.inf
+
+    def better_than(self, other: "FittedPath") -> bool:
+        """Clear beats not clear; between two that are not, the later first entry wins."""
+        return (self.clear, self.first_entry_s) > (other.clear, other.first_entry_s)
+
+
+def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_deg: float, start_heading: float,
+                  goal_free_m: float, model: L1Model | None = None, max_rounds: int = 40, origin=None,
+                  start_turn_rate: float = 0.0, margin_m: float = FIT_MARGIN_M) -> FittedPath:
+    """Waypoints from ``chain`` whose predicted L1 track keeps out of blocked cells.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    chain : array_like of shape (K, 2)
+        The obstacle-free reference (ENU m): the grid path's cell centres with its exact
+        ends, K >= 2.
+    keep : array_like of int
+        Indices into ``chain`` of the starting waypoints (the line-of-sight ones),
+        increasing, from 0 to K - 1.
+    speed, bank_limit_deg, start_heading : float, keyword-only
+        As in :func:`fly_l1`.
+    goal_free_m : float, keyword-only
+        Entries this close to the goal are on station, not counted.
+    model : L1Model, optional
+    max_rounds : int
+        Most repairs tried in turn.
+    origin : array_like of shape (2,), optional
+        Where the aircraft is when the mission starts, if not at ``chain[0]`` (which is
+        then a lead point ahead of it, flown to first); ``start_heading`` and
+        ``start_turn_rate`` are its state there.
+    start_turn_rate : float
+        As in :func:`fly_l1`.
+    margin_m : float
+        Distance (m) the track keeps from blocked cells (:data:`FIT_MARGIN_M`).
+
+    Returns
+    -------
+    FittedPath
+        The best found; ``clear`` False when no repair clears the track.
+    """
+    chain = np.asarray(chain, dtype=float).reshape(-1, 2)
+    idx = [int(i) for i in keep]
+    if len(chain) < 2 or idx[0] != 0 or idx[-1] != len(chain) - 1 or any(b <= a for a, b in zip(idx, idx[1:])):
+        raise ValueError("keep must increase from 0 to len(chain) - 1")
+    goal = chain[-1]
+    acc: dict[int, float] = {}
+    fly = dict(speed=speed, bank_limit_deg=bank_limit_deg, start_heading=start_heading, model=model,
+               goal_radius_m=min(goal_free_m, 50.0), start_turn_rate=start_turn_rate)
+    # Flown from the origin when there is one: the active waypoint indices are then one more.
+    pre = np.empty((0, 2)) if origin is None else np.asarray(origin, dtype=float).reshape(1, 2)
+    shift = len(pre)
+
+    def score(ix, ac):
+        track = fly_l1(np.vstack([pre, chain[ix]]), acceptance_m=[0.0] * shift + [ac.get(i, 0.0) for i in ix], **fly)
+        if shift:
+            track = FlownTrack(track.xy, track.active - shift, track.dt_s)
+        hit = entries(grid, track, goal_xy=goal, goal_free_m=goal_free_m, margin_m=margin_m)
+        first = int(np.argmax(hit)) if hit.any() else -1
+        # Better: clear, then a later first entry, then fewer samples inside.
+        return (first < 0, first if first >= 0 else len(hit), -int(hit.sum())), track, first
+
+    best, track, first = score(idx, acc)
+    rounds = 0
+    while first >= 0 and rounds < max_rounds:
+        w = int(track.active[first])            # waypoint flown toward at the entry
+        if w < 1:
+            break                                # on the way to the lead point: nothing to fit
+        candidates = _repairs(chain, idx, acc, w, track.xy[first], speed, model or L1Model())
+        trials = [(score(ix, ac), ix, ac) for ix, ac in candidates]
+        if not trials:
+            break
+        (s, t, f), ix, ac = max(trials, key=lambda r: r[0][0])
+        if s <= best:
+            break
+        best, track, first, idx, acc = s, t, f, ix, ac
+        rounds += 1
+    acceptance = np.array([acc.get(i, 0.0) for i in idx])
+    acceptance[0] = 0.0
+    cell = None
+    leg = -1
+    if first >= 0:
+        leg = max(int(track.active[first]) - 1, 0)
+        xy = track.xy[first]
+        if grid.geometry.contains(xy[None, :])[0]:
+            cell = tuple(int(v) for v in grid.geometry.world_to_cell(xy))
+    return FittedPath(chain[idx], acceptance, track, first < 0, leg, cell, rounds,
+                      math.inf if first < 0 else first * track.dt_s)
+
+
+def sight_keep(grid: OccupancyGrid, chain) -> list[int]:
+    """Line-of-sight waypoints of ``chain`` (indices): from each kept point, the farthest
+    next point up to which every chord from it is clear (:func:`planner.waypoints.segment_clear`)."""
+    from .waypoints import segment_clear
+
+    chain = np.asarray(chain, dtype=float).reshape(-1, 2)
+    geom = grid.geometry
+    ends = [tuple(int(v) for v in geom.world_to_cell(chain[0])), tuple(int(v) for v in geom.world_to_cell(chain[-1]))]
+    keep, i = [0], 0
+    while i < len(chain) - 1:
+        j = i + 1
+        while j + 1 < len(chain) and segment_clear(grid, chain[i], chain[j + 1], allow_cells=ends):
+            j += 1
+        keep.append(j)
+        i = j
+    return keep
+
+
+def resample(track, spacing_m: float) -> np.ndarray:
+    """Points of a polyline (K, 2) about ``spacing_m`` apart, its ends kept."""
+    track = np.asarray(track, dtype=float).reshape(-1, 2)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(track, axis=0).T))])
+    if s[-1] <= spacing_m:
+        return track[[0, -1]] if len(track) > 1 else track
+    n = int(math.ceil(s[-1] / spacing_m))
+    at = np.linspace(0.0, s[-1], n + 1)
+    return np.column_stack([np.interp(at, s, track[:, 0]), np.interp(at, s, track[:, 1])])
+
+
+def _repairs(chain, idx, acc, w, entry_xy, speed, model):
+    """Candidate (indices, acceptance) pairs for an entry on the leg toward ``idx[w]``.
+
+    Chain points inserted on that leg (the one nearest the entry, and a few spread along
+    it) or on the leg before (the aircraft lines up earlier); the corners at either end of
+    the leg moved one or two chain points along, or dropped; their turns started later or
+    earlier (acceptance distances scaled)."""
+    out = []
+
+    def inserts(lo, hi, most):
+        if hi - lo < 2:
+            return
+        inner = np.arange(lo + 1, hi)
+        pick = set(inner[np.unique(np.linspace(0, len(inner) - 1, min(most, len(inner))).round().astype(int))].tolist())
+        pick.add(int(inner[np.argmin(np.hypot(*(chain[inner] - entry_xy).T))]))
+        for j in sorted(pick):
+            out.append((sorted(idx + [int(j)]), acc))
+
+    inserts(idx[w - 1], idx[w], 6)
+    if w >= 2:
+        inserts(idx[w - 2], idx[w - 1], 3)
+    reach = min(model.wp_radius_m, model.l1_distance_m(speed))
+    for corner in (w - 1, w):
+        if not 1 <= corner < len(idx) - 1:
+            continue
+        i, lo, hi = idx[corner], idx[corner - 1], idx[corner + 1]
+        rest = idx[:corner] + idx[corner + 1:]
+        out.append((rest, acc))                                   # dropped
+        for step in (-2, -1, 1, 2):                                # moved along the chain
+            j = i + step
+            if lo < j < hi:
+                out.append((sorted(rest + [j]), {**{k: v for k, v in acc.items() if k != i}}))
+        now = acc.get(i, 0.0) or reach
+        for f in (0.25, 0.5, 1.5, 2.5):                            # its turn started later or earlier
+            a = float(min(max(round(now * f), 1.0), MAX_ACCEPTANCE_M))
+            if a != acc.get(i, 0.0):
+                out.append((idx, {**acc, i: a}))
+    return out

@@ -1,0 +1,224 @@
+"""The L1 flight model (planner/flight_model.py): closed forms, the simulator's flight, and fitted paths.
+
+The model is a point mass turning at the L1 demand through a lag; the simulator flies the
+same law through the paper's LQR heading loop. Tests: a straight leg and a steady turn in
+closed form, ArduPlane's switching rule, the model against the simulated aircraft on the
+same mission, and waypoints fitted so that the simulated flight stays out of blocked
+cells, on a hand-made corner and, as a property, on random maps of the paper's density.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from planner.flight_model import FIT_MARGIN_M, G0, L1Model, entries, fit_waypoints, fly_l1, resample, sight_keep
+from planner.grid import build_occupancy
+from planner.mission import PlannerConfig, turn_radius_m
+from planner.stat import StatPlanner
+from planner.waypoints import path_to_waypoints
+from vehicle_sim.scenario import parse_sim_scenario
+from vehicle_sim.world import World
+
+U, BANK = 25.0, 45.0
+STATION_M = 150.0                    # the safety record's on-station radius (vehicle_sim/safety.py)
+R = turn_radius_m(U, BANK)           # 63.7 m
+
+
+def _fly(wps, heading, **kw):
+    return fly_l1(np.asarray(wps, float), speed=U, bank_limit_deg=BANK, start_heading=heading, **kw)
+
+
+# -- closed forms ------------------------------------------------------------------------
+def test_a_straight_leg_is_flown_on_the_line_at_the_speed():
+    track = _fly([(0.0, 0.0), (0.0, 1000.0)], 0.0, goal_radius_m=10.0)
+    np.testing.assert_allclose(track.xy[:, 0], 0.0, atol=1e-9)
+    # Ends within one step of the goal radius: 990 m at 25 m/s.
+    assert len(track.xy) * track.dt_s == pytest.approx(990.0 / U, abs=2 * track.dt_s)
+    np.testing.assert_allclose(np.hypot(*np.diff(track.xy, axis=0).T), U * track.dt_s)
+
+
+def test_a_reversal_turns_at_the_bank_limit_radius_and_no_tighter():
+    # A waypoint straight behind: the demand saturates, the steady turn is R = u^2 / (g tan 45).
+    track = _fly([(0.0, 0.0), (0.0, -2000.0)], 0.0, model=L1Model(roll_lag_s=0.0, dt_s=0.05), max_time_s=20.0)
+    d = np.diff(track.xy, axis=0)
+    heading = np.unwrap(np.arctan2(d[:, 0], d[:, 1]))
+    rate = np.abs(np.diff(heading)) / track.dt_s
+    assert rate.max() == pytest.approx(G0 * math.tan(math.radians(BANK)) / U, rel=1e-3)
+    assert U / rate.max() == pytest.approx(R, rel=1e-3)
+
+
+def test_a_turning_aircraft_rolls_out_through_the_lag():
+    # Circling right at the bank limit when a straight mission arrives: the heading goes on
+    # turning right while the rate decays (time constant 1 s: at most tau * rate0 = 22.5
+    # degrees more), and the aircraft is carried right of the one that was not turning.
+    rate0 = U / R
+    lag = L1Model(roll_lag_s=1.0, dt_s=0.01)
+    track = _fly([(0.0, 0.0), (0.0, 5000.0)], 0.0, model=lag, start_turn_rate=rate0, max_time_s=3.0)
+    d = np.diff(track.xy, axis=0)
+    heading = np.degrees(np.arctan2(d[:, 0], d[:, 1]))
+    assert np.all(np.diff(heading[:50]) > 0)                 # still turning right for 0.5 s
+    assert 10.0 < heading.max() < math.degrees(rate0 * 1.0) + 0.5
+    still = _fly([(0.0, 0.0), (0.0, 5000.0)], 0.0, model=lag, max_time_s=3.0)
+    assert track.xy[-1, 0] > still.xy[-1, 0] + 5.0
+
+
+@pytest.mark.parametrize("turn_deg,expect_m", [(90.0, 90.0), (120.0, 90.0), (60.0, 60.0), (30.0, 30.0)])
+def test_a_waypoint_switches_at_the_turn_distance_or_at_its_own_acceptance(turn_deg, expect_m):
+    # ArduPlane: min(WP_RADIUS 90, L1 101 m) * turn / 90 deg, replaced by param2 when given.
+    a = math.radians(turn_deg)
+    wps = [(0.0, 0.0), (0.0, 600.0), (600.0 * math.sin(a), 600.0 + 600.0 * math.cos(a))]
+    model = L1Model(dt_s=0.01)
+    for acc, want in ((0.0, expect_m), (20.0, 20.0), (130.0, 130.0)):
+        track = _fly(wps, 0.0, model=model, acceptance_m=[0.0, acc, 0.0])
+        k = int(np.argmax(track.active == 2))
+        assert math.dist(track.xy[k], wps[1]) == pytest.approx(want, abs=U * model.dt_s + 0.01), (acc, want)
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ValueError):
+        _fly([(0.0, 0.0)], 0.0)
+    with pytest.raises(ValueError):
+        fly_l1([(0.0, 0.0), (1.0, 1.0)], speed=0.0, bank_limit_deg=45.0, start_heading=0.0)
+    with pytest.raises(ValueError):
+        L1Model(period_s=0.0)
+    grid = build_occupancy(parse_sim_scenario(_corner()).mission)
+    with pytest.raises(ValueError):
+        fit_waypoints(grid, [(0.0, 0.0), (1.0, 1.0)], [1], speed=U, bank_limit_deg=BANK, start_heading=0.0,
+                      goal_free_m=50.0)
+
+
+# -- the model against the simulated aircraft --------------------------------------------
+def _corner(guidance: str = "l1") -> dict:
+    # An L-shaped street 150 m wide (tests/lab/test_flown_corner.py's).
+    return {
+        "area": {"origin": {"lat": 33.2, "lon": -87.5}, "bounds_m": [0.0, 0.0, 1000.0, 1000.0], "cell_m": 25.0},
+        "obstacles": {"rects_m": [[0.0, 0.0, 1000.0, 50.0], [0.0, 200.0, 750.0, 1000.0], [900.0, 50.0, 1000.0, 1000.0],
+                                  [0.0, 50.0, 50.0, 200.0], [750.0, 950.0, 900.0, 1000.0]]},
+        "agents": [{"x": 100.0, "y": 125.0, "heading_deg": 90.0}],
+        "targets": [{"x": 825.0, "y": 875.0}],
+        "sensor": {"clutter_rate": 0.0},
+        "sim": {"guidance": guidance},
+    }
+
+
+def _sim_flight(data: dict, waypoints, acceptance=None, seconds: float = 90.0) -> np.ndarray:
+    """The simulator's aircraft (LQR heading loop, L1 guidance) on the mission, every 0.25 s."""
+    world = World(parse_sim_scenario(data), seed=1)
+    world.set_mission(0, np.asarray(waypoints)[1:], acceptance_m=None if acceptance is None else acceptance[1:])
+    out = [world.fleet.xy[0].copy()]
+    for k in range(int(seconds * 4)):          # bounded: 4 samples per simulated second
+        world.run_until((k + 1) * 0.25)
+        out.append(world.fleet.xy[0].copy())
+    return np.array(out)
+
+
+def _distance_to(track, points) -> np.ndarray:
+    """Distance from each of ``points`` (K, 2) to the polyline ``track`` (sampled densely)."""
+    return np.min(np.hypot(*(points[:, None, :] - track[None, :, :]).transpose(2, 0, 1)), axis=1)
+
+
+def test_the_model_flies_where_the_simulated_aircraft_flies():
+    # A route with turns of 90, 135 and 60 degrees; compared until the last leg's end.
+    wps = np.array([(100.0, 125.0), (700.0, 125.0), (700.0, 600.0), (350.0, 250.0), (350.0, 900.0)])
+    model = fly_l1(wps, speed=U, bank_limit_deg=BANK, start_heading=math.pi / 2, model=L1Model(dt_s=0.05))
+    sim = _sim_flight({**_corner(), "obstacles": {}}, wps, seconds=len(model.xy) * 0.05)
+    dense = resample(model.xy, 1.0)
+    dev = _distance_to(dense, sim[: int(len(model.xy) * 0.05 / 0.25)])
+    # Measured: 3.5 m at most (the lag stands in for the LQR loop); the fit's margin is 5 m.
+    assert dev.max() < FIT_MARGIN_M, dev.max()
+
+
+# -- fitted waypoints ---------------------------------------------------------------------
+def _corner_plan(model: str):
+    sc = parse_sim_scenario(_corner())
+    grid = build_occupancy(sc.mission)
+    planner = StatPlanner(grid, PlannerConfig(path_model=model), workers=1)
+    (plan,) = planner.plan(np.array([[100.0, 125.0]]), np.array([[825.0, 875.0]]), headings=[math.pi / 2],
+                           turn_radius_m=[R], speeds=[U]).assignments
+    return grid, plan
+
+
+def _transit_hits(grid, xy, goal, free_m=150.0) -> int:
+    """Samples inside blocked cells farther than ``free_m`` from the goal."""
+    far = np.hypot(*(xy - goal).T) > free_m
+    rc = grid.geometry.world_to_cell(xy[far])
+    return int(grid.blocked[rc[:, 0], rc[:, 1]].sum())
+
+
+def test_the_grid_corner_is_predicted_into_the_block_and_the_fitted_mission_is_flown_clear():
+    grid, grid_plan = _corner_plan("grid")
+    goal = np.array([825.0, 875.0])
+    predicted = _fly(grid_plan.waypoints, math.pi / 2, acceptance_m=np.zeros(len(grid_plan.waypoints)))
+    assert entries(grid, predicted, goal_xy=goal, goal_free_m=50.0).any()
+    assert _transit_hits(grid, _sim_flight(_corner(), grid_plan.waypoints, np.zeros(len(grid_plan.waypoints))),
+                         goal) > 0
+    _, plan = _corner_plan("fitted")
+    assert plan.source.startswith("fitted") and plan.flyable is True
+    assert plan.acceptance_m.shape == (len(plan.waypoints),) and np.all(plan.acceptance_m <= 255)
+    assert _transit_hits(grid, _sim_flight(_corner(), plan.waypoints, plan.acceptance_m), goal) == 0
+
+
+def test_a_fit_that_cannot_clear_reports_the_leg_and_cell():
+    # A wall right across the street ahead, closer than the turn radius: no chain point helps.
+    data = _corner()
+    data["obstacles"]["rects_m"].append([200.0, 50.0, 225.0, 200.0])
+    grid = build_occupancy(parse_sim_scenario(data).mission)
+    chain = np.array([(100.0, 125.0), (180.0, 125.0)])
+    fit = fit_waypoints(grid, np.vstack([chain, [(300.0, 125.0)]]), [0, 2], speed=U, bank_limit_deg=BANK,
+                        start_heading=math.pi / 2, goal_free_m=10.0)
+    assert not fit.clear and fit.entry_cell == (5, 8) and fit.entry_leg == 0
+    assert math.isfinite(fit.first_entry_s)
+
+
+def _random_map(seed: int, heading_deg: float) -> tuple[dict, np.ndarray, np.ndarray]:
+    """A 2 x 1.5 km map of the paper's density (0.25 on 50 m cells), with the start and the
+    goal at the free cells of its second and second-last columns nearest the middle row."""
+    data = {
+        "area": {"origin": {"lat": 33.2, "lon": -87.5}, "bounds_m": [0.0, 0.0, 2000.0, 1500.0], "cell_m": 50.0},
+        "obstacles": {"random_density": 0.25, "seed": seed},
+        "agents": [{"x": 75.0, "y": 725.0, "heading_deg": heading_deg}],
+        "targets": [{"x": 1925.0, "y": 775.0}],
+        "sensor": {"clutter_rate": 0.0},
+        "sim": {"guidance": "l1"},
+    }
+    grid = build_occupancy(parse_sim_scenario(data).mission)
+    ends = []
+    for col in (1, grid.geometry.n_cols - 2):
+        free = np.flatnonzero(~grid.blocked[:, col])
+        row = int(free[np.argmin(np.abs(free - grid.geometry.n_rows // 2))])
+        ends.append(grid.geometry.cell_to_world(np.array([[row, col]]))[0])
+    data["agents"][0].update(x=float(ends[0][0]), y=float(ends[0][1]))
+    data["targets"][0].update(x=float(ends[1][0]), y=float(ends[1][1]))
+    return data, ends[0], ends[1]
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), heading_deg=st.floats(60.0, 120.0))
+def test_a_mission_fitted_clear_is_flown_clear_on_random_maps(seed, heading_deg):
+    """Property: on a random map of the paper's density, when the fit says the mission is
+    clear with its margin, the simulated aircraft (LQR loop, L1 guidance) flies it without
+    entering a blocked cell in transit (every 0.25 s sample farther than the safety record's
+    150 m from the goal checked, up to its closest approach)."""
+    data, start, goal = _random_map(seed, heading_deg)
+    grid = build_occupancy(parse_sim_scenario(data).mission)
+    rc = grid.geometry.world_to_cell(np.array([start, goal]))
+    path = StatPlanner(grid, PlannerConfig(), workers=1).fields.path(rc[0], rc[1])
+    # Maps that join no path, or whose mission no fit clears, are not what is tested
+    # (hypothesis fails the test if it has to discard too many of them).
+    assume(path.reachable)
+    chain = path_to_waypoints(grid, path.cells, start_xy=start, end_xy=goal, prune=False)
+    fit = fit_waypoints(grid, chain, sight_keep(grid, chain), speed=U, bank_limit_deg=BANK,
+                        start_heading=math.radians(heading_deg), goal_free_m=50.0)
+    assume(fit.clear)
+    flown = _sim_flight(data, fit.waypoints, fit.acceptance_m, seconds=len(fit.track.xy) * fit.track.dt_s + 5.0)
+    # Up to its closest approach to the goal, after which it circles there; in transit as
+    # the simulator's safety record counts it: farther than 150 m from the target (the
+    # approach's last turns, inside that, are flown less exactly than the model's).
+    d = np.hypot(*(flown - goal).T)
+    assert d.min() < 100.0, "the simulated aircraft did not reach the goal"
+    assert _transit_hits(grid, flown[: int(np.argmin(d)) + 1], goal, free_m=STATION_M) == 0

@@ -30,19 +30,19 @@ import numpy as np
 from . import _flight_kernel as k
 from . import _forward_search as fk
 from .grid import OccupancyGrid
+from .mission import G0
 
 __all__ = ["FittedPath", "FlownTrack", "FIT_MARGIN_M", "L1Model", "entries", "fit_waypoints", "fly_l1", "resample",
            "sight_keep"]
 
-G0 = 9.80665
-
 #: Acceptance distances are whole metres in ArduPlane (one byte of its command): 1-255.
 MAX_ACCEPTANCE_M = 255.0
 
-#: The fitted track keeps this far from blocked cells (m): the prediction's error against
-#: the simulated aircraft (paper airframe, LQR heading loop) is up to a few metres in
-#: transit (tests/planner/test_flight_model.py), and a track on a cell's edge enters it.
-FIT_MARGIN_M = 5.0
+#: The fitted track keeps this far from blocked cells (m), more than the prediction's error
+#: against the simulated aircraft (paper airframe, LQR heading loop), measured over 117
+#: missions fitted on random maps of the paper's density: median 3.0 m, 99th percentile
+#: 5.6 m, largest 9.1 m (docs/planner.md); a track on a cell's edge would enter it.
+FIT_MARGIN_M = 10.0
 
 
 @dataclass(frozen=True)
@@ -154,13 +154,17 @@ def entries(grid: OccupancyGrid, track: FlownTrack, *, goal_xy, goal_free_m: flo
 
     Exempt: samples within ``goal_free_m`` of ``goal_xy`` (the aircraft circles its
     target there) and the start's own cell (an aircraft that overshot into an obstacle
-    flies out of it).
+    flies out of it). The margin applies from twice its length away from the start: an
+    aircraft that starts beside an obstacle is not yet inside the margin it must keep.
     """
     geom = grid.geometry
     xy = track.xy
     ok_r, ok_c = (int(v) for v in geom.world_to_cell(xy[0]))
     uv = np.ascontiguousarray(geom.to_grid_units(xy))
-    hit = fk.points_hit(grid.cells_u8, uv, float(margin_m) / geom.cell_m, ok_r, ok_c)
+    hit = fk.points_hit(grid.cells_u8, uv, 0.0, ok_r, ok_c)
+    if margin_m > 0:
+        away = np.hypot(*(xy - xy[0]).T) > 2.0 * margin_m
+        hit |= away & fk.points_hit(grid.cells_u8, uv, float(margin_m) / geom.cell_m, ok_r, ok_c)
     hit &= np.hypot(*(xy - np.asarray(goal_xy, dtype=float)).T) > goal_free_m
     return hit
 
@@ -181,13 +185,20 @@ class FittedPath:
     clear : bool
         The predicted track enters no blocked cell in transit.
     entry_leg : int
-        Leg (``j``: waypoint ``j`` to ``j + 1``) of the first entry, -1 when clear.
+        Leg (``j``: waypoint ``j`` to ``j + 1``) of the first blocked cell entered (else of
+        the first sample too close, or of the miss), -1 when clear.
     entry_cell : (int, int) or None
-        The first blocked cell entered.
+        The first blocked cell entered, if any (outside the area: None).
     rounds : int
         Repairs kept.
     first_entry_s : float
         Predicted flight time (s) to the first entry; ``inf`` when clear.
+    missed_by_m : float or None
+        When the fit fails because the track passes its goal farther than ``arrive_m``:
+        by how much (m); then ``entry_cell`` is None.
+    margin_m : float
+        The clearance the fit asked for. A fit that is not clear, enters no cell and
+        misses nothing came closer than this to a blocked cell (``entry_cell`` None).
     """
 
     waypoints: np.ndarray
@@ -198,6 +209,8 @@ class FittedPath:
     entry_cell: tuple[int, int] | None
     rounds: int
     first_entry_s: float = math.inf
+    missed_by_m: float | None = None
+    margin_m: float = 0.0
 
     def better_than(self, other: "FittedPath") -> bool:
         """Clear beats not clear; between two that are not, the later first entry wins."""
@@ -206,7 +219,8 @@ class FittedPath:
 
 def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_deg: float, start_heading: float,
                   goal_free_m: float, model: L1Model | None = None, max_rounds: int = 40, origin=None,
-                  start_turn_rate: float = 0.0, margin_m: float = FIT_MARGIN_M) -> FittedPath:
+                  start_turn_rate: float = 0.0, margin_m: float = FIT_MARGIN_M,
+                  arrive_m: float | None = None) -> FittedPath:
     """Waypoints from ``chain`` whose predicted L1 track keeps out of blocked cells.
 
     Parameters
@@ -233,6 +247,10 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
         As in :func:`fly_l1`.
     margin_m : float
         Distance (m) the track keeps from blocked cells (:data:`FIT_MARGIN_M`).
+    arrive_m : float, optional
+        The track must pass within this distance (m) of the goal, or the fit counts it as
+        not clear there (the aircraft would miss its target and turn back); None: no
+        requirement (the flight ends ``min(goal_free_m, 50)`` from the goal).
 
     Returns
     -------
@@ -245,8 +263,9 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
         raise ValueError("keep must increase from 0 to len(chain) - 1")
     goal = chain[-1]
     acc: dict[int, float] = {}
+    stop_m = min(goal_free_m, 50.0) if arrive_m is None else float(arrive_m)
     fly = dict(speed=speed, bank_limit_deg=bank_limit_deg, start_heading=start_heading, model=model,
-               goal_radius_m=min(goal_free_m, 50.0), start_turn_rate=start_turn_rate)
+               goal_radius_m=stop_m, start_turn_rate=start_turn_rate)
     # Flown from the origin when there is one: the active waypoint indices are then one more.
     pre = np.empty((0, 2)) if origin is None else np.asarray(origin, dtype=float).reshape(1, 2)
     shift = len(pre)
@@ -256,6 +275,14 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
         if shift:
             track = FlownTrack(track.xy, track.active - shift, track.dt_s)
         hit = entries(grid, track, goal_xy=goal, goal_free_m=goal_free_m, margin_m=margin_m)
+        if arrive_m is not None:
+            # A track that passes the goal farther than arrive_m misses it: counted as an
+            # entry at its closest approach, so the last legs are repaired like any other.
+            d = np.hypot(*(track.xy - goal).T)
+            closest = int(np.argmin(d))
+            if d[closest] > arrive_m and not hit[: closest + 1].any():
+                hit = hit.copy()
+                hit[closest] = True
         first = int(np.argmax(hit)) if hit.any() else -1
         # Better: clear, then a later first entry, then fewer samples inside.
         return (first < 0, first if first >= 0 else len(hit), -int(hit.sum())), track, first
@@ -277,15 +304,20 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
         rounds += 1
     acceptance = np.array([acc.get(i, 0.0) for i in idx])
     acceptance[0] = 0.0
-    cell = None
-    leg = -1
+    cell, leg, missed = None, -1, None
     if first >= 0:
         leg = max(int(track.active[first]) - 1, 0)
-        xy = track.xy[first]
-        if grid.geometry.contains(xy[None, :])[0]:
-            cell = tuple(int(v) for v in grid.geometry.world_to_cell(xy))
+        inside = entries(grid, track, goal_xy=goal, goal_free_m=goal_free_m)
+        near = entries(grid, track, goal_xy=goal, goal_free_m=goal_free_m, margin_m=margin_m)
+        if inside.any():                       # the first blocked cell actually entered
+            i = int(np.argmax(inside))
+            leg = max(int(track.active[i]) - 1, 0)
+            if grid.geometry.contains(track.xy[i][None, :])[0]:
+                cell = tuple(int(v) for v in grid.geometry.world_to_cell(track.xy[i]))
+        elif not near[first]:                  # no entry, no margin: it misses its goal
+            missed = float(np.hypot(*(track.xy[first] - goal)))
     return FittedPath(chain[idx], acceptance, track, first < 0, leg, cell, rounds,
-                      math.inf if first < 0 else first * track.dt_s)
+                      math.inf if first < 0 else first * track.dt_s, missed, float(margin_m))
 
 
 def sight_keep(grid: OccupancyGrid, chain) -> list[int]:

@@ -33,10 +33,10 @@ import numpy as np
 from .assignment import assign_targets
 from .astar import GridPath
 from .cost_field import CostFieldCache, DistanceField
-from .flight_model import FIT_MARGIN_M, G0, fit_waypoints, resample, sight_keep
+from .flight_model import FIT_MARGIN_M, fit_waypoints, resample, sight_keep
 from .flyable import Flyability, LegIssue, check_flyable, forward_path, proximity_map
 from .grid import OccupancyGrid
-from .mission import PlannerConfig
+from .mission import G0, PlannerConfig
 from .waypoints import path_to_waypoints
 
 __all__ = ["AgentPlan", "Plan", "StatPlanner", "flyable_length_bound"]
@@ -60,6 +60,11 @@ SEARCH_LADDER = ((1.1, 1.0), (1.0, 0.0))
 #: Extra cost per metre flown against an obstacle (proximity 1), falling linearly to 0 a
 #: turn radius away: the forward path keeps to the middle of a street that has room.
 PROXIMITY_COST = 0.5
+
+#: A fitted path must be predicted to pass within this fraction of the acceptance radius of
+#: its aim point: a track that arrives at the edge of the radius misses a target that moved.
+ARRIVE_FRACTION = 0.5
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -252,7 +257,7 @@ class StatPlanner:
         keep = _indices_in(chain, pruned)
         bank = math.degrees(math.atan(speed * speed / (G0 * radius)))
         kw = dict(speed=speed, bank_limit_deg=bank, start_heading=heading, goal_free_m=self.config.acceptance_radius_m,
-                  origin=origin, start_turn_rate=rate)
+                  origin=origin, start_turn_rate=rate, arrive_m=ARRIVE_FRACTION * self.config.acceptance_radius_m)
         references = {"fitted": (chain, keep)}
 
         def forward():
@@ -283,9 +288,16 @@ class StatPlanner:
             if best is not None and best[0].clear:
                 break
         fit, source = best
-        issues = () if fit.clear else (LegIssue(fit.entry_leg, "the predicted L1 track enters blocked cell "
-                                                 f"{fit.entry_cell if fit.entry_cell else 'outside the area'}",
-                                                 fit.entry_cell),)
+        if fit.clear:
+            issues = ()
+        elif fit.missed_by_m is not None:
+            issues = (LegIssue(fit.entry_leg, f"the predicted L1 track passes its goal {fit.missed_by_m:.0f} m off"),)
+        elif fit.entry_cell is not None:
+            issues = (LegIssue(fit.entry_leg, f"the predicted L1 track enters blocked cell {fit.entry_cell}",
+                               fit.entry_cell),)
+        else:
+            close = f"comes within {fit.margin_m:.0f} m of a blocked cell or " if fit.margin_m > 0 else ""
+            issues = (LegIssue(fit.entry_leg, f"the predicted L1 track {close}leaves the area"),)
         check = Flyability(fit.clear, issues, radius)
         return AgentPlan(int(a), int(t), path, fit.waypoints, check, source, None, fit.acceptance_m)
 

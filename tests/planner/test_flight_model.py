@@ -16,9 +16,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from planner.flight_model import FIT_MARGIN_M, G0, L1Model, entries, fit_waypoints, fly_l1, resample, sight_keep
+from planner.flight_model import FIT_MARGIN_M, L1Model, entries, fit_waypoints, fly_l1, resample, sight_keep
 from planner.grid import build_occupancy
-from planner.mission import PlannerConfig, turn_radius_m
+from planner.mission import G0, PlannerConfig, turn_radius_m
 from planner.stat import StatPlanner
 from planner.waypoints import path_to_waypoints
 from vehicle_sim.scenario import parse_sim_scenario
@@ -171,8 +171,9 @@ def test_a_fit_that_cannot_clear_reports_the_leg_and_cell():
     chain = np.array([(100.0, 125.0), (180.0, 125.0)])
     fit = fit_waypoints(grid, np.vstack([chain, [(300.0, 125.0)]]), [0, 2], speed=U, bank_limit_deg=BANK,
                         start_heading=math.pi / 2, goal_free_m=10.0)
+    # The wall's cell at x = 200..225 m (col 8); the margin is crossed 10 m before it.
     assert not fit.clear and fit.entry_cell == (5, 8) and fit.entry_leg == 0
-    assert math.isfinite(fit.first_entry_s)
+    assert fit.first_entry_s == pytest.approx((190.0 - 100.0) / U, abs=0.25) and fit.margin_m == FIT_MARGIN_M
 
 
 def _random_map(seed: int, heading_deg: float) -> tuple[dict, np.ndarray, np.ndarray]:
@@ -197,7 +198,9 @@ def _random_map(seed: int, heading_deg: float) -> tuple[dict, np.ndarray, np.nda
     return data, ends[0], ends[1]
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# About one map in five has a mission the fit clears with its margin: the rest are filtered
+# (a run in which none is cleared fails as unsatisfiable).
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(seed=st.integers(0, 10_000), heading_deg=st.floats(60.0, 120.0))
 def test_a_mission_fitted_clear_is_flown_clear_on_random_maps(seed, heading_deg):
     """Property: on a random map of the paper's density, when the fit says the mission is
@@ -212,8 +215,9 @@ def test_a_mission_fitted_clear_is_flown_clear_on_random_maps(seed, heading_deg)
     # (hypothesis fails the test if it has to discard too many of them).
     assume(path.reachable)
     chain = path_to_waypoints(grid, path.cells, start_xy=start, end_xy=goal, prune=False)
+    # As the planner fits it: passing within 25 m of the goal (half the acceptance radius).
     fit = fit_waypoints(grid, chain, sight_keep(grid, chain), speed=U, bank_limit_deg=BANK,
-                        start_heading=math.radians(heading_deg), goal_free_m=50.0)
+                        start_heading=math.radians(heading_deg), goal_free_m=50.0, arrive_m=25.0)
     assume(fit.clear)
     flown = _sim_flight(data, fit.waypoints, fit.acceptance_m, seconds=len(fit.track.xy) * fit.track.dt_s + 5.0)
     # Up to its closest approach to the goal, after which it circles there; in transit as

@@ -61,6 +61,10 @@ SEARCH_LADDER = ((1.1, 1.0), (1.0, 0.0))
 #: turn radius away: the forward path keeps to the middle of a street that has room.
 PROXIMITY_COST = 0.5
 
+#: The forward search's track is fitted only when the grid chain's fit fails within this
+#: many seconds of flight (s): the start, where the heading the grid path ignores decides.
+FORWARD_WITHIN_S = 20.0
+
 #: A fitted path must be predicted to pass within this fraction of the acceptance radius of
 #: its aim point: a track that arrives at the edge of the radius misses a target that moved.
 ARRIVE_FRACTION = 0.5
@@ -272,9 +276,11 @@ class StatPlanner:
 
         # The first clear fit, with the margin, then without (dense fields leave no room for
         # it); else the one whose predicted first entry comes latest.
-        best = None
+        best, start_fails = None, False
         for margin in (FIT_MARGIN_M, 0.0):
             for source in ("fitted", "fitted-forward"):
+                if source == "fitted-forward" and not start_fails:
+                    continue            # the grid chain fails later on: the heading is not why
                 if source not in references:
                     references[source] = forward()
                 if references[source] is None:
@@ -283,6 +289,8 @@ class StatPlanner:
                 if fit.clear:
                     best = (fit, source)
                     break
+                if source == "fitted":
+                    start_fails = start_fails or fit.first_entry_s <= FORWARD_WITHIN_S
                 if margin == 0.0 and (best is None or fit.better_than(best[0])):
                     best = (fit, source)
             if best is not None and best[0].clear:

@@ -54,7 +54,8 @@ def initial_plan(scenario: Scenario, *, workers: int | None = None) -> InitialPl
     # From the launch headings, at each aircraft's turn radius: the first missions are
     # the flyable ones the station will send, with the same per-agent flyability report.
     plan = planner.plan(agent_xy, target_xy, headings=[a.heading_rad for a in scenario.mission.agents],
-                        turn_radius_m=[a.turn_radius_m for a in scenario.mission.agents])
+                        turn_radius_m=[a.turn_radius_m for a in scenario.mission.agents],
+                        speeds=[a.speed for a in scenario.mission.agents])
     if len(present) == len(targets):
         return InitialPlan(scenario, grid, plan)
     cost = np.full((len(agent_xy), len(targets)), np.inf)
@@ -73,7 +74,8 @@ def missions_of(ip: InitialPlan) -> dict[int, tuple[MissionItem, ...]]:
     out = {}
     for ap in ip.plan.assignments:
         out[ap.agent] = build_mission(mission.area.origin, ap.waypoints, alt_m=float(altitudes[ap.agent]),
-                                      acceptance_radius_m=ip.scenario.planner.acceptance_radius_m)
+                                      acceptance_radius_m=ip.scenario.planner.acceptance_radius_m,
+                                      waypoint_acceptance_m=ap.acceptance_m)
     return out
 
 

@@ -143,6 +143,8 @@ class Plan:
                 {"agent": a.agent, "target": a.target, "path_m": round(a.path_m, 3), "source": a.source,
                  "flyable": a.flyable,
                  **({"not_flyable": a.flyability.summary()} if a.flyable is False else {}),
+                 **({"acceptance_m": [round(float(v), 1) for v in a.acceptance_m]}
+                    if a.acceptance_m is not None else {}),
                  "waypoints": [[round(float(x), 3), round(float(y), 3)] for x, y in a.waypoints]}
                 for a in self.assignments
             ],
@@ -218,6 +220,8 @@ class StatPlanner:
         agent_xy, agent_rc = self._cells("agent", agent_xy)
         goal_xy, goal_rc = self._cells("goal", goal_xy)
         kinematic = headings is not None and turn_radius_m is not None
+        if kinematic and self.config.path_model == "fitted" and speeds is None:
+            raise ValueError('path_model "fitted" needs the agents\' speeds')
         if kinematic:
             headings = np.asarray(headings, dtype=float).reshape(len(agent_xy))
             radii = np.broadcast_to(np.asarray(turn_radius_m, dtype=float), (len(agent_xy),))

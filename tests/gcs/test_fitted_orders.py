@@ -75,3 +75,30 @@ def test_the_simulator_switches_on_a_given_acceptance_and_else_on_its_turn_dista
     route = world.navigator.routes[0]
     assert [p.acceptance_given for p in route] == [False, True, False]
     assert route[1].acceptance_m == 30.0 and route[0].acceptance_m == world.acceptance_m
+
+
+def test_the_plan_preview_fits_too_and_exports_each_waypoints_acceptance(write_scenario, tmp_path):
+    from gcs.plan_preview import export_missions, initial_plan
+
+    path, _ = fitted_brain(write_scenario)
+    ip = initial_plan(load_scenario(path), workers=1)
+    doc = ip.plan.to_json()
+    for a, entry in zip(ip.plan.assignments, doc["assignments"]):
+        assert a.source.startswith("fitted") and entry["source"] == a.source
+        assert entry["acceptance_m"] == [round(float(v), 1) for v in a.acceptance_m]
+    files = export_missions(ip, tmp_path)
+    for a, f in zip(ip.plan.assignments, files):
+        # QGC WPL 110: a header line, then seq, current, frame, command, param1..4, x, y, z, autocontinue.
+        rows = [line.split("\t") for line in f.read_text().splitlines()[1:]]
+        assert [float(r[5]) for r in rows[1:-1]] == [float(v) for v in a.acceptance_m[1:-1]]
+
+
+def test_a_fitted_plan_needs_the_speeds(write_scenario):
+    from planner.grid import build_occupancy
+    from planner.stat import StatPlanner
+
+    path, _ = fitted_brain(write_scenario)
+    sc = load_scenario(path)
+    planner = StatPlanner(build_occupancy(sc.mission), sc.planner, workers=1)
+    with pytest.raises(ValueError, match="speeds"):
+        planner.plan(np.array([[300.0, 300.0]]), np.array([[1700.0, 300.0]]), headings=[0.0], turn_radius_m=[60.0])

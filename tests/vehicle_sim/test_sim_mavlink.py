@@ -341,3 +341,26 @@ def test_set_message_interval_changes_stream_rates(scenario):
             assert len(stamps) > 10 and np.allclose(np.diff(stamps), 100, atol=1)
     finally:
         g.close()
+
+
+def test_a_waypoints_param2_is_its_own_acceptance_and_zero_leaves_the_turn_distance(scenario):
+    # ArduPlane's verify_nav_wp: param2 > 0 replaces the turn distance; 0 keeps it.
+    base = free_port_base(1)
+    g = gcs(base)
+    frame = scenario.mission.area.origin
+    try:
+        with SimThread(scenario, speedup=20.0, port_base=base) as sim:
+            wait_vehicle(g, 1)
+            loader = make_loader(frame, [(500.0, 400.0), (800.0, 700.0), (1100.0, 700.0)], home_xy=(100.0, 400.0))
+            loader.wp(2).param2 = 30.0
+            ack, _ = upload(g, 1, loader)
+            assert ack.type == mavlink.MAV_MISSION_ACCEPTED
+            assert command(g, 1, mavlink.MAV_CMD_MISSION_START, 0, 0).result == mavlink.MAV_RESULT_ACCEPTED
+            deadline = time.monotonic() + 5.0
+            while not sim.world.navigator.routes[0] and time.monotonic() < deadline:
+                time.sleep(0.05)
+            route = sim.world.navigator.routes[0]
+            assert [p.seq for p in route] == [1, 2, 3]
+            assert [p.acceptance_given for p in route[:2]] == [False, True] and route[1].acceptance_m == 30.0
+    finally:
+        g.close()

@@ -11,7 +11,10 @@ cells as the aircraft would fly them (:func:`planner.flyable.check_flyable`) and
 says, per agent, whether they are flyable and why not. Under ``path_model = "flyable"``
 an agent whose grid path fails the check gets a path searched forward from its position
 and heading with turns it can fly (:func:`planner.flyable.forward_path`, steered by the
-same target field) when one is found.
+same target field) when one is found. Under ``path_model = "fitted"`` (with the agents'
+speeds too) each grid path's waypoints and acceptance distances are fitted to ArduPlane's
+L1 flight as :mod:`planner.flight_model` predicts it from the aircraft's state, and that
+prediction is the check.
 
 The cost matrix stays the grid's exact shortest-path lengths: the assignment needs all
 ``N x M`` pairs within milliseconds, and a forward search per pair costs a hundred times
@@ -33,7 +36,7 @@ import numpy as np
 from .assignment import assign_targets
 from .astar import GridPath
 from .cost_field import CostFieldCache, DistanceField
-from .flight_model import FIT_MARGIN_M, fit_waypoints, resample, sight_keep
+from .flight_model import FIT_MARGIN_M, fit_waypoints
 from .flyable import Flyability, LegIssue, check_flyable, forward_path, proximity_map
 from .grid import OccupancyGrid
 from .mission import G0, PlannerConfig
@@ -60,10 +63,6 @@ SEARCH_LADDER = ((1.1, 1.0), (1.0, 0.0))
 #: Extra cost per metre flown against an obstacle (proximity 1), falling linearly to 0 a
 #: turn radius away: the forward path keeps to the middle of a street that has room.
 PROXIMITY_COST = 0.5
-
-#: The forward search's track is fitted only when the grid chain's fit fails within this
-#: many seconds of flight (s): the start, where the heading the grid path ignores decides.
-FORWARD_WITHIN_S = 20.0
 
 #: A fitted path must be predicted to pass within this fraction of the acceptance radius of
 #: its aim point: a track that arrives at the edge of the radius misses a target that moved.
@@ -266,40 +265,13 @@ class StatPlanner:
         bank = math.degrees(math.atan(speed * speed / (G0 * radius)))
         kw = dict(speed=speed, bank_limit_deg=bank, start_heading=heading, goal_free_m=self.config.acceptance_radius_m,
                   origin=origin, start_turn_rate=rate, arrive_m=ARRIVE_FRACTION * self.config.acceptance_radius_m)
-        references = {"fitted": (chain, keep)}
-
-        def forward():
-            # The grid path ignores the heading; where its start cannot be flown (a reversal
-            # in a dense field), the forward search's track, which starts on it.
-            found = self._forward(start_xy, heading, goal_xy, self.grid.geometry.world_to_cell(goal_xy),
-                                  self.grid.geometry.world_to_cell(start_xy), radius)
-            if found is None:
-                return None
-            track = resample(found.track, 0.5 * self.grid.geometry.cell_m)
-            return track, sight_keep(self.grid, track)
-
-        # The first clear fit, with the margin, then without (dense fields leave no room for
-        # it); else the one whose predicted first entry comes latest.
-        best, start_fails = None, False
-        for margin in (FIT_MARGIN_M, 0.0):
-            for source in ("fitted", "fitted-forward"):
-                if source == "fitted-forward" and not start_fails:
-                    continue            # the grid chain fails later on: the heading is not why
-                if source not in references:
-                    references[source] = forward()
-                if references[source] is None:
-                    continue
-                fit = fit_waypoints(self.grid, *references[source], margin_m=margin, **kw)
-                if fit.clear:
-                    best = (fit, source)
-                    break
-                if source == "fitted":
-                    start_fails = start_fails or fit.first_entry_s <= FORWARD_WITHIN_S
-                if margin == 0.0 and (best is None or fit.better_than(best[0])):
-                    best = (fit, source)
-            if best is not None and best[0].clear:
-                break
-        fit, source = best
+        # Clear with the margin if it can be, else fitted without it (dense fields leave no
+        # room for it), reported with its first entry if still not clear. (Fitting the forward
+        # search's track where the grid chain's start fails cost 20-30 % more time to complete
+        # on the random maps for no fewer entries: measured, docs/planner.md.)
+        fit = fit_waypoints(self.grid, chain, keep, margin_m=FIT_MARGIN_M, **kw)
+        if not fit.clear:
+            fit = fit_waypoints(self.grid, chain, keep, margin_m=0.0, **kw)
         if fit.clear:
             issues = ()
         elif fit.missed_by_m is not None:
@@ -311,7 +283,7 @@ class StatPlanner:
             close = f"comes within {fit.margin_m:.0f} m of a blocked cell or " if fit.margin_m > 0 else ""
             issues = (LegIssue(fit.entry_leg, f"the predicted L1 track {close}leaves the area"),)
         check = Flyability(fit.clear, issues, radius)
-        return AgentPlan(int(a), int(t), path, fit.waypoints, check, source, None, fit.acceptance_m)
+        return AgentPlan(int(a), int(t), path, fit.waypoints, check, "fitted", None, fit.acceptance_m)
 
     def _forward(self, start_xy, heading: float, goal_xy, goal_rc, agent_rc, radius: float):
         """The forward search along :data:`SEARCH_LADDER`; the first flyable result, else None."""

@@ -129,8 +129,8 @@ def test_the_model_flies_where_the_simulated_aircraft_flies():
     sim = _sim_flight({**_corner(), "obstacles": {}}, wps, seconds=len(model.xy) * 0.05)
     dense = resample(model.xy, 1.0)
     dev = _distance_to(dense, sim[: int(len(model.xy) * 0.05 / 0.25)])
-    # Measured: 3.5 m at most (the lag stands in for the LQR loop); the fit's margin is 5 m.
-    assert dev.max() < FIT_MARGIN_M, dev.max()
+    # Measured: 3.5 m at most (the lag stands in for the LQR loop); the fit keeps 10 m off.
+    assert dev.max() < 5.0 < FIT_MARGIN_M, dev.max()
 
 
 # -- fitted waypoints ---------------------------------------------------------------------

@@ -296,16 +296,23 @@ class RunConfig:
         Mission time limit (s of simulated/feed time).
     seed : int
         Seed of the run's random streams (target draws, sensor noise, clutter, faults).
+    on_complete : {"loiter", "rtl"}
+        What the ground station has the vehicles do when the mission is complete:
+        ``"loiter"`` leaves each circling its target (its mission's last item);
+        ``"rtl"`` switches every vehicle it heard to RTL.
     """
 
     duration_s: float = 900.0
     seed: int = 1
+    on_complete: str = "loiter"
 
     def __post_init__(self) -> None:
         if not self.duration_s > 0:
             raise ValueError("duration_s must be > 0")
         if self.seed < 0:
             raise ValueError("seed must be >= 0")
+        if self.on_complete not in ON_COMPLETE:
+            raise ValueError(f"on_complete must be one of {ON_COMPLETE}")
 
 
 def parse_run_config(root: Table) -> RunConfig:
@@ -315,6 +322,7 @@ def parse_run_config(root: Table) -> RunConfig:
     cfg = RunConfig(
         duration_s=t.number("duration_s", defaults.duration_s, gt=0.0, max=7 * 86400.0),
         seed=t.integer("seed", defaults.seed, min=0, max=2**63 - 1),
+        on_complete=t.string("on_complete", defaults.on_complete, choices=ON_COMPLETE),
     )
     t.done()
     return cfg
@@ -323,6 +331,8 @@ def parse_run_config(root: Table) -> RunConfig:
 SPARE_AGENT_POLICIES = ("closest", "loiter")
 EXTRA_TARGET_POLICIES = ("optimal", "drop-farthest")
 PATH_MODELS = ("fitted", "flyable", "grid")
+#: ``[run] on_complete``: what the vehicles do once the mission is complete.
+ON_COMPLETE = ("loiter", "rtl")
 
 
 def parse_mission(root: Table) -> Mission:

@@ -13,7 +13,10 @@ from ..feeds import FEED_FORMATS
 if TYPE_CHECKING:
     from ..feeds.asterix import AsterixOptions
 
-__all__ = ["LiveOptions"]
+__all__ = ["ON_EXIT", "LiveOptions"]
+
+#: What the vehicles are told when a run stops before its mission is complete.
+ON_EXIT = ("leave", "loiter", "rtl")
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,10 @@ class LiveOptions:
         radar's ASTERIX CAT034/CAT048 (the scenario's ``[sensor] kind = "radar"``).
     asterix : gcs.feeds.AsterixOptions, optional
         How ASTERIX plots are grouped and decoded (default options).
+    on_exit : {"leave", "loiter", "rtl"}
+        When the run stops before the mission is complete (interrupted, wall timeout,
+        duration, feed ended): ``"leave"`` sends nothing (each vehicle flies on with its
+        mission), ``"loiter"`` and ``"rtl"`` switch every vehicle heard to that mode.
     """
 
     connect: tuple[str, ...]
@@ -73,6 +80,7 @@ class LiveOptions:
     health_period_s: float = 10.0
     feed_format: str = "json"
     asterix: AsterixOptions | None = None
+    on_exit: str = "leave"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "connect", tuple(self.connect))
@@ -87,3 +95,5 @@ class LiveOptions:
                 raise ValueError(f"{name} must be >= 0 s, got {v!r}")
         if self.feed_format not in FEED_FORMATS:
             raise ValueError(f"feed_format must be one of {FEED_FORMATS}, got {self.feed_format!r}")
+        if self.on_exit not in ON_EXIT:
+            raise ValueError(f"on_exit must be one of {ON_EXIT}, got {self.on_exit!r}")

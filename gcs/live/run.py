@@ -54,6 +54,13 @@ __all__ = ["LiveRun", "record_failed_start", "run_live"]
 TELEMETRY_PERIOD_S = 0.25
 #: How long (wall s) uploads still in flight at the end may finish, so the record says how.
 DRAIN_S = 3.0
+#: Wall seconds the end's mode changes may take, all vehicles together.
+END_ACTION_S = 5.0
+#: The mode each end choice switches the vehicles to (None: nothing is sent).
+END_MODES = {"leave": None, "loiter": "LOITER", "rtl": "RTL"}
+#: How the start line says each choice.
+END_WORDS = {"leave": "vehicles left in their missions", "loiter": "vehicles switched to LOITER",
+             "rtl": "vehicles switched to RTL"}
 
 
 @dataclass
@@ -239,6 +246,11 @@ class _Station:
     def discover(self) -> bool:
         """Wait until every scenario vehicle answered, ``discover_s`` passed, or the wall
         timeout; False when the wall timeout ended the run already."""
+        # Said first, so an operator knows before anything flies what an early stop will do.
+        done = "vehicles left circling their targets" if self.scenario.run.on_complete == "loiter" else \
+            END_WORDS[self.scenario.run.on_complete]
+        self.say(f"at the end: {done} when the mission is complete "
+                 f"([run] on_complete); {END_WORDS[self.options.on_exit]} if the run stops before (--on-exit)")
         deadline = self.clock() + min(self.options.discover_s, max(self.wall_left(), 0.0))
         while self.clock() < deadline and len(self._heard()) < self.n and not self.stopped():
             for e in self.hub.events():
@@ -434,11 +446,13 @@ class _Station:
 
     # -- the end --------------------------------------------------------------------------
     def finish(self) -> None:
-        """Let uploads in flight end, write the metrics, the end event and the report."""
+        """Let uploads in flight end, tell the vehicles how the run ended, write the
+        metrics, the end event and the report."""
         end = self.clock() + DRAIN_S
         while self.uploads.in_flight() and self.clock() < end:
             self.reap()
             time.sleep(0.05)
+        self.end_action()
         self.record_replans()
         self.run.heard = sorted(self.heard_ever)
         self.run.metrics = self.metrics()
@@ -452,6 +466,32 @@ class _Station:
         for w in self.run.metrics["warnings"]:
             self.say(f"warning: {w}")
         self.say(f"run ended ({self.run.ended_by}); report: {self.out / 'report.md'}")
+
+    def end_action(self) -> None:
+        """Switch every vehicle heard to the mode the run's end asks for: ``[run]
+        on_complete`` after a complete mission, ``--on-exit`` after any other end; nothing
+        for ``loiter`` on completion (each circles its target) or ``leave``."""
+        complete = self.run.ended_by == "mission complete"
+        choice = self.scenario.run.on_complete if complete else self.options.on_exit
+        mode = END_MODES[choice] if not (complete and choice == "loiter") else None
+        sysids = sorted(self.heard_ever)
+        if mode is None or not sysids or not self.hub.running:
+            return
+        why = f"[run] on_complete = {choice}" if complete else f"--on-exit {choice}"
+        futures = {s: self.hub.set_mode(s, mode) for s in sysids}
+        results = {}
+        deadline = self.clock() + END_ACTION_S
+        for s, f in futures.items():
+            try:
+                r = f.result(timeout=max(deadline - self.clock(), 0.0))
+                results[s] = "ok" if r.ok else (r.error or r.result)
+            except Exception as exc:   # noqa: BLE001 - a timeout or a closed link: reported, not raised
+                results[s] = f"no answer ({type(exc).__name__})"
+        self.rec.event("end_action", mode=mode, why=why, results={str(s): v for s, v in results.items()})
+        done = [f"v{s}" for s, v in results.items() if v == "ok"]
+        failed = [f"v{s}: {v}" for s, v in results.items() if v != "ok"]
+        self.say(f"end ({why}): {mode} accepted by {', '.join(done) or 'none'}"
+                 + (f"; not by {'; '.join(failed)}" if failed else ""))
 
     def metrics(self) -> dict:
         """The run's ``metrics.json`` (``live``)."""

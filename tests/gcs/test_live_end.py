@@ -66,3 +66,28 @@ def test_on_complete_is_checked_with_the_key_named(write_scenario):
     with pytest.raises(ScenarioError, match="on_complete"):
         parse_scenario(data)
     assert json.dumps(parse_scenario({**data, "run": {"duration_s": 10.0}}).run.on_complete) == '"loiter"'
+
+
+@pytest.mark.slow
+def test_a_complete_mission_with_on_complete_rtl_sends_its_vehicles_home(write_scenario, tmp_path):
+    path = write_scenario(agents=((100.0, 300.0),), targets=((700.0, 350.0, 0.0, 0.0),), density=0.0,
+                          duration=300.0)
+    path.write_text(path.read_text().replace("[run]\n", '[run]\non_complete = "rtl"\n', 1))
+    base, feed_port = free_port_base(1), free_udp_port()
+    out = tmp_path / "run"
+    sim = subprocess.Popen([sys.executable, "-m", "vehicle_sim.cli", str(path), "--speedup", "8", "--port-base",
+                            str(base), "--feed", f"127.0.0.1:{feed_port}", "--out", str(tmp_path / "sim"),
+                            "--duration", "300"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=ENV)
+    try:
+        run = subprocess.run([sys.executable, "-m", "lab.cli", "run", str(path), "--connect",
+                              f"udpin:127.0.0.1:{base}", "--feed-listen", f"127.0.0.1:{feed_port}", "--out",
+                              str(out), "--discover", "20", "--wall-timeout", "60"],
+                             capture_output=True, text=True, timeout=120, cwd=ROOT, env=ENV)
+        assert "vehicles switched to RTL when the mission is complete" in run.stdout
+        events = read_jsonl(out / "events.jsonl")
+        assert [e for e in events if e["kind"] == "end"][0]["ended_by"] == "mission complete"
+        (end,) = [e for e in events if e["kind"] == "end_action"]
+        assert end == {**end, "mode": "RTL", "why": "[run] on_complete = rtl", "results": {"1": "ok"}}
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)

@@ -177,6 +177,45 @@ def astar(blocked, start_r, start_c, goal_r, goal_c):
 
 # -- shortest-path field from one source (Dial's buckets, early exit) ------------------------
 @_jit
+def _flag_grid(blocked, goal_cells):
+    """The flag bytes of :func:`distance_field`, flat, with a blocked one-cell border, and
+    the number of distinct goal cells.
+
+    The border makes neighbours plain index offsets with no bounds tests, the inner loop's
+    main cost after the queue. One byte per cell keeps that loop on one array: bit 0
+    blocked, bit 1 settled, bit 2 goal; a cell is entered only when it has no bit 0 or 1.
+    """
+    n_rows, n_cols = blocked.shape
+    w = n_cols + 2
+    pad = np.ones((n_rows + 2) * w, dtype=np.uint8)
+    for r in range(n_rows):
+        base = (r + 1) * w + 1
+        for c in range(n_cols):
+            pad[base + c] = blocked[r, c]
+    remaining = 0
+    for i in range(goal_cells.shape[0]):
+        g = (goal_cells[i, 0] + 1) * w + goal_cells[i, 1] + 1
+        if not pad[g] & 4:
+            pad[g] |= 4
+            remaining += 1
+    return pad, remaining
+
+
+@_jit
+def _neighbour_offsets(w):
+    """Flat index offsets of the 8 neighbours on a grid ``w`` cells wide, and of the two
+    edge neighbours a diagonal move passes between (its row part and its column part)."""
+    off = np.empty(8, dtype=np.int64)
+    side_r = np.empty(8, dtype=np.int64)
+    side_c = np.empty(8, dtype=np.int64)
+    for kk in range(8):
+        off[kk] = _DR[kk] * w + _DC[kk]
+        side_r[kk] = _DR[kk] * w
+        side_c[kk] = _DC[kk]
+    return off, side_r, side_c
+
+
+@_jit
 def distance_field(blocked, src_r, src_c, goal_cells):
     """Exact 8-connected distances from ``(src_r, src_c)`` to every reachable cell.
 
@@ -199,36 +238,16 @@ def distance_field(blocked, src_r, src_c, goal_cells):
     complete : bool
         True when the search ran until the queue was empty (no early exit).
     """
-    # One compiled loop on purpose (about 120 lines): Dial's buckets, the neighbour
-    # expansion and the early exit share the bucket arrays in the hottest loop of planning.
+    # Dial's buckets, the neighbour expansion and the early exit share the bucket arrays
+    # in the hottest loop of planning, so they stay one compiled loop; the set-up is apart.
     n_rows, n_cols = blocked.shape
-    # Work on a copy with a blocked one-cell border: neighbours are then plain index
-    # offsets with no bounds tests, the inner loop's main cost after the queue.
     w = n_cols + 2
     n = (n_rows + 2) * w
-    pad = np.ones(n, dtype=np.uint8)
-    for r in range(n_rows):
-        base = (r + 1) * w + 1
-        for c in range(n_cols):
-            pad[base + c] = blocked[r, c]
-    off = np.empty(8, dtype=np.int64)
-    side_r = np.empty(8, dtype=np.int64)
-    side_c = np.empty(8, dtype=np.int64)
-    for kk in range(8):
-        off[kk] = _DR[kk] * w + _DC[kk]
-        side_r[kk] = _DR[kk] * w
-        side_c[kk] = _DC[kk]
+    pad, remaining = _flag_grid(blocked, goal_cells)
+    off, side_r, side_c = _neighbour_offsets(w)
     ns = np.full(n, UNREACHED, dtype=np.int32)
     nd = np.full(n, UNREACHED, dtype=np.int32)
     dist = np.full(n, np.inf)
-    # One flag byte per cell keeps the inner loop on one array: bit 0 blocked,
-    # bit 1 settled, bit 2 goal. A cell is entered only when its byte has no bit 0/1.
-    remaining = 0
-    for i in range(goal_cells.shape[0]):
-        g = (goal_cells[i, 0] + 1) * w + goal_cells[i, 1] + 1
-        if not pad[g] & 4:
-            pad[g] |= 4
-            remaining += 1
     early_exit = remaining > 0
     # Bucket ring as singly linked lists over one entry pool (a cell improves at most
     # 8 times, once per neighbour, so 8n + 1 entries always suffice).

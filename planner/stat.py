@@ -234,7 +234,7 @@ class StatPlanner:
             if not kinematic:
                 out.append(AgentPlan(int(a), int(t), path, wps))
                 continue
-            if self.config.path_model == "fitted" and speeds is not None:
+            if self.config.path_model == "fitted":
                 out.append(self._fitted(a, t, path, agent_xy[a], goal_xy[t], float(headings[a]), float(radii[a]),
                                         float(np.broadcast_to(speeds, (len(agent_xy),))[a]),
                                         None if origins is None else np.asarray(origins, dtype=float)[a],

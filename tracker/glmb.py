@@ -236,10 +236,9 @@ class GLMBFilter:
         list of TrackEstimate
             The estimates after the scan, sorted by label.
         """
-        # One function on purpose (about 160 lines): its numbered stages hand a dozen flat
-        # arrays (the hypotheses in compressed-row layout) to each other; split, each part
-        # would take and return most of them without becoming testable alone. The stages
-        # are tested through the filter against closed forms and exact enumeration.
+        # The numbered stages hand flat arrays (the hypotheses in compressed-row layout) to
+        # each other; the self-contained ones are module functions below. The whole is tested
+        # through the filter against closed forms and exact enumeration.
         t = float(t)
         if not math.isfinite(t):
             raise ValueError("t must be finite")
@@ -285,61 +284,20 @@ class GLMBFilter:
         problem = GibbsProblem(log_absent, log_miss, gate_ptr, g_meas, g_val, n_meas)
 
         # 3. Gibbs chains: each prior hypothesis's rows plus all birth rows.
-        n_hyp = self._log_w.shape[0]
-        sizes = np.diff(self._hyp_ptr)
-        new_ptr = self._hyp_ptr + np.arange(n_hyp + 1) * n_birth
-        hyp_rows = np.empty(int(new_ptr[-1]), dtype=np.int64)
-        hyp_of_entry = np.repeat(np.arange(n_hyp), sizes)
-        pos_in_hyp = np.arange(self._hyp_idx.shape[0]) - self._hyp_ptr[hyp_of_entry]
-        hyp_rows[new_ptr[hyp_of_entry] + pos_in_hyp] = self._hyp_idx
-        if n_birth:
-            birth_pos = (new_ptr[:-1] + sizes)[:, None] + np.arange(n_birth)[None, :]
-            hyp_rows[birth_pos.reshape(-1)] = np.tile(np.arange(n_surv, n_rows), n_hyp)
+        new_ptr, hyp_rows = _chain_rows(self._hyp_ptr, self._hyp_idx, n_surv, n_rows)
         sqrt_w = np.exp(0.5 * (self._log_w - np.max(self._log_w)))
         budgets = np.maximum(1, np.rint(cfg.gibbs_samples * sqrt_w / np.sum(sqrt_w))).astype(np.int64)
         assign, sample_hyp, sample_ptr, cost = sample(problem, new_ptr, hyp_rows, budgets, rng=self._rng)
 
-        # Component ids of the children: row * (M + 1) + association (0 = missed).
-        n_samples = sample_hyp.shape[0]
-        sample_of_entry = np.repeat(np.arange(n_samples), np.diff(sample_ptr))
-        slot = np.arange(assign.shape[0]) - sample_ptr[sample_of_entry]
-        entry_rows = hyp_rows[new_ptr[sample_hyp[sample_of_entry]] + slot]
-        ids = np.where(assign >= 0, entry_rows * (n_meas + 1) + assign, _SENTINEL)
-        width = int(np.max(np.diff(new_ptr))) if n_hyp else 0
-        keys = np.full((n_samples, max(width, 1)), _SENTINEL, dtype=np.int64)
-        keys[sample_of_entry, slot] = ids
-        keys.sort(axis=1)
-        present = keys != _SENTINEL
-        n_cols = max(1, int(np.max(np.sum(present, axis=1))) if n_samples else 0)
-        keys = keys[:, :n_cols]
+        keys = _sample_keys(assign, sample_hyp, sample_ptr, hyp_rows, new_ptr, n_meas)
 
-        # Distinct samples per parent, then merge children with equal component sets.
-        parent_keys = np.concatenate([sample_hyp[:, None], keys], axis=1)
-        _, first = group_rows(parent_keys)
-        child_log_w = self._log_w[sample_hyp[first]] + cost[first]
-        child_keys = keys[first]
-        finite = np.isfinite(child_log_w)
-        child_log_w, child_keys = child_log_w[finite], child_keys[finite]
-        if child_log_w.shape[0] == 0:
+        log_w, groups = _merge_children(self._log_w, sample_hyp, cost, keys)
+        if log_w.shape[0] == 0:
             self._reset_empty(t)
             return []
-        group_of, group_first = group_rows(child_keys)
-        groups = child_keys[group_first]
-        order = np.argsort(group_of, kind="stable")
-        starts = np.flatnonzero(np.r_[True, np.diff(group_of[order]) != 0])
-        log_w = np.logaddexp.reduceat(child_log_w[order], starts)
-        log_w -= logsumexp(log_w)
 
         # 4. Pruning and capping.
-        keep = np.flatnonzero(log_w >= math.log(cfg.hypothesis_threshold)) if cfg.hypothesis_threshold > 0 else np.arange(log_w.shape[0])
-        if keep.shape[0] == 0:
-            keep = np.array([int(np.argmax(log_w))])
-        if keep.shape[0] > cfg.max_hypotheses:
-            top = np.argpartition(-log_w[keep], cfg.max_hypotheses - 1)[: cfg.max_hypotheses]
-            keep = keep[top]
-        keep = keep[np.argsort(-log_w[keep], kind="stable")]
-        log_w = log_w[keep] - logsumexp(log_w[keep])
-        groups = groups[keep]
+        log_w, groups = _prune(log_w, groups, threshold=cfg.hypothesis_threshold, cap=cfg.max_hypotheses)
 
         # 5. Rebuild the component table from the components in use.
         held = groups != _SENTINEL
@@ -367,12 +325,7 @@ class GLMBFilter:
 
         # Association probability of each detection (for adaptive birth and two-filter use).
         w = np.exp(log_w)
-        entry_w = np.repeat(w, counts)
-        entry_meas = meas[new_idx]
-        used = entry_meas >= 0
-        self._assoc_prob = np.minimum(
-            1.0, np.bincount(entry_meas[used], weights=entry_w[used], minlength=n_meas)
-        )
+        self._assoc_prob = _association_probability(w, counts, meas[new_idx], n_meas)
         if self._adaptive is not None:
             birth_xy, birth_cov = model.birth_positions(z)
             self._pending = self._adaptive.propose(birth_xy, self._assoc_prob, covariances=birth_cov)
@@ -394,3 +347,85 @@ class GLMBFilter:
         self._time = t
         self._scan += 1
         self._estimates = []
+
+
+# -- stages of GLMBFilter.step ------------------------------------------------------------
+def _chain_rows(hyp_ptr, hyp_idx, n_surv: int, n_rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of each Gibbs chain in compressed-row layout: every prior hypothesis's
+    surviving rows followed by all birth rows ``n_surv .. n_rows - 1``.
+
+    Returns ``(new_ptr (H + 1,), hyp_rows)``, chain ``h`` being
+    ``hyp_rows[new_ptr[h]:new_ptr[h + 1]]``.
+    """
+    n_hyp = hyp_ptr.shape[0] - 1
+    n_birth = n_rows - n_surv
+    sizes = np.diff(hyp_ptr)
+    new_ptr = hyp_ptr + np.arange(n_hyp + 1) * n_birth
+    hyp_rows = np.empty(int(new_ptr[-1]), dtype=np.int64)
+    hyp_of_entry = np.repeat(np.arange(n_hyp), sizes)
+    pos_in_hyp = np.arange(hyp_idx.shape[0]) - hyp_ptr[hyp_of_entry]
+    hyp_rows[new_ptr[hyp_of_entry] + pos_in_hyp] = hyp_idx
+    if n_birth:
+        birth_pos = (new_ptr[:-1] + sizes)[:, None] + np.arange(n_birth)[None, :]
+        hyp_rows[birth_pos.reshape(-1)] = np.tile(np.arange(n_surv, n_rows), n_hyp)
+    return new_ptr, hyp_rows
+
+
+def _sample_keys(assign, sample_hyp, sample_ptr, hyp_rows, new_ptr, n_meas: int) -> np.ndarray:
+    """Each Gibbs sample's child components as sorted ids, one row per sample, padded with
+    the sentinel: ``row * (M + 1) + association`` (association 0 = missed), the rows a
+    sample leaves absent dropped."""
+    n_samples = sample_hyp.shape[0]
+    sample_of_entry = np.repeat(np.arange(n_samples), np.diff(sample_ptr))
+    slot = np.arange(assign.shape[0]) - sample_ptr[sample_of_entry]
+    entry_rows = hyp_rows[new_ptr[sample_hyp[sample_of_entry]] + slot]
+    ids = np.where(assign >= 0, entry_rows * (n_meas + 1) + assign, _SENTINEL)
+    width = int(np.max(np.diff(new_ptr))) if new_ptr.shape[0] > 1 else 0
+    keys = np.full((n_samples, max(width, 1)), _SENTINEL, dtype=np.int64)
+    keys[sample_of_entry, slot] = ids
+    keys.sort(axis=1)
+    present = keys != _SENTINEL
+    n_cols = max(1, int(np.max(np.sum(present, axis=1))) if n_samples else 0)
+    return keys[:, :n_cols]
+
+
+def _merge_children(prior_log_w, sample_hyp, cost, keys) -> tuple[np.ndarray, np.ndarray]:
+    """Child hypotheses: the distinct samples of each parent, weighted by the parent's
+    weight and the sample's cost, then children with equal component sets merged (weights
+    summed) and normalised; returns ``(log_w (C,), groups (C, K))``, empty when no child
+    has a finite weight."""
+    parent_keys = np.concatenate([sample_hyp[:, None], keys], axis=1)
+    _, first = group_rows(parent_keys)
+    child_log_w = prior_log_w[sample_hyp[first]] + cost[first]
+    child_keys = keys[first]
+    finite = np.isfinite(child_log_w)
+    child_log_w, child_keys = child_log_w[finite], child_keys[finite]
+    if child_log_w.shape[0] == 0:
+        return child_log_w, child_keys
+    group_of, group_first = group_rows(child_keys)
+    order = np.argsort(group_of, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(group_of[order]) != 0])
+    log_w = np.logaddexp.reduceat(child_log_w[order], starts)
+    return log_w - logsumexp(log_w), child_keys[group_first]
+
+
+def _prune(log_w, groups, *, threshold: float, cap: int) -> tuple[np.ndarray, np.ndarray]:
+    """Hypotheses with weight at least ``threshold`` (0: all; the best one if none), at most
+    ``cap`` of them, heaviest first and renormalised; returns ``(log_w, groups)``."""
+    keep = np.flatnonzero(log_w >= math.log(threshold)) if threshold > 0 else np.arange(log_w.shape[0])
+    if keep.shape[0] == 0:
+        keep = np.array([int(np.argmax(log_w))])
+    if keep.shape[0] > cap:
+        top = np.argpartition(-log_w[keep], cap - 1)[:cap]
+        keep = keep[top]
+    keep = keep[np.argsort(-log_w[keep], kind="stable")]
+    return log_w[keep] - logsumexp(log_w[keep]), groups[keep]
+
+
+def _association_probability(w, counts, entry_meas, n_meas: int) -> np.ndarray:
+    """Probability (M,) that each detection is associated with some track: the weight of
+    the hypotheses that use it (``entry_meas``: each hypothesis entry's detection, -1 for a
+    miss; ``counts``: entries per hypothesis)."""
+    entry_w = np.repeat(w, counts)
+    used = entry_meas >= 0
+    return np.minimum(1.0, np.bincount(entry_meas[used], weights=entry_w[used], minlength=n_meas))

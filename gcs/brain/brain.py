@@ -142,12 +142,10 @@ class Brain:
         # Turn rate from successive headings (rad/s), for the flight prediction of the next
         # mission: an aircraft circling when it arrives rolls out first.
         last = self._last_heading.get(state.agent)
-        if last is not None and 0.0 < state.t - last[0] <= 2.0:
-            dh = math.remainder(state.heading - last[1], 2.0 * math.pi)
-            self._turn_rate[state.agent] = dh / (state.t - last[0])
-        elif last is None or state.t - last[0] > 2.0:
-            self._turn_rate[state.agent] = 0.0
-        if last is None or state.t > last[0]:
+        if last is None or state.t > last[0]:          # a repeated or older report changes nothing
+            dt = math.inf if last is None else state.t - last[0]
+            self._turn_rate[state.agent] = (math.remainder(state.heading - last[1], 2.0 * math.pi) / dt
+                                            if dt <= 2.0 else 0.0)
             self._last_heading[state.agent] = (state.t, state.heading)
         if state.agent in self.lost:
             self.lost.discard(state.agent)  # it is back; the next check plans it in

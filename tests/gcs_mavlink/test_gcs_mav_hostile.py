@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from gcs.mavlink import (DuplicateSysid, LinkLost, Mavlink1Peer, MavlinkHub, VehicleDiscovered)
+from gcs.mavlink.results import MissionTransferError
 from gcs.mavlink._pymavlink import mavlink as m2
 from pymavlink.dialects.v10 import ardupilotmega as m1
 from pymavlink.dialects.v20 import ardupilotmega as reference_dialect
@@ -380,7 +381,15 @@ def test_thirty_percent_packet_loss_every_mission_arrives_intact(tmp_path):
         assert sum(r.retries for r in res.values()) > 0
         assert sum(r.rerequests for r in res.values()) > 0
         for s, items in missions.items():
-            got = hub.download_mission(s).result(timeout=30.0)
+            # One download gives up after 6 lost exchanges in a row (at 30 % loss each way,
+            # about 2 % of them); like the hub's verify, the check tries up to three.
+            for attempt in range(3):
+                try:
+                    got = hub.download_mission(s).result(timeout=30.0)
+                    break
+                except MissionTransferError:
+                    if attempt == 2:
+                        raise
             assert wire_keys(got) == wire_keys(items)
             stored = sim.rt.vehicles[s - 1].missions.items(0)
             assert [(it.x, it.y, it.command) for it in stored] == [(i.lat_e7, i.lon_e7, i.command) for i in items]

@@ -4,14 +4,18 @@ Threads
     One background I/O thread (``start()``) owns every socket and every protocol state
     machine: it reads all links with a selector, sends the 1 Hz GCS HEARTBEAT, detects
     link loss, and runs the mission and command transactions
-    (:mod:`gcs.mavlink.mission_client`, :mod:`gcs.mavlink.commands`) of all vehicles
-    at once. Public methods are thread-safe: they queue a transaction and return a
+    (:mod:`gcs.mavlink.mission_client`, :mod:`gcs.mavlink.commands`) and the parameter
+    transactions (:mod:`gcs.mavlink.param_client`) of all vehicles at once. Public methods are thread-safe: they queue a transaction and return a
     ``concurrent.futures.Future``, or read a snapshot under a lock.
 Vehicles
     A vehicle is a sysid whose flight controller sends HEARTBEAT (other GCSs, gimbals,
     cameras, companion computers are ignored). Its messages are taken from that
     component only; messages addressed (``target_system``/``target_component``) to
     another system or component are not acted on.
+Parameters
+    Every ``PARAM_VALUE`` a vehicle sends (in a fetch, an answer to another ground station,
+    a change it announces) updates that vehicle's parameter cache (``parameters(sysid)``);
+    one that cannot be decoded is counted in ``param_rejects`` and dropped.
 Routing
     Replies go to the link and address each sysid was last heard from, so one server port
     shared by many vehicles works (see :mod:`gcs.mavlink.links`).
@@ -44,6 +48,8 @@ from .commands import Command, mode_command, mode_names
 from .events import DuplicateSysid, ItemReached, LinkLost, LinkRestored, Mavlink1Peer, StatusText, VehicleDiscovered
 from .links import Link, LinkStats, open_link, parse_url
 from .mission_client import ClearMission, DownloadMission, SetCurrent, UploadMission
+from .param_client import FetchParameters, ParamSetResult, ParamTimeouts, ReadParameter, SetParameter, parse_param_value
+from .param_values import ParamValue, ParamValueError, bytewise_for
 from .results import CommandResult, CommandTimeouts, MissionTimeouts
 from .signing import LinkSigner, SigningConfig, SigningState
 from .tlog import TlogRecorder
@@ -54,6 +60,8 @@ __all__ = ["MavlinkHub"]
 
 log = logging.getLogger("gcs.mavlink")
 
+#: Transaction lanes of a vehicle: one operation of each kind at a time.
+LANES = ("mission", "command", "param")
 #: Longest sleep of the I/O loop: bounds the lateness of every timer.
 MAX_SLEEP_S = 0.05
 TLOG_FLUSH_S = 1.0
@@ -92,6 +100,7 @@ class MavlinkHub:
         GCS HEARTBEAT period.
     mission_timeouts : MissionTimeouts
     command_timeouts : CommandTimeouts
+    param_timeouts : ParamTimeouts
     mavlink1_grace_s : float
         How long a vehicle may speak MAVLink 1 before it is reported.
     origin : planner.geodesy.LocalFrame, optional
@@ -107,7 +116,8 @@ class MavlinkHub:
     def __init__(self, urls: list[str], *, source_system: int = 255, source_component: int = 190,
                  tlog_dir: Path | None = None, link_timeout_s: float = 3.5, heartbeat_period_s: float = 1.0,
                  mission_timeouts: MissionTimeouts = MissionTimeouts(),
-                 command_timeouts: CommandTimeouts = CommandTimeouts(), mavlink1_grace_s: float = 2.5,
+                 command_timeouts: CommandTimeouts = CommandTimeouts(),
+                 param_timeouts: ParamTimeouts = ParamTimeouts(), mavlink1_grace_s: float = 2.5,
                  origin=None, signing: SigningConfig | None = None) -> None:
         urls = list(urls)
         if not urls:
@@ -128,6 +138,7 @@ class MavlinkHub:
         self.heartbeat_period_s = float(heartbeat_period_s)
         self.mission_timeouts = mission_timeouts
         self.command_timeouts = command_timeouts
+        self.param_timeouts = param_timeouts
         self.mavlink1_grace_s = float(mavlink1_grace_s)
         self.origin = origin
         if signing is not None and not isinstance(signing, SigningConfig):
@@ -154,6 +165,8 @@ class MavlinkHub:
         self._other_gcs: set[int] = set()
         self.errors = 0
         self.foreign_messages = 0
+        #: PARAM_VALUE messages dropped as undecodable (bad name, type or value).
+        self.param_rejects = 0
 
     # -- life cycle ----------------------------------------------------------------------
     def start(self) -> "MavlinkHub":
@@ -338,6 +351,37 @@ class MavlinkHub:
     def set_current(self, sysid: int, seq: int) -> Future:
         """Future[CommandResult] of ``MISSION_SET_CURRENT``, confirmed by ``MISSION_CURRENT``."""
         return self._submit(SetCurrent(sysid, seq, timeouts=self.mission_timeouts))
+
+    # -- parameters ----------------------------------------------------------------------
+    def fetch_parameters(self, sysid: int) -> Future:
+        """Future[ParamFetch]: every parameter of the vehicle (:class:`FetchParameters`)."""
+        return self._submit(FetchParameters(sysid, timeouts=self.param_timeouts))
+
+    def read_parameter(self, sysid: int, name: str) -> Future:
+        """Future[ParamSetResult] of one ``PARAM_REQUEST_READ`` by name."""
+        return self._submit(ReadParameter(sysid, name, timeouts=self.param_timeouts))
+
+    def set_parameter(self, sysid: int, name: str, value: float, *, param_type: int | None = None) -> Future:
+        """Future[ParamSetResult] of one ``PARAM_SET``.
+
+        ``param_type`` defaults to the type the vehicle reported for ``name`` (fetch or read
+        it first); without either the set is not sent (``UNKNOWN_TYPE``).
+        """
+        if param_type is None:
+            known = self.parameters(sysid).get(name)
+            if known is None:
+                return self._done(ParamSetResult(ok=False, name=name, result="UNKNOWN_TYPE", requested=float(value),
+                                                 error=f"vehicle {sysid}: {name} not fetched yet; its type is "
+                                                       "unknown (fetch or read it, or pass param_type)",
+                                                 sysid=int(sysid)))
+            param_type = known.param_type
+        return self._submit(SetParameter(sysid, name, value, param_type, timeouts=self.param_timeouts))
+
+    def parameters(self, sysid: int) -> dict[str, ParamValue]:
+        """The vehicle's parameters as last reported, by name (empty before any arrived)."""
+        with self._lock:
+            v = self._vehicles.get(int(sysid))
+            return {} if v is None else dict(v.params)
 
     # -- commands ------------------------------------------------------------------------
     def command_long(self, sysid: int, command: int, params=(), *, label: str | None = None) -> Future:
@@ -525,6 +569,8 @@ class MavlinkHub:
         elif t == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
             self._events.append(StatusText(src, text.rstrip("\0"), int(msg.severity)))
+        elif t == "PARAM_VALUE":
+            self._cache_param(v, msg)
         ts = getattr(msg, "target_system", None)
         if ts is not None and ts not in (0, self.source_system):
             self.foreign_messages += 1
@@ -533,7 +579,7 @@ class MavlinkHub:
         if tc is not None and ts not in (None, 0) and tc not in (0, self.source_component):
             self.foreign_messages += 1
             return
-        for lane in ("mission", "command"):
+        for lane in LANES:
             q = self._lanes.get((src, lane))
             if q:
                 tx = q[0]
@@ -544,6 +590,15 @@ class MavlinkHub:
                     tx.reject(exc)
                 if tx.finished:
                     self._next_in_lane(src, lane, now)
+
+    def _cache_param(self, v: VehicleRecord, msg) -> None:
+        try:
+            pv = parse_param_value(msg, bytewise=bytewise_for(v.autopilot))
+        except ParamValueError:
+            self.param_rejects += 1   # the fetch in progress, if any, reports why
+            return
+        with self._lock:
+            v.params[pv.name] = pv
 
     def _discover(self, link: Link, peer, msg, now: float) -> VehicleRecord:
         src = msg.get_srcSystem()

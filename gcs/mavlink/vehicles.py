@@ -118,6 +118,8 @@ class VehicleRecord:
     #: endpoint name -> monotonic time of the last autopilot heartbeat from it
     endpoints: dict[str, float] = field(default_factory=dict)
     duplicate_reported: bool = False
+    #: name -> ParamValue, the last value heard of each parameter
+    params: dict = field(default_factory=dict)
 
     def update(self, msg) -> None:
         """Fold one telemetry message into the state."""

@@ -17,7 +17,7 @@ from planner.grid import OccupancyGrid, build_occupancy
 from planner.mission import agent_altitudes
 from planner.stat import Plan, StatPlanner
 
-from .missions.items import MissionItem, build_mission
+from .missions.items import MissionItem, build_mission, waypoint_param2
 from .missions.wpl import write_wpl
 from .scenario import Scenario
 
@@ -73,9 +73,13 @@ def missions_of(ip: InitialPlan) -> dict[int, tuple[MissionItem, ...]]:
     altitudes = agent_altitudes(mission, ip.scenario.planner)
     out = {}
     for ap in ip.plan.assignments:
+        pc = ip.scenario.planner
+        # No vehicle is asked here: its own waypoint radius is unknown.
+        param2 = waypoint_param2(len(ap.waypoints), order_acceptance_m=ap.acceptance_m,
+                                 waypoint_radius_m=pc.waypoint_radius_m, acceptance_radius_m=pc.acceptance_radius_m,
+                                 vehicle_radius_known=False)
         out[ap.agent] = build_mission(mission.area.origin, ap.waypoints, alt_m=float(altitudes[ap.agent]),
-                                      acceptance_radius_m=ip.scenario.planner.acceptance_radius_m,
-                                      waypoint_acceptance_m=ap.acceptance_m)
+                                      acceptance_radius_m=pc.acceptance_radius_m, waypoint_acceptance_m=param2)
     return out
 
 

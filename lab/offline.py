@@ -20,6 +20,7 @@ import numpy as np
 
 from gcs.brain import Brain, BrainConfig, ScanInput, VehicleState
 from gcs.brain.records import PolarPlots
+from gcs.missions import waypoint_param2
 from gcs.runfolder import RunRecord, mission_event, order_churn, replan_event, track_line
 from gcs.scenario import Scenario, load_scenario
 from planner.mission import agent_altitudes
@@ -142,9 +143,13 @@ class _Lockstep:
             if self.world.agent_alive[o.agent]:
                 # Item 0 of a mission is home, not flown: the world takes items 1.. .
                 kw = {} if o.loiter_radius_m is None else {"loiter_radius_m": float(o.loiter_radius_m)}
-                # What the live ground station writes into param2 (gcs/missions/items.py).
-                kw["acceptance_m"] = (self.sc.planner.acceptance_radius_m if o.acceptance_m is None
-                                      else o.acceptance_m[1:])
+                # What the live ground station writes into param2 (gcs/missions/items.py), for
+                # a vehicle whose parameters it has not read (the offline brain reads none).
+                pc = self.sc.planner
+                kw["acceptance_m"] = waypoint_param2(len(o.waypoints), order_acceptance_m=o.acceptance_m,
+                                                     waypoint_radius_m=pc.waypoint_radius_m,
+                                                     acceptance_radius_m=pc.acceptance_radius_m,
+                                                     vehicle_radius_known=False)[1:]
                 self.world.set_mission(o.agent, o.waypoints[1:], alt_m=float(self.altitudes[o.agent]), **kw)
             self.run.orders.append(o)
             self.run.events.append(mission_event(o))

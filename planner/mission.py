@@ -220,7 +220,14 @@ class PlannerConfig:
     move_threshold_m : float
         Replan when a target moved at least this far since the last plan (paper: 50 m).
     acceptance_radius_m : float
-        Waypoint acceptance radius written into each mission item (m).
+        Capture radius (m): an agent this close to its target has reached it. Also each
+        waypoint's acceptance radius where the vehicle's own is not known.
+    waypoint_radius_m : float or None
+        The mission waypoints' acceptance radius (MAVLink ``param2``, m, 1 to 255).
+        ``None`` (TOML ``"vehicle"``, the default): each vehicle's own (``WP_RADIUS`` on
+        ArduPlane, ``NAV_ACC_RAD`` on PX4): ``param2`` is 0 once the ground station has
+        read the vehicle's parameters, ``acceptance_radius_m`` before that and offline.
+        Paths fitted to the flight model (``path_model = "fitted"``) carry their own.
     spare_agents : {"closest", "loiter"}
         More agents than targets: each spare agent goes to its closest target (paper),
         or loiters where it is.
@@ -260,6 +267,7 @@ class PlannerConfig:
     replan_period_s: float = 5.0
     move_threshold_m: float = 50.0
     acceptance_radius_m: float = 50.0
+    waypoint_radius_m: float | None = None
     spare_agents: str = "closest"
     extra_targets: str = "optimal"
     prune_waypoints: bool = True
@@ -278,6 +286,8 @@ class PlannerConfig:
             raise ValueError(f"extra_targets must be one of {EXTRA_TARGET_POLICIES}")
         if not (self.replan_period_s > 0 and self.move_threshold_m > 0 and self.acceptance_radius_m > 0):
             raise ValueError("replan_period_s, move_threshold_m and acceptance_radius_m must be > 0")
+        if self.waypoint_radius_m is not None and not 1.0 <= self.waypoint_radius_m <= 255.0:
+            raise ValueError("waypoint_radius_m must be in [1, 255] (MAVLink param2 in metres) or None")
         if not (0 <= self.path_clearance_m <= 1000 and self.search_budget >= 1):
             raise ValueError("path_clearance_m must be in [0, 1000] and search_budget >= 1")
         if not self.min_separation_m > 0:
@@ -376,6 +386,7 @@ def parse_planner_config(root: Table) -> PlannerConfig:
         replan_period_s=t.number("replan_period_s", defaults.replan_period_s, gt=0.0, max=3600.0),
         move_threshold_m=t.number("move_threshold_m", defaults.move_threshold_m, gt=0.0),
         acceptance_radius_m=t.number("acceptance_radius_m", defaults.acceptance_radius_m, gt=0.0, max=10000.0),
+        waypoint_radius_m=_waypoint_radius(t),
         spare_agents=t.string("spare_agents", defaults.spare_agents, choices=SPARE_AGENT_POLICIES),
         extra_targets=t.string("extra_targets", defaults.extra_targets, choices=EXTRA_TARGET_POLICIES),
         prune_waypoints=t.boolean("prune_waypoints", defaults.prune_waypoints),
@@ -387,6 +398,14 @@ def parse_planner_config(root: Table) -> PlannerConfig:
     )
     t.done()
     return cfg
+
+
+def _waypoint_radius(t: Table) -> float | None:
+    """``waypoint_radius_m``: a number of metres, or ``"vehicle"`` (each vehicle's own)."""
+    if not t.has("waypoint_radius_m") or isinstance(t.peek("waypoint_radius_m"), str):
+        t.string("waypoint_radius_m", "vehicle", choices=("vehicle",))
+        return None
+    return t.number("waypoint_radius_m", min=1.0, max=255.0)
 
 
 def _parse_area(t: Table) -> Area:

@@ -101,6 +101,11 @@ class Table:
     def has(self, name: str) -> bool:
         return name in self._data
 
+    def peek(self, name: str) -> Any:
+        """The raw value of ``name`` (None when absent), for keys that take more than one
+        type; read it with a typed getter afterwards, which also marks it known."""
+        return self._data.get(name)
+
     def _get(self, name: str, default: Any) -> Any:
         self._used.add(name)
         if name in self._data:

@@ -186,7 +186,7 @@ class StatPlanner:
         return self.fields.cost_matrix(agent_rc, target_rc)
 
     def paths(self, agent_xy, goal_xy, pairs, *, headings=None, turn_radius_m=None,
-              speeds=None, origins=None, turn_rates=None) -> tuple[AgentPlan, ...]:
+              speeds=None, origins=None, turn_rates=None, models=None) -> tuple[AgentPlan, ...]:
         """Paths and waypoints for chosen ``(agent, target)`` pairs.
 
         Parameters
@@ -210,6 +210,9 @@ class StatPlanner:
         turn_rates : array_like of shape (N,), optional
             Each aircraft's turn rate at the start (rad/s, clockwise positive), for the
             prediction.
+        models : sequence of L1Model or None, length N, optional
+            Each aircraft's own L1 tuning and waypoint radius (from its parameters), for
+            the prediction; None (or an entry None) is ArduPlane's defaults.
 
         Returns
         -------
@@ -238,7 +241,8 @@ class StatPlanner:
                 out.append(self._fitted(a, t, path, agent_xy[a], goal_xy[t], float(headings[a]), float(radii[a]),
                                         float(np.broadcast_to(speeds, (len(agent_xy),))[a]),
                                         None if origins is None else np.asarray(origins, dtype=float)[a],
-                                        0.0 if turn_rates is None else float(np.asarray(turn_rates)[a])))
+                                        0.0 if turn_rates is None else float(np.asarray(turn_rates)[a]),
+                                        None if models is None else models[a]))
                 continue
             source, length = "grid", None
             check = check_flyable(self.grid, wps, turn_radius_m=float(radii[a]), start_heading=float(headings[a]),
@@ -257,14 +261,15 @@ class StatPlanner:
         return tuple(out)
 
     def _fitted(self, a: int, t: int, path, start_xy, goal_xy, heading: float, radius: float,
-                speed: float, origin, rate: float) -> AgentPlan:
+                speed: float, origin, rate: float, model=None) -> AgentPlan:
         """The grid path fitted to the L1 flight model (:func:`planner.flight_model.fit_waypoints`)."""
         chain = path_to_waypoints(self.grid, path.cells, start_xy=start_xy, end_xy=goal_xy, prune=False)
         pruned = path_to_waypoints(self.grid, path.cells, start_xy=start_xy, end_xy=goal_xy, prune=True)
         keep = _indices_in(chain, pruned)
         bank = math.degrees(math.atan(speed * speed / (G0 * radius)))
         kw = dict(speed=speed, bank_limit_deg=bank, start_heading=heading, goal_free_m=self.config.acceptance_radius_m,
-                  origin=origin, start_turn_rate=rate, arrive_m=ARRIVE_FRACTION * self.config.acceptance_radius_m)
+                  origin=origin, start_turn_rate=rate, arrive_m=ARRIVE_FRACTION * self.config.acceptance_radius_m,
+                  model=model)
         # Clear with the margin if it can be, else fitted without it (dense fields leave no
         # room for it), reported with its first entry if still not clear. (Fitting the forward
         # search's track where the grid chain's start fails cost 20-30 % more time to complete

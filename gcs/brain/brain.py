@@ -27,10 +27,11 @@ import time
 import numpy as np
 
 from planner.assignment import InfeasibleAssignmentError, assign_targets
+from planner.flight_model import L1Model
 from planner.frames import heading_vector
 from planner.grid import OccupancyGrid, build_occupancy
 from planner.loiter import plan_loiter
-from planner.mission import agent_altitudes
+from planner.mission import agent_altitudes, turn_radius_m
 from planner.replan import PlanBasis, replan_decision
 from planner.stat import StatPlanner
 from planner.waypoints import segment_clear
@@ -86,6 +87,7 @@ class Brain:
         self.loiter_radii = np.maximum(LOITER_RADIUS_FACTOR * self.turn_radii,
                                        scenario.planner.acceptance_radius_m)
         self.altitudes = agent_altitudes(mission, scenario.planner)
+        self._models: list[L1Model | None] = [None] * n   # each aircraft's own L1 tuning, once known
         self._loiters: dict[int, tuple] = {}      # agent -> (centre, radius, direction) of its loiter
         self._last_heading: dict[int, tuple[float, float]] = {}   # agent -> (t, heading) of its last report
         self._turn_rate: dict[int, float] = {}   # agent -> turn rate from its last two reports (rad/s)
@@ -149,6 +151,61 @@ class Brain:
             self._last_heading[state.agent] = (state.t, state.heading)
         if state.agent in self.lost:
             self.lost.discard(state.agent)  # it is back; the next check plans it in
+
+    def set_flight_params(self, agent: int, params) -> list[str]:
+        """Plan ``agent`` with its aircraft's own parameters from now on.
+
+        Parameters
+        ----------
+        agent : int
+        params : gcs.mavlink.flight_params.FlightParams
+            What the vehicle's parameters say (None fields: keep the scenario's value).
+
+        Returns
+        -------
+        list of str
+            Where the vehicle differs from what the scenario (or the flight model's
+            ArduPlane defaults) assumed, one line each, for the operator's log.
+
+        The cruise speed and bank limit set the agent's speed and turn radius (the
+        assignment's flight times, the lead point, the flyability check, the fitted
+        paths); the loiter radius over a target is at least the vehicle's own; the
+        waypoint radius and L1 tuning shape the fitted paths' flight prediction.
+        """
+        if not 0 <= agent < self._n:
+            raise ValueError(f"agent {agent} is not in the mission (0..{self._n - 1})")
+        spec = self.scenario.mission.agents[agent]
+        src = dict(params.sources)
+        notes = []
+        speed = params.cruise_speed_mps if params.cruise_speed_mps is not None else spec.speed
+        bank = params.bank_limit_deg if params.bank_limit_deg is not None else spec.bank_limit_deg
+        if abs(speed - spec.speed) > 0.05:
+            notes.append(f"{src['cruise_speed_mps']} {speed:g} m/s (the scenario's speed is {spec.speed:g} m/s)")
+        if abs(bank - spec.bank_limit_deg) > 0.05:
+            notes.append(f"{src['bank_limit_deg']} {bank:g} deg (the scenario's bank_limit_deg is "
+                         f"{spec.bank_limit_deg:g} deg)")
+        self.speeds[agent] = speed
+        self.turn_radii[agent] = turn_radius_m(speed, bank)
+        if self.agents is not None:
+            self.agents.set_speed(agent, speed)
+        loiter = max(LOITER_RADIUS_FACTOR * self.turn_radii[agent], self.scenario.planner.acceptance_radius_m)
+        if params.loiter_radius_m is not None and params.loiter_radius_m > loiter:
+            notes.append(f"{src['loiter_radius_m']} {params.loiter_radius_m:g} m: loiters over targets that wide "
+                         f"(the plan's own would be {loiter:.0f} m)")
+            loiter = params.loiter_radius_m
+        self.loiter_radii[agent] = loiter
+        default = L1Model()
+        model = L1Model(period_s=params.l1_period_s or default.period_s, damping=params.l1_damping or default.damping,
+                        wp_radius_m=params.wp_radius_m or default.wp_radius_m, roll_lag_s=default.roll_lag_s,
+                        dt_s=default.dt_s)
+        for quantity, attr, unit in (("wp_radius_m", "wp_radius_m", " m"), ("l1_period_s", "period_s", " s"),
+                                     ("l1_damping", "damping", "")):
+            if getattr(model, attr) != getattr(default, attr):
+                notes.append(f"{src[quantity]} {getattr(model, attr):g}{unit} (the flight model's ArduPlane default "
+                             f"is {getattr(default, attr):g}{unit})")
+        self._models[agent] = model
+        notes.extend(params.problems)
+        return notes
 
     def turn_rate(self, agent: int) -> float:
         """``agent``'s turn rate (rad/s, clockwise positive) from its last two telemetry
@@ -499,7 +556,7 @@ class Brain:
         plans = self.planner.paths(np.array([start]), np.array([aim]), [(0, 0)], headings=[heading],
                                    turn_radius_m=[self.turn_radii[agent]], speeds=[self.speeds[agent]],
                                    origins=np.array([xy]) if lead else None,
-                                   turn_rates=[self.turn_rate(agent)])
+                                   turn_rates=[self.turn_rate(agent)], models=[self._models[agent]])
         if not plans:
             return None
         plan = plans[0]

@@ -292,3 +292,9 @@ class AgentRegistry:
 
     def speed(self, agent: int) -> float:
         return self._agents[agent].speed
+
+    def set_speed(self, agent: int, speed: float) -> None:
+        """The vehicle's own cruise speed (m/s, > 0), from its parameters."""
+        if not speed > 0:
+            raise ValueError("speed must be > 0")
+        self._agents[agent].speed = float(speed)

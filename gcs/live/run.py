@@ -27,7 +27,7 @@ from planner.mission import agent_altitudes
 from ..brain import Brain, MissionOrder, VehicleState
 from ..feeds import FeedValidator, make_adapter
 from ..mavlink.events import LinkLost, LinkRestored, VehicleDiscovered
-from ..missions import Reconciler, build_mission
+from ..missions import Reconciler, build_mission, waypoint_param2
 from ..report import write_failed_report, write_live_report
 from ..runfolder import (
     JOURNAL_NAME,
@@ -47,6 +47,7 @@ from .options import LiveOptions
 from .resume import rebuild_brain
 from .status import process_health, status_line
 from .uploads import UploadOutcome, UploadScheduler
+from .vehicle_params import ParameterFetches, describe_fetch
 
 __all__ = ["LiveRun", "record_failed_start", "run_live"]
 
@@ -54,6 +55,9 @@ __all__ = ["LiveRun", "record_failed_start", "run_live"]
 TELEMETRY_PERIOD_S = 0.25
 #: How long (wall s) uploads still in flight at the end may finish, so the record says how.
 DRAIN_S = 3.0
+#: Longest wait (wall s) after discovery for the vehicles' parameters before the first plan
+#: (a fetch is bounded by its own retries; this bounds a slow radio link).
+PARAMS_WAIT_S = 10.0
 #: Wall seconds the end's mode changes may take, all vehicles together.
 END_ACTION_S = 5.0
 #: The mode each end choice switches the vehicles to (None: nothing is sent).
@@ -192,6 +196,9 @@ class _Station:
             lambda sysid, items: hub.upload_mission(sysid, items, set_current=1, verify=options.verify),
             self.items_of, busy=lambda sysid: sysid in self.reconciler, on_sent=self._sent)
         self.altitudes = agent_altitudes(scenario.mission, scenario.planner)
+        self.params = ParameterFetches(hub)
+        self._aircraft_before_start: dict = {}   # agent -> FlightParams applied before the first plan
+        self.wp_radius_known: set[int] = set()   # agents whose vehicle reported its waypoint radius
         self.started: set[int] = set()
         self.heard_ever: set[int] = set()
         self.heard_at_start: set[int] | None = None   # None while discovering
@@ -216,9 +223,13 @@ class _Station:
         return self.options.wall_timeout_s - (self.clock() - self.wall0)
 
     def items_of(self, order: MissionOrder) -> tuple:
+        pc = self.scenario.planner
+        param2 = waypoint_param2(len(order.waypoints), order_acceptance_m=order.acceptance_m,
+                                 waypoint_radius_m=pc.waypoint_radius_m, acceptance_radius_m=pc.acceptance_radius_m,
+                                 vehicle_radius_known=order.agent in self.wp_radius_known)
         return build_mission(self.frame, order.waypoints, alt_m=float(self.altitudes[order.agent]),
-                             acceptance_radius_m=self.scenario.planner.acceptance_radius_m,
-                             loiter_radius_m=order.loiter_radius_m, waypoint_acceptance_m=order.acceptance_m)
+                             acceptance_radius_m=pc.acceptance_radius_m, loiter_radius_m=order.loiter_radius_m,
+                             waypoint_acceptance_m=param2)
 
     def _assignment(self) -> dict:
         return {str(a + 1): tid for a, tid in sorted(self.brain.assignment.items())}
@@ -263,6 +274,11 @@ class _Station:
             self.say("no vehicle answered: check --connect (and that the vehicles send HEARTBEAT)")
         for e in self.hub.events():
             self.on_hub_event(e)
+        # The first plan uses each aircraft's own speed, turn radius and loiter radius.
+        wait_end = self.clock() + min(PARAMS_WAIT_S, max(self.wall_left(), 0.0))
+        while self.params.in_flight() and self.clock() < wait_end and not self.stopped():
+            time.sleep(0.05)
+        self.take_params()
         self.heard_at_start = set(heard)
         if self.stopped():
             return False
@@ -275,7 +291,7 @@ class _Station:
         """The initial plan to the vehicles heard; after a resume, a reconciliation of each."""
         heard = self.heard_at_start
         if self.replay is None:
-            self.journal.start(0.0, self.options.brain)
+            self.journal.start(0.0, self.options.brain, aircraft=self._aircraft_before_start)
             initial = self.brain.start(0.0)
         else:
             # Resumed: nothing is sent before each vehicle's mission has been downloaded and
@@ -313,6 +329,7 @@ class _Station:
                 self.telemetry()
                 for e in self.hub.events():
                     self.on_hub_event(e)
+                self.take_params()
                 self.reconcile()
             self.reap()
             if self.options.status_period_s and now >= next_status:
@@ -397,6 +414,8 @@ class _Station:
         sysid = getattr(e, "sysid", None)
         if sysid is None or not 1 <= sysid <= self.n:
             return
+        if isinstance(e, VehicleDiscovered | LinkRestored):
+            self.params.request(sysid)      # at discovery, and after a reboot or an outage
         if isinstance(e, LinkLost):
             self.link(sysid - 1, ok=False)
             self.reconciler.cancel(sysid)
@@ -408,6 +427,30 @@ class _Station:
             self.reconciler.start(sysid, self.uploads.acknowledged.get(sysid))
             self.say(f"vehicle {sysid}: link {'back' if isinstance(e, LinkRestored) else 'up'}; "
                      "downloading its mission before deciding")
+
+    def take_params(self) -> None:
+        """Finished parameter fetches: each vehicle planned with its own values from now on."""
+        for sysid, fetch in self.params.done():
+            v = self.hub.vehicle(sysid)
+            fp, head = describe_fetch(fetch, 0 if v is None else v.autopilot)
+            notes = [] if fp is None else self.brain.set_flight_params(sysid - 1, fp)
+            self.rec.event("parameters", sysid=sysid, result=fetch.result, count=fetch.count,
+                           received=len(fetch.values), missing=len(fetch.missing), duration_s=round(fetch.duration_s, 3),
+                           requests=fetch.requests, error=fetch.error, rejected=list(fetch.rejected[:10]),
+                           flight=None if fp is None else fp.to_dict(), differences=notes)
+            if fp is not None and fp.wp_radius_m is not None:
+                self.wp_radius_known.add(sysid - 1)
+            if fp is not None:
+                if self.journal_started:
+                    self.journal.aircraft(sysid - 1, fp)
+                else:
+                    self._aircraft_before_start[sysid - 1] = fp
+            self.say(f"vehicle {sysid}: {head}" + ("; planned with its own " + "; ".join(notes) if notes else ""))
+
+    @property
+    def journal_started(self) -> bool:
+        """Whether the journal's start record is written (a resumed run's is)."""
+        return self.replay is not None or self.brain.t is not None
 
     def reconcile(self) -> None:
         """Finished mission checks: the brain learns whether each mission is intact."""

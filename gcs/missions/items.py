@@ -24,7 +24,7 @@ import numpy as np
 from planner.geodesy import LocalFrame
 
 __all__ = ["MAV_CMD_NAV_LOITER_UNLIM", "MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL",
-           "MAV_FRAME_GLOBAL_RELATIVE_ALT", "MissionItem", "build_mission"]
+           "MAV_FRAME_GLOBAL_RELATIVE_ALT", "MissionItem", "build_mission", "waypoint_param2"]
 
 # Numbers from the MAVLink common dialect (stable across versions).
 MAV_CMD_NAV_WAYPOINT = 16
@@ -82,6 +82,37 @@ class MissionItem:
     @property
     def lon_e7(self) -> int:
         return int(round(self.lon * 1e7))
+
+
+def waypoint_param2(n_waypoints: int, *, order_acceptance_m=None, waypoint_radius_m: float | None,
+                    acceptance_radius_m: float, vehicle_radius_known: bool) -> np.ndarray:
+    """Each waypoint's param2 (m), the one rule for live missions, previews and offline runs.
+
+    Parameters
+    ----------
+    n_waypoints : int
+        W, the plan's waypoints (home and loiter included).
+    order_acceptance_m : array_like of shape (W,), optional
+        The plan's own (a path fitted to the flight model carries them): used as given.
+    waypoint_radius_m : float or None, keyword-only
+        ``[planner] waypoint_radius_m``: a scenario's override, or None for the vehicle's own.
+    acceptance_radius_m : float, keyword-only
+        ``[planner] acceptance_radius_m``, for a vehicle whose own radius is not known.
+    vehicle_radius_known : bool, keyword-only
+        Whether the vehicle's parameters were read: then 0, which tells the autopilot to use
+        its own ``WP_RADIUS`` (ArduPlane: its turn distance) or ``NAV_ACC_RAD`` (PX4).
+
+    Returns
+    -------
+    ndarray of shape (W,)
+    """
+    if order_acceptance_m is not None:
+        return np.asarray(order_acceptance_m, dtype=float).reshape(-1)
+    if waypoint_radius_m is not None:
+        value = float(waypoint_radius_m)
+    else:
+        value = 0.0 if vehicle_radius_known else float(acceptance_radius_m)
+    return np.full(int(n_waypoints), value)
 
 
 def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_radius_m: float,

@@ -12,8 +12,12 @@ target ids, the assignment, the captures. Two users:
 
 One JSON object per line (``brain.jsonl`` in the run folder), flushed as written:
 
-``{"k": "start", "t0": 0.0, "config": {...}}``
-    :class:`gcs.brain.BrainConfig` of the run, as a table.
+``{"k": "start", "t0": 0.0, "config": {...}, "aircraft": {"0": {...}}}``
+    :class:`gcs.brain.BrainConfig` of the run, as a table; the flight parameters each
+    vehicle reported before the first plan (``Brain.set_flight_params``, by agent index).
+``{"k": "aircraft", "a": 0, "p": {...}}``
+    ``Brain.set_flight_params`` later in the run (a vehicle's parameters fetched again,
+    e.g. after its link came back).
 ``{"k": "scan", "line": 17}``
     The brain stepped on line 17 (0-based) of the run's ``feed.jsonl``: the scans stay in
     one place, the feed record.
@@ -37,6 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..brain import Brain, BrainConfig, MissionOrder, ScanInput, VehicleState
+from ..mavlink.flight_params import FlightParams
 from .jsonl import trim_partial_line
 
 __all__ = ["JOURNAL_NAME", "JournalError", "JournalWriter", "Replay", "replay_journal"]
@@ -67,8 +72,13 @@ class JournalWriter:
         self._f.write(json.dumps(obj, separators=(",", ":")) + "\n")
         self._f.flush()
 
-    def start(self, t0: float, config: BrainConfig) -> None:
-        self._write({"k": "start", "t0": float(t0), "config": dataclasses.asdict(config)})
+    def start(self, t0: float, config: BrainConfig, aircraft: dict | None = None) -> None:
+        """``aircraft``: agent -> FlightParams applied before the first plan."""
+        self._write({"k": "start", "t0": float(t0), "config": dataclasses.asdict(config),
+                     "aircraft": {str(a): p.to_dict() for a, p in sorted((aircraft or {}).items())}})
+
+    def aircraft(self, agent: int, params) -> None:
+        self._write({"k": "aircraft", "a": int(agent), "p": params.to_dict()})
 
     def scan(self) -> None:
         """The brain stepped on the feed line just recorded."""
@@ -130,6 +140,13 @@ def _config(table: dict) -> BrainConfig:
     return BrainConfig(**table)
 
 
+def _aircraft(table: dict) -> FlightParams:
+    try:
+        return FlightParams.from_dict(table)
+    except (TypeError, ValueError) as exc:
+        raise JournalError(f"journal aircraft record: {exc}") from None
+
+
 def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *,
                    decode: Callable[[bytes], ScanInput | None], rng_factory,
                    brain_factory: Callable[..., Brain] = Brain, keep_estimates: bool = False) -> Replay:
@@ -169,6 +186,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
                 raise JournalError("journal has two start records")
             config = _config(rec.get("config") or {})
             brain = brain_factory(scenario, rng=rng_factory(), config=config)
+            for a, table in (rec.get("aircraft") or {}).items():
+                brain.set_flight_params(int(a), _aircraft(table))
             for o in brain.start(float(rec.get("t0", 0.0))):
                 last[o.agent] = o
             continue
@@ -198,6 +217,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
             brain.on_link(int(rec["a"]), ok=bool(rec["ok"]), t=rec.get("t"), mission_intact=bool(rec.get("intact", True)))
         elif k == "failed":
             brain.on_upload_failed(int(rec["a"]), str(rec.get("why", "")))
+        elif k == "aircraft":
+            brain.set_flight_params(int(rec["a"]), _aircraft(rec.get("p") or {}))
     if brain is None:
         raise JournalError("journal has no start record")
     for j in range(decoded_upto + 1, len(feed_lines)):

@@ -6,7 +6,7 @@ Fetch (:class:`FetchParameters`)
     the indices still missing are asked for one by one (``PARAM_REQUEST_READ`` by index),
     ``batch`` at a time, each at most ``max_retries`` times, as QGroundControl's parameter
     manager does after its initial load; a lost ``PARAM_REQUEST_LIST`` (nothing heard
-    within ``list_s``) is re-sent up to ``max_retries`` times. The fetch ends when every
+    within ``list_s``) is re-sent up to ``list_retries`` times. The fetch ends when every
     index is in (``OK``), when the only ones left have used their retries (``PARTIAL``,
     with what arrived and the missing indices), or with ``TIMEOUT`` when the vehicle never
     answered. Nothing is retried forever: the worst case is bounded by the retry counts.
@@ -58,20 +58,28 @@ class ParamTimeouts:
     batch : int
         ``PARAM_REQUEST_READ`` in flight at once while filling gaps.
     max_retries : int
-        Re-sends of one request (the list, one index, one read or set) before giving up.
+        Requests of one index, and re-sends of one read or set, before giving up. At 20 %
+        loss each way a round trip fails with 0.36, ten in a row with 4e-5: a fetch of 50
+        vehicles, about 300 lost indices in all, completes (with 5, two of 50 vehicles
+        each ended one index short at 20 % loss; measured, ``swarm-gcs bench mission``).
+    list_retries : int
+        Re-sends of ``PARAM_REQUEST_LIST`` before a vehicle that never answers is given up
+        (6 s with the defaults; the first plan waits for the fetch). At 20 % loss all of
+        4 requests were lost for one of 50 vehicles in one run; all of 6 has odds 6e-5.
     """
 
     list_s: float = 1.0
     quiet_s: float = 0.3
     read_s: float = 0.5
     batch: int = 10
-    max_retries: int = 5
+    max_retries: int = 10
+    list_retries: int = 5
 
     def __post_init__(self) -> None:
         if not (self.list_s > 0 and self.quiet_s > 0 and self.read_s > 0):
             raise ValueError("parameter timeouts must be > 0")
-        if self.batch < 1 or self.max_retries < 0:
-            raise ValueError("batch must be >= 1 and max_retries >= 0")
+        if self.batch < 1 or self.max_retries < 0 or self.list_retries < 0:
+            raise ValueError("batch must be >= 1, max_retries and list_retries >= 0")
 
 
 @dataclass(frozen=True)
@@ -278,11 +286,11 @@ class FetchParameters(_ParamTransaction):
         if now < self.deadline:
             return
         if self.count == 0:
-            if self._list_tries > self.t.max_retries:
+            if self._list_tries > self.t.list_retries:
                 self._finish(now)
                 return
             log.warning("vehicle %d: no PARAM_VALUE; PARAM_REQUEST_LIST again (%d/%d)", self.sysid, self._list_tries,
-                        self.t.max_retries)
+                        self.t.list_retries)
             self._request_list(io, now)
             return
         self.filling = True

@@ -8,6 +8,11 @@ first ``MISSION_COUNT`` to the last verified mission, per-vehicle durations, the
 retries (re-sent ``MISSION_COUNT`` / ``MISSION_REQUEST_INT``) and the requests the vehicles
 repeated themselves. Targets: under 2 s at 0 % loss, under 10 s at 20 % loss, every
 mission verified intact.
+
+Beside it, in the same run, a parameter fetch of every vehicle at once
+(:meth:`gcs.mavlink.MavlinkHub.fetch_parameters`: the paced list, then the lost indices
+re-requested one by one): wall time to the last complete fetch, per-vehicle durations, and
+the single-index re-requests. Targets: the same 2 s and 10 s, every fetch complete.
 """
 
 from __future__ import annotations
@@ -135,6 +140,10 @@ def run_once(*, vehicles: int = 50, items: int = 50, loss: float = 0.0, single_p
             futs = {s: hub.upload_mission(s, its, verify=True) for s, its in missions.items()}
             results = {s: f.result(timeout=timeout_s) for s, f in futs.items()}
             wall = time.monotonic() - t0
+            t0 = time.monotonic()
+            pfuts = {s: hub.fetch_parameters(s) for s in missions}
+            fetches = {s: f.result(timeout=timeout_s) for s, f in pfuts.items()}
+            param_wall = time.monotonic() - t0
         finally:
             hub.close()
             if proc is not None:
@@ -156,6 +165,15 @@ def run_once(*, vehicles: int = 50, items: int = 50, loss: float = 0.0, single_p
         "retries": sum(r.retries for r in results.values()),
         "rerequests": sum(r.rerequests for r in results.values()),
         "failures": sorted({r.result for r in results.values() if not r.ok}),
+        "params": {
+            "wall_s": param_wall, "complete": sum(f.ok for f in fetches.values()),
+            "count_median": statistics.median(f.count for f in fetches.values()),
+            "median_s": statistics.median(f.duration_s for f in fetches.values()),
+            "max_s": max(f.duration_s for f in fetches.values()),
+            # Requests beyond each vehicle's one PARAM_REQUEST_LIST: lists re-sent, indices asked again.
+            "rerequests": sum(f.requests - 1 for f in fetches.values()),
+            "failures": sorted({f"{f.result}: {f.error}" for f in fetches.values() if not f.ok}),
+        },
     }
 
 
@@ -182,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{'retries':>8} {'vehicle re-req':>15} {'no ACK':>7} {'target':>7} {'met':>4}"
     print(hdr)
     all_ok = True
+    rows = []
     for loss in args.loss:
         r = run_once(vehicles=args.vehicles, items=args.items, loss=loss, single_port=args.single_port,
                      window=args.window, sim_item_timeout_s=args.sim_item_timeout)
@@ -193,6 +212,19 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['max_s']:>6.2f} {updown:>17} {r['retries']:>8} {r['rerequests']:>15} {r['no_final_ack']:>7} "
               f"{('< %g s' % target) if target else '-':>7} {met:>4}"
               + (f"  failures: {', '.join(r['failures'])}" if r["failures"] else ""))
+        rows.append(r)
+    print(f"\nparameter fetch, same run: every vehicle's full list at once (after the uploads)")
+    print(f"{'loss':>5} {'complete':>9} {'params':>7} {'wall s':>7} {'median s':>9} {'max s':>6} {'re-requests':>12} "
+          f"{'target':>7} {'met':>4}")
+    for r in rows:
+        pr = r["params"]
+        target = TARGETS_S.get(round(r["loss"], 3))
+        met = "-" if target is None else ("yes" if pr["wall_s"] < target and pr["complete"] == r["vehicles"] else "NO")
+        all_ok &= pr["complete"] == r["vehicles"]
+        print(f"{100 * r['loss']:>4.0f}% {pr['complete']:>4}/{r['vehicles']:<4} {pr['count_median']:>7.0f} "
+              f"{pr['wall_s']:>7.2f} {pr['median_s']:>9.2f} {pr['max_s']:>6.2f} {pr['rerequests']:>12} "
+              f"{('< %g s' % target) if target else '-':>7} {met:>4}"
+              + (f"  failures: {'; '.join(pr['failures'])}" if pr["failures"] else ""))
     return 0 if all_ok else 1
 
 

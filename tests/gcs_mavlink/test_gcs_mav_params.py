@@ -22,7 +22,7 @@ from gcs.mavlink.param_values import INTEGER_TYPES, decode_value, encode_value
 from gcsmav_fakes import FakeVehicle, m
 from gcsmav_helpers import free_port_base, wait_until
 
-FAST = ParamTimeouts(list_s=0.3, quiet_s=0.1, read_s=0.1, batch=4, max_retries=3)
+FAST = ParamTimeouts(list_s=0.3, quiet_s=0.1, read_s=0.1, batch=4, max_retries=3, list_retries=2)
 
 TABLE = [("AIRSPEED_CRUISE", 22.5, m.MAV_PARAM_TYPE_REAL32), ("BATT_CAPACITY", 3300.0, m.MAV_PARAM_TYPE_INT32),
          ("FENCE_ACTION", 1.0, m.MAV_PARAM_TYPE_INT8), ("ROLL_LIMIT_DEG", 40.0, m.MAV_PARAM_TYPE_REAL32),
@@ -156,7 +156,7 @@ def test_a_vehicle_that_never_answers_times_out_after_the_retries():
     r, fake, _ = _run(dict(list_silent=99))
     took = time.monotonic() - t0
     assert not r.ok and r.result == "TIMEOUT" and r.count == 0
-    assert fake.lists == FAST.max_retries + 1 and "PARAM_REQUEST_LIST" in r.error
+    assert fake.lists == FAST.list_retries + 1 and "PARAM_REQUEST_LIST" in r.error
     assert took < 10.0
 
 

@@ -189,7 +189,8 @@ class Brain:
         if self.agents is not None:
             self.agents.set_speed(agent, speed)
         loiter = max(LOITER_RADIUS_FACTOR * self.turn_radii[agent], self.scenario.planner.acceptance_radius_m)
-        if params.loiter_radius_m is not None and params.loiter_radius_m > loiter:
+        # WP_LOITER_RAD is whole metres: one within a metre of the plan's own asks nothing wider.
+        if params.loiter_radius_m is not None and params.loiter_radius_m > math.ceil(loiter):
             notes.append(f"{src['loiter_radius_m']} {params.loiter_radius_m:g} m: loiters over targets that wide "
                          f"(the plan's own would be {loiter:.0f} m)")
             loiter = params.loiter_radius_m

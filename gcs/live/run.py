@@ -47,6 +47,7 @@ from .options import LiveOptions
 from .resume import rebuild_brain
 from .status import process_health, status_line
 from .uploads import UploadOutcome, UploadScheduler
+from .telemetry_watch import TelemetryWatch
 from .vehicle_params import ParameterFetches, describe_fetch
 
 __all__ = ["LiveRun", "record_failed_start", "run_live"]
@@ -197,6 +198,7 @@ class _Station:
             self.items_of, busy=lambda sysid: sysid in self.reconciler, on_sent=self._sent)
         self.altitudes = agent_altitudes(scenario.mission, scenario.planner)
         self.params = ParameterFetches(hub)
+        self.telemetry_watch = TelemetryWatch(hub)
         self._aircraft_before_start: dict = {}   # agent -> FlightParams applied before the first plan
         self.wp_radius_known: set[int] = set()   # agents whose vehicle reported its waypoint radius
         self.started: set[int] = set()
@@ -330,6 +332,7 @@ class _Station:
                 for e in self.hub.events():
                     self.on_hub_event(e)
                 self.take_params()
+                self.watch_telemetry()
                 self.reconcile()
             self.reap()
             if self.options.status_period_s and now >= next_status:
@@ -416,6 +419,7 @@ class _Station:
             return
         if isinstance(e, VehicleDiscovered | LinkRestored):
             self.params.request(sysid)      # at discovery, and after a reboot or an outage
+            self.telemetry_watch.request(sysid, self.clock())
         if isinstance(e, LinkLost):
             self.link(sysid - 1, ok=False)
             self.reconciler.cancel(sysid)
@@ -446,6 +450,29 @@ class _Station:
                 else:
                     self._aircraft_before_start[sysid - 1] = fp
             self.say(f"vehicle {sysid}: {head}" + ("; planned with its own " + "; ".join(notes) if notes else ""))
+
+    def watch_telemetry(self) -> None:
+        """Telemetry requests answered, and messages gone stale or back, said and recorded."""
+        for sysid, r in self.telemetry_watch.done():
+            if isinstance(r, str):
+                self.rec.event("telemetry-request", sysid=sysid, ok=False, error=r)
+                self.say(f"vehicle {sysid}: telemetry request failed: {r}")
+                continue
+            self.rec.event("telemetry-request", sysid=sysid, ok=r.ok, results=dict(r.results), streams=list(r.streams),
+                           error=r.error)
+            odd = {k: v for k, v in r.results.items() if v != "MAV_RESULT_ACCEPTED"}
+            if odd or not r.ok:
+                self.say(f"vehicle {sysid}: telemetry asked for; "
+                         + (", ".join(f"{k} {v}" for k, v in odd.items()) or (r.error or "not answered")))
+        now = self.clock()
+        for sysid, v in self.hub.vehicles().items():
+            if not 1 <= sysid <= self.n:
+                continue
+            for name, change, age in self.telemetry_watch.check(sysid, now, link_ok=v.link_ok):
+                self.rec.event(f"telemetry-{change}", sysid=sysid, message=name, age_s=round(age, 2))
+                hz = self.telemetry_watch.rates_hz[name]
+                self.say(f"vehicle {sysid}: no {name} for {age:.1f} s (asked for {hz:g} Hz)" if change == "stale"
+                         else f"vehicle {sysid}: {name} back")
 
     @property
     def journal_started(self) -> bool:

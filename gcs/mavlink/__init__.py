@@ -12,13 +12,13 @@ from .param_client import ParamFetch, ParamSetResult, ParamTimeouts
 from .param_values import ParamValue, ParamValueError
 from .results import CommandResult, CommandTimeouts, MissionTimeouts, MissionTransferError, TransferResult
 from .signing import SigningConfig, SigningKeyError, SigningStateError, load_key
+from .telemetry_request import TelemetryRequestResult
 from .tlog import tlog_name
 from .vehicles import VehicleSnapshot
 from .wire import WireItem, items_match, to_wire
 
 __all__ = ["CommandResult", "CommandTimeouts", "DuplicateSysid", "ItemReached", "LinkLost", "LinkRestored",
-           "LinkStats", "Mavlink1Peer", "MavlinkHub", "MissionTimeouts", "MissionTransferError", "ParamFetch", "ParamSetResult",
-           "ParamTimeouts", "ParamValue", "ParamValueError", "SigningConfig",
-           "SigningKeyError", "SigningStateError", "StatusText",
-           "TransferResult", "VehicleDiscovered", "VehicleSnapshot", "WireItem", "items_match", "load_key",
-           "tlog_name", "to_wire"]
+           "LinkStats", "Mavlink1Peer", "MavlinkHub", "MissionTimeouts", "MissionTransferError", "ParamFetch",
+           "ParamSetResult", "ParamTimeouts", "ParamValue", "ParamValueError", "SigningConfig", "SigningKeyError",
+           "SigningStateError", "StatusText", "TelemetryRequestResult", "TransferResult", "VehicleDiscovered",
+           "VehicleSnapshot", "WireItem", "items_match", "load_key", "tlog_name", "to_wire"]

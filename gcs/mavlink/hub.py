@@ -52,6 +52,7 @@ from .param_client import FetchParameters, ParamSetResult, ParamTimeouts, ReadPa
 from .param_values import ParamValue, ParamValueError, bytewise_for
 from .results import CommandResult, CommandTimeouts, MissionTimeouts
 from .signing import LinkSigner, SigningConfig, SigningState
+from .telemetry_request import RequestTelemetry
 from .tlog import TlogRecorder
 from .transaction import Transaction
 from .vehicles import VehicleRecord, VehicleSnapshot, is_autopilot_heartbeat
@@ -377,6 +378,20 @@ class MavlinkHub:
             param_type = known.param_type
         return self._submit(SetParameter(sysid, name, value, param_type, timeouts=self.param_timeouts))
 
+    # -- telemetry -----------------------------------------------------------------------
+    def request_telemetry(self, sysid: int, rates_hz) -> Future:
+        """Future[TelemetryRequestResult]: ask the vehicle for each message at its rate
+        (``MAV_CMD_SET_MESSAGE_INTERVAL``, else ``REQUEST_DATA_STREAM``;
+        :mod:`gcs.mavlink.telemetry_request`)."""
+        return self._submit(RequestTelemetry(sysid, rates_hz, timeouts=self.command_timeouts))
+
+    def message_ages(self, sysid: int) -> dict[str, float]:
+        """Seconds since the vehicle's autopilot last sent each message type (by name)."""
+        now = time.monotonic()
+        with self._lock:
+            v = self._vehicles.get(int(sysid))
+            return {} if v is None else {k: now - t for k, t in v.rx_last.items()}
+
     def parameters(self, sysid: int) -> dict[str, ParamValue]:
         """The vehicle's parameters as last reported, by name (empty before any arrived)."""
         with self._lock:
@@ -561,6 +576,7 @@ class MavlinkHub:
             # Route replies to where this sysid was last heard from.
             v.link, v.peer = link, peer
         v.last_heard = now
+        v.rx_last[t] = now
         if t in ("GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT"):
             with self._lock:
                 v.update(msg)

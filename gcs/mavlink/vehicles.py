@@ -120,6 +120,8 @@ class VehicleRecord:
     duplicate_reported: bool = False
     #: name -> ParamValue, the last value heard of each parameter
     params: dict = field(default_factory=dict)
+    #: message type -> monotonic time it was last heard from the autopilot
+    rx_last: dict = field(default_factory=dict)
 
     def update(self, msg) -> None:
         """Fold one telemetry message into the state."""

@@ -25,13 +25,21 @@ How a point is flown and reached depends on the guidance
     where the aircraft was when the route was set) to the active one with the L1 law
     (:func:`l1_heading`), its turn rate capped by its bank limit. A waypoint is reached
     inside its acceptance radius, or inside ArduPlane's turn distance for the turn onto
-    the next leg (:func:`turn_distance`: ``SimConfig.wp_radius_m``, at most the L1
-    distance, scaled by the turn angle over 90 degrees; 90 degrees after the last
-    point), so the turn starts early, unless the mission item gives its own acceptance
+    the next leg (:func:`turn_distance`: the aircraft's waypoint radius, ``WP_RADIUS``,
+    at most the L1 distance, scaled by the turn angle over 90 degrees; 90 degrees after
+    the last point), so the turn starts early, unless the mission item gives its own acceptance
     distance (``param2 > 0``), which then replaces the turn distance as in ArduPlane's
     ``verify_nav_wp``; or once the aircraft has passed it along the leg
     (:func:`passed_point`). A loiter point is reached inside its acceptance radius or
     when passed.
+
+Per-aircraft values (the autopilot's parameters, :mod:`vehicle_sim.params`): the waypoint
+radius, the loiter radius and direction (``WP_LOITER_RAD``: every circle whose point gives
+no radius of its own follows it, also while it is being flown), the forward speed the L1
+distance is taken from, the bank limit, and the L1 period and damping. They start at
+``config``'s values (the loiter radius at :data:`DEFAULT_LOITER_RADIUS_M`, clockwise) and
+are changed with the ``set_*`` methods, which act at once: the active waypoint's turn
+distance is recomputed.
 
 The distance checks are one array operation for all aircraft; only the (rare) switches
 run per aircraft.
@@ -80,10 +88,12 @@ class NavPoint:
         the turn distance applies (``acceptance_m`` is the default then).
     loiter : bool
         Circle here once reached (``NAV_LOITER_UNLIM``) instead of moving on.
-    loiter_radius_m : float
-        Radius of that circle, and of the loiter after the last point (m), > 0.
+    loiter_radius_m : float, optional
+        Radius of that circle, and of the loiter after the last point (m), > 0; None (the
+        default): the aircraft's loiter radius and direction (``WP_LOITER_RAD``), followed
+        while it circles.
     direction : int
-        ``+1`` clockwise, ``-1`` counter-clockwise.
+        ``+1`` clockwise, ``-1`` counter-clockwise; only with a ``loiter_radius_m``.
     alt_m : float, optional
         Altitude to fly toward this point and while circling it (m above the origin);
         None keeps the altitude commanded before.
@@ -95,7 +105,7 @@ class NavPoint:
     acceptance_m: float = 50.0
     acceptance_given: bool = False
     loiter: bool = False
-    loiter_radius_m: float = DEFAULT_LOITER_RADIUS_M
+    loiter_radius_m: float | None = None
     direction: int = 1
     alt_m: float | None = None
 
@@ -106,7 +116,7 @@ class NavPoint:
             raise ValueError("alt_m must be finite")
         if not self.acceptance_m > 0:
             raise ValueError("acceptance_m must be > 0")
-        if not self.loiter_radius_m > 0:
+        if self.loiter_radius_m is not None and not self.loiter_radius_m > 0:
             raise ValueError("loiter_radius_m must be > 0")
         if self.direction not in (1, -1):
             raise ValueError("direction must be +1 or -1")
@@ -134,8 +144,8 @@ class Navigator:
         Forward speeds (m/s), for the L1 distance of the turn distance; needed with L1
         guidance.
     bank_limit_deg : array_like (N,), optional
-        Bank limits (deg): L1 guidance caps the lateral acceleration at ``g tan(bank)``;
-        needed with L1 guidance.
+        Bank limits (deg): L1 guidance caps the lateral acceleration at ``g tan(bank)``
+        (:attr:`accel_limit`); needed with L1 guidance (pure pursuit has no bank limit).
     rate_gain : float, optional
         The heading loop's steady heading rate per radian of held heading error (1/s,
         :func:`vehicle_sim.guidance.heading_rate_gain`); needed with L1 guidance.
@@ -150,21 +160,28 @@ class Navigator:
         self.point = start_xy.copy()          # active point (ROUTE) or circle centre (LOITER)
         self.prev = start_xy.copy()           # start of the active leg (L1 guidance)
         self.accept = np.full(n, 50.0)        # distance within which the active point is reached
-        self.radius = np.full(n, DEFAULT_LOITER_RADIUS_M)
+        self.loiter_param = np.full(n, DEFAULT_LOITER_RADIUS_M)  # WP_LOITER_RAD (m, < 0 counter-clockwise)
+        self.radius = np.full(n, DEFAULT_LOITER_RADIUS_M)       # the circle flown (LOITER) or next (ROUTE)
         self.direction = np.ones(n)
+        self._param_circle = np.ones(n, dtype=bool)             # that circle follows loiter_param
+        c = self.config
+        self.wp_radius = np.full(n, float(c.wp_radius_m))      # WP_RADIUS (m)
+        self.l1_period = np.full(n, float(c.l1_period_s))      # NAVL1_PERIOD (s)
+        self.l1_damping = np.full(n, float(c.l1_damping))      # NAVL1_DAMPING
         self.hold_heading = np.zeros(n)
         self.routes: list[tuple[NavPoint, ...]] = [() for _ in range(n)]
         self.index = np.zeros(n, dtype=np.int64)  # active index into routes[i]
         self.alt_cmd = np.full(n, np.nan)         # commanded altitude; NaN: none yet
         self.complete = np.zeros(n, dtype=bool)   # the route's last point was reached
         self._last_xy = start_xy.copy()           # positions at the last update
+        self.speed = None if speed is None else np.broadcast_to(np.asarray(speed, dtype=float), (n,)).copy()
+        self.accel_limit = None if bank_limit_deg is None else lateral_accel_limit(
+            np.broadcast_to(np.asarray(bank_limit_deg, dtype=float), (n,)))
         if self.config.l1:
             if speed is None or bank_limit_deg is None or rate_gain is None:
                 raise ValueError("L1 guidance needs speed, bank_limit_deg and rate_gain")
             if not rate_gain > 0:
                 raise ValueError("rate_gain must be > 0")
-            self.speed = np.broadcast_to(np.asarray(speed, dtype=float), (n,)).copy()
-            self.accel_limit = lateral_accel_limit(np.broadcast_to(np.asarray(bank_limit_deg, dtype=float), (n,)))
             self.rate_gain = float(rate_gain)
 
     @property
@@ -183,7 +200,8 @@ class Navigator:
         self.routes[i] = route
         if not route:
             self.complete[i] = True
-            self._loiter_at(i, self.point[i], self.radius[i], int(self.direction[i]))
+            keep = None if self._param_circle[i] else float(self.radius[i])
+            self._loiter_at(i, self.point[i], keep, int(self.direction[i]))
             return
         index = min(max(int(index), 0), len(route) - 1)
         self.index[i] = index
@@ -192,14 +210,48 @@ class Navigator:
         self._last_xy[i] = here
         self._activate(i, prev=here)
 
-    def loiter(self, i: int, centre, *, radius_m: float = DEFAULT_LOITER_RADIUS_M, direction: int = 1) -> None:
-        """Circle ``centre`` (ENU m)."""
+    def loiter(self, i: int, centre, *, radius_m: float | None = None, direction: int = 1) -> None:
+        """Circle ``centre`` (ENU m): ``radius_m`` (m) in ``direction`` (+1 clockwise), or by
+        default the aircraft's loiter radius and direction (:meth:`set_loiter_radius`)."""
         self._loiter_at(i, centre, radius_m, direction)
 
     def hold(self, i: int, heading: float) -> None:
         """Keep flying ``heading`` (rad)."""
         self.mode[i] = HOLD
         self.hold_heading[i] = heading
+
+    # -- per-aircraft values (the autopilot's parameters) ----------------------------------
+    def set_loiter_radius(self, i: int, radius_m: float) -> None:
+        """``WP_LOITER_RAD`` of aircraft ``i`` (m; negative: counter-clockwise): the circle it
+        flies now follows at once if it has no radius of its own. A radius the airframe
+        cannot hold is widened as every circle is (:func:`loiter_heading`)."""
+        self.loiter_param[i] = float(radius_m)
+        if self._param_circle[i]:
+            self.radius[i], self.direction[i] = _signed_circle(radius_m)
+
+    def set_wp_radius(self, i: int, radius_m: float) -> None:
+        """``WP_RADIUS`` of aircraft ``i`` (m, >= 0): the turn distance of L1 guidance."""
+        self.wp_radius[i] = float(radius_m)
+        self._refresh_turn(i)
+
+    def set_speed(self, i: int, speed: float) -> None:
+        """The forward speed (m/s, > 0) the L1 distance of aircraft ``i`` is taken from."""
+        if self.speed is not None:
+            self.speed[i] = float(speed)
+        self._refresh_turn(i)
+
+    def set_bank_limit(self, i: int, bank_limit_deg: float) -> None:
+        """``ROLL_LIMIT_DEG`` of aircraft ``i``: its L1 lateral acceleration cap ``g tan(bank)``."""
+        if self.accel_limit is not None:
+            self.accel_limit[i] = float(lateral_accel_limit(float(bank_limit_deg)))
+
+    def set_l1(self, i: int, *, period_s: float | None = None, damping: float | None = None) -> None:
+        """``NAVL1_PERIOD`` (s) and ``NAVL1_DAMPING`` of aircraft ``i`` (None: unchanged)."""
+        if period_s is not None:
+            self.l1_period[i] = float(period_s)
+        if damping is not None:
+            self.l1_damping[i] = float(damping)
+        self._refresh_turn(i)
 
     def current_seq(self, i: int) -> int:
         """``seq`` of the active route point of aircraft ``i`` (-1 without a route)."""
@@ -274,9 +326,8 @@ class Navigator:
         if self.config.l1:
             if velocity is None:
                 raise ValueError("L1 guidance needs the ground velocities")
-            c = self.config
-            out = l1_heading(xy, velocity, current_heading, self.prev, self.point, period_s=c.l1_period_s,
-                             damping=c.l1_damping, accel_limit=self.accel_limit, rate_gain=self.rate_gain)
+            out = l1_heading(xy, velocity, current_heading, self.prev, self.point, period_s=self.l1_period,
+                             damping=self.l1_damping, accel_limit=self.accel_limit, rate_gain=self.rate_gain)
         else:
             out = waypoint_heading(xy, self.point)
         loit = self.mode == LOITER
@@ -298,8 +349,7 @@ class Navigator:
         self.point[i] = (p.x, p.y)
         self.prev[i] = prev
         self.accept[i] = p.acceptance_m
-        self.radius[i] = p.loiter_radius_m
-        self.direction[i] = p.direction
+        self._set_circle(i, p.loiter_radius_m, p.direction)
         if self.config.l1:
             self._start_leg(i, p, k)
 
@@ -310,19 +360,42 @@ class Navigator:
         # old one, the leg starts where the aircraft is (else it would count as passed now).
         if passed_point(here, self.prev[i:i + 1], self.point[i:i + 1])[0]:
             self.prev[i] = here[0]
-        if not p.loiter:
-            c = self.config
-            route = self.routes[i]
-            nxt = route[k + 1] if k + 1 < len(route) else None
-            l1 = l1_distance(self.speed[i], period_s=c.l1_period_s, damping=c.l1_damping)
-            turn = float(turn_distance(c.wp_radius_m, _turn_angle(self.prev[i], p, nxt), l1))
-            self.accept[i] = p.acceptance_m if p.acceptance_given else turn
+        self._refresh_turn(i)
 
-    def _loiter_at(self, i: int, centre, radius_m: float, direction: int) -> None:
+    def _refresh_turn(self, i: int) -> None:
+        """L1 guidance: the active waypoint's acceptance distance, ArduPlane's turn distance
+        from this aircraft's waypoint radius, speed and L1 values (its verify_nav_wp takes
+        them afresh every loop), unless the item gives its own or it is a loiter point."""
+        if not self.config.l1 or self.mode[i] != ROUTE:
+            return
+        k = int(self.index[i])
+        route = self.routes[i]
+        p = route[k]
+        if p.loiter or p.acceptance_given:
+            return
+        nxt = route[k + 1] if k + 1 < len(route) else None
+        l1 = l1_distance(self.speed[i], period_s=self.l1_period[i], damping=self.l1_damping[i])
+        self.accept[i] = float(turn_distance(self.wp_radius[i], _turn_angle(self.prev[i], p, nxt), l1))
+
+    def _set_circle(self, i: int, radius_m: float | None, direction: int) -> None:
+        """The circle's radius and direction: given, or the aircraft's (followed)."""
+        if radius_m is None:
+            self._param_circle[i] = True
+            self.radius[i], self.direction[i] = _signed_circle(self.loiter_param[i])
+        else:
+            self._param_circle[i] = False
+            self.radius[i], self.direction[i] = float(radius_m), float(direction)
+
+    def _loiter_at(self, i: int, centre, radius_m: float | None, direction: int) -> None:
         self.mode[i] = LOITER
         self.point[i] = np.asarray(centre, dtype=float)
-        self.radius[i] = float(radius_m)
-        self.direction[i] = float(direction)
+        self._set_circle(i, radius_m, direction)
+
+
+def _signed_circle(radius_m: float) -> tuple[float, float]:
+    """``WP_LOITER_RAD``'s radius (m) and direction (+1 clockwise; negative is counter-clockwise)."""
+    r = float(radius_m)
+    return abs(r), (-1.0 if r < 0 else 1.0)
 
 
 def _turn_angle(prev: np.ndarray, p: NavPoint, nxt: NavPoint | None) -> float:

@@ -4,8 +4,10 @@
 world until simulated time catches up with ``speedup * wall time`` (at most
 :data:`MAX_CATCHUP_STEPS` per iteration, so a slow machine runs slower than asked rather
 than freezing the links), sends the telemetry that is due (rates in *simulated* time,
-HEARTBEAT also at least once per wall second), hands reached items to their vehicles, and
-writes the scans (feed) and truth.
+HEARTBEAT also at least once per wall second) and the next values of any parameter list
+being sent (at most :data:`vehicle_sim.mav.param_server.PARAMS_PER_STEP` per step, the
+world stepped one step at a time while a list is pending), hands reached items to their
+vehicles, and writes the scans (feed) and truth.
 
 Link modes
     default: vehicle ``i`` has its own socket sending to ``127.0.0.1:port_base + 10 i``;
@@ -265,6 +267,10 @@ class SimRuntime:
         for v in self.vehicles:
             if v.missions.upload is not None and self.world.fleet.alive[v.index]:
                 v.missions.poll()
+            if v.params.pending:
+                # A list was asked for: its first values go out after the next step, not
+                # at the next stream instant.
+                self._next_due = min(self._next_due, self.world.n_steps + 1)
         if self.signing_state is not None:
             self.signing_state.maybe_save()
         return n
@@ -308,6 +314,8 @@ class SimRuntime:
                     v.send_mission_current()
                 elif msgid == HOME_POSITION:
                     v.send_home_position()
+            if v.params.pending:
+                v.params.pump(steps)
         if steps >= self._next_due:
             self._next_due = min(v.next_due_step() for v in self.vehicles)
 

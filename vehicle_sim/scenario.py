@@ -22,6 +22,7 @@ from planner.mission import Mission, PlannerConfig, RunConfig, parse_mission, pa
 from planner.radar import RadarConfig, parse_radar
 from planner.schema import SECTIONS, ScenarioError, Table, load_toml
 
+from . import params as _params
 from .guidance import GUIDANCE_MODES
 
 __all__ = [
@@ -33,6 +34,7 @@ __all__ = [
     "SensorConfig",
     "SimConfig",
     "SimScenario",
+    "VehicleParams",
     "load_sim_scenario",
     "parse_faults",
     "parse_sensor",
@@ -194,6 +196,41 @@ WP_RADIUS_MAX_M = 10000.0
 
 
 @dataclass(frozen=True)
+class VehicleParams:
+    """One agent's own parameter values at launch, a ``[[sim.vehicle_params]]`` table.
+
+    Sim-only: they let an aircraft's parameters differ from what the mission file says
+    (its ``[[agents]]`` speed and bank limit, the ``[sim]`` guidance values), as a real
+    aircraft's may.
+
+    Parameters
+    ----------
+    agent : int
+        0-based agent index.
+    values : tuple of (name, value)
+        :data:`vehicle_sim.params.PARAMS` names with values each parameter accepts (an
+        integer parameter's a whole number), sorted by name.
+    """
+
+    agent: int
+    values: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.agent < 0:
+            raise ValueError("agent must be >= 0")
+        names = [n for n, _ in self.values]
+        if names != sorted(set(names)):
+            raise ValueError("values must be sorted by name, each name once")
+        for name, value in self.values:
+            if name not in _params.NAMES:
+                raise ValueError(f"{name!r} is not a parameter")
+            spec = _params.spec(name)
+            got, why = _params.check_value(spec, value)
+            if got is None or got != value:
+                raise ValueError(why or f"{name} must be a whole number ({spec.type_name})")
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """How the simulated autopilots steer along their missions, section ``[sim]``.
 
@@ -216,14 +253,21 @@ class SimConfig:
     wp_radius_m : float
         Radius the turn distance is taken from (m), ArduPlane's ``WP_RADIUS`` (default 90,
         its default; >= 0, 0 turns turn anticipation off): a waypoint is reached within
-        ``min(wp_radius_m, L1) * min(turn angle, 90 deg) / 90 deg`` of it, or within its
-        own acceptance radius if that is larger. Used only with ``guidance = "l1"``.
+        ``min(wp_radius_m, L1) * min(turn angle, 90 deg) / 90 deg`` of it, unless the
+        mission item gives its own acceptance distance (param2 > 0), which replaces it (as
+        ArduPlane's ``verify_nav_wp``). Used only with ``guidance = "l1"``.
+        The aircraft fly it as their ``WP_RADIUS`` parameter, a whole number of metres.
+    vehicle_params : tuple of VehicleParams
+        Agents' own parameter values at launch (``[[sim.vehicle_params]]``), at most one
+        table per agent; the agent indices are checked against the mission by
+        :class:`SimScenario`.
     """
 
     guidance: str = "pursuit"
     l1_period_s: float = 17.0
     l1_damping: float = 0.75
     wp_radius_m: float = 90.0
+    vehicle_params: tuple[VehicleParams, ...] = ()
 
     def __post_init__(self) -> None:
         if self.guidance not in GUIDANCE_MODES:
@@ -236,6 +280,9 @@ class SimConfig:
             raise ValueError(f"l1_damping must be in [{lo:g}, {hi:g}]")
         if not 0.0 <= self.wp_radius_m <= WP_RADIUS_MAX_M:
             raise ValueError(f"wp_radius_m must be in [0, {WP_RADIUS_MAX_M:g}]")
+        agents = [v.agent for v in self.vehicle_params]
+        if len(agents) != len(set(agents)):
+            raise ValueError("vehicle_params has two tables for one agent")
 
     @property
     def l1(self) -> bool:
@@ -283,6 +330,9 @@ class SimScenario:
         for r in self.faults.reboots:
             if r.agent >= n:
                 raise ValueError(f"reboot event names agent {r.agent}, the scenario has {n}")
+        for v in self.sim.vehicle_params:
+            if v.agent >= n:
+                raise ValueError(f"vehicle_params names agent {v.agent}, the scenario has {n}")
 
 
 FAULT_KINDS = ("kill", "link_loss", "reboot")
@@ -365,8 +415,14 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
     return cfg
 
 
-def parse_sim(root: Table) -> SimConfig:
-    """Validate ``[sim]`` (all keys optional, defaults as :class:`SimConfig`)."""
+def parse_sim(root: Table, *, n_agents: int | None = None) -> SimConfig:
+    """Validate ``[sim]`` (all keys optional, defaults as :class:`SimConfig`).
+
+    ``[[sim.vehicle_params]]`` tables each take ``agent`` (0-based index, required, in
+    ``[0, n_agents - 1]`` when ``n_agents`` is given) and parameter names of
+    :data:`vehicle_sim.params.PARAMS` with values in their ranges (integer parameters:
+    whole numbers); one table per agent.
+    """
     t = root.table("sim")
     d = SimConfig()
     cfg = SimConfig(
@@ -374,9 +430,38 @@ def parse_sim(root: Table) -> SimConfig:
         l1_period_s=t.number("l1_period_s", d.l1_period_s, min=L1_PERIOD_RANGE_S[0], max=L1_PERIOD_RANGE_S[1]),
         l1_damping=t.number("l1_damping", d.l1_damping, min=L1_DAMPING_RANGE[0], max=L1_DAMPING_RANGE[1]),
         wp_radius_m=t.number("wp_radius_m", d.wp_radius_m, min=0.0, max=WP_RADIUS_MAX_M),
+        vehicle_params=_parse_vehicle_params(t, n_agents),
     )
     t.done()
     return cfg
+
+
+def _parse_vehicle_params(t: Table, n_agents: int | None) -> tuple[VehicleParams, ...]:
+    out: list[VehicleParams] = []
+    first: dict[int, str] = {}
+    hi = None if n_agents is None else n_agents - 1
+    for vt in t.tables("vehicle_params"):
+        agent = vt.integer("agent", min=0, max=hi)
+        if agent in first:
+            raise ScenarioError(vt.key("agent"), f"agent {agent} already has its table ({first[agent]})")
+        first[agent] = vt.path
+        values = []
+        for spec in _params.PARAMS:  # sorted by name, so the first bad key is the same every time
+            if not vt.has(spec.name):
+                continue
+            value = vt.number(spec.name)
+            got, _ = _params.check_value(spec, value)
+            if got is None:
+                raise ScenarioError(vt.key(spec.name), f"must be in {spec.range_text()}, got {value:g}")
+            if got != value:
+                raise ScenarioError(vt.key(spec.name), f"must be a whole number ({spec.type_name}), got {value:g}")
+            values.append((spec.name, got))
+        try:
+            vt.done()
+        except ScenarioError as exc:  # a key that is neither agent nor a parameter
+            raise ScenarioError(exc.key, 'unknown parameter (see docs/vehicle_sim.md, "Parameters")') from None
+        out.append(VehicleParams(agent=agent, values=tuple(values)))
+    return tuple(out)
 
 
 def parse_sim_scenario(data: dict) -> SimScenario:
@@ -395,7 +480,7 @@ def parse_sim_scenario(data: dict) -> SimScenario:
     run = parse_run_config(root)
     sensor = parse_sensor(root)
     faults = parse_faults(root, n_agents=len(mission.agents))
-    sim = parse_sim(root)
+    sim = parse_sim(root, n_agents=len(mission.agents))
     # [planner] belongs to the ground station, which validates it (and may add keys the
     # simulator knows nothing of); only its acceptance radius, the default of mission
     # items that carry none, the separation minimum its safety record measures against

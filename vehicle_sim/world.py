@@ -8,6 +8,12 @@ identical. The waypoint guidance (pure pursuit or L1) is the scenario's ``[sim]`
 (:class:`vehicle_sim.scenario.SimConfig`); each aircraft is launched at the altitude of
 its altitude layer (:func:`planner.mission.agent_altitudes`).
 
+Each aircraft has its autopilot's parameters (:class:`vehicle_sim.params.ParameterStore`,
+ArduPlane's names; defaults from the scenario, then its ``[[sim.vehicle_params]]``
+overrides): :meth:`World.set_parameter` stores one and applies it to that aircraft at once
+(:data:`APPLIED`), :meth:`World.parameters` reads them all. With no overrides the defaults
+are the scenario's own values, so the aircraft fly as the scenario says.
+
 Random streams are spawned from ``numpy.random.SeedSequence(seed)`` in a fixed order:
 ``[targets, sensor, links]``, so e.g. adding packet loss does not change the sensor's
 noise.
@@ -24,18 +30,26 @@ from planner.mission import agent_altitudes
 from planner.radar import RadarGeometry
 
 from .aircraft import Fleet
-from .guidance import DEFAULT_LOITER_RADIUS_M, heading_rate_gain
+from .guidance import heading_rate_gain
 from .lqr import HeadingLoop
 from .navigator import HOLD, LOITER, ROUTE, Navigator, NavPoint, Reached
+from .params import ParameterStore, SetResult, effective_airspeed
 from .safety import SafetyMonitor
 from .scenario import SimScenario
 from .sensor import Scan, radar_scan, scan
 from .targets import TargetSet
 
-__all__ = ["BASE_DT", "World"]
+__all__ = ["APPLIED", "AT_RTL", "BASE_DT", "World"]
 
 #: The simulation step (s): the paper's 100 Hz.
 BASE_DT = 0.01
+
+#: Parameters a change of which acts on the aircraft at once.
+APPLIED = frozenset({"AIRSPEED_CRUISE", "AIRSPEED_MAX", "AIRSPEED_MIN", "NAVL1_DAMPING", "NAVL1_PERIOD",
+                     "ROLL_LIMIT_DEG", "WP_LOITER_RAD", "WP_RADIUS"})
+#: Parameters read when RTL starts (the mode or a mission's NAV_RETURN_TO_LAUNCH); every
+#: other parameter is stored and reported only.
+AT_RTL = frozenset({"RTL_ALTITUDE", "RTL_RADIUS"})
 
 
 class World:
@@ -56,7 +70,9 @@ class World:
     fleet : Fleet
     targets : TargetSet
     navigator : Navigator
-        Flies ``scenario.sim``'s guidance, each agent at its ``bank_limit_deg``.
+        Flies ``scenario.sim``'s guidance, each agent at its ``ROLL_LIMIT_DEG``.
+    params : list of ParameterStore
+        Each aircraft's autopilot parameters (change them with :meth:`set_parameter`).
     l1 : bool
         Whether that guidance is L1 (it needs the ground velocities each step).
     safety : SafetyMonitor
@@ -77,15 +93,22 @@ class World:
         self.bounds = m.area.bounds_m
         agents = m.agents
         self.start_xy = np.array([[a.x, a.y] for a in agents], dtype=float)
+        # The autopilots' storage: without overrides the speed and bank limit are the agents'.
+        self.params = [ParameterStore.for_agent(scenario, i) for i in range(len(agents))]
         # Launched in its altitude layer, so no two agents share an altitude while climbing.
         start_alt = agent_altitudes(m, scenario.planner)
-        self.fleet = Fleet(self.start_xy, [a.heading_rad for a in agents], [a.speed for a in agents],
-                           start_alt, loop=HeadingLoop(BASE_DT, design))
+        self.fleet = Fleet(self.start_xy, [a.heading_rad for a in agents],
+                           [effective_airspeed(p.values()) for p in self.params], start_alt,
+                           loop=HeadingLoop(BASE_DT, design))
         self.targets = TargetSet(m.targets, self.bounds, rng=rng_targets)
         self.l1 = scenario.sim.l1
         self.navigator = Navigator(self.start_xy, config=scenario.sim, speed=self.fleet.speed,
-                                   bank_limit_deg=[a.bank_limit_deg for a in agents],
+                                   bank_limit_deg=[p.get("ROLL_LIMIT_DEG") for p in self.params],
                                    rate_gain=heading_rate_gain(self.fleet.loop))
+        for i, p in enumerate(self.params):
+            self.navigator.set_wp_radius(i, p.get("WP_RADIUS"))
+            self.navigator.set_l1(i, period_s=p.get("NAVL1_PERIOD"), damping=p.get("NAVL1_DAMPING"))
+            self.navigator.set_loiter_radius(i, p.get("WP_LOITER_RAD"))
         self.grid = build_occupancy(m)
         self.acceptance_m = scenario.planner.acceptance_radius_m
         self.safety = SafetyMonitor(self.grid, len(agents), len(m.targets),
@@ -211,9 +234,10 @@ class World:
         self.navigator.set_route(i, route, index=index, from_xy=self.fleet.xy[i])
 
     def set_mission(self, i: int, waypoints, *, acceptance_m: float | None = None,
-                    loiter_radius_m: float = DEFAULT_LOITER_RADIUS_M, alt_m: float | None = None) -> None:
-        """Fly through ``waypoints`` (K, 2) (ENU m), then circle the last one, at ``alt_m``
-        (m above the origin; default: the altitude commanded before).
+                    loiter_radius_m: float | None = None, alt_m: float | None = None) -> None:
+        """Fly through ``waypoints`` (K, 2) (ENU m), then circle the last one (at
+        ``loiter_radius_m``, default the aircraft's ``WP_LOITER_RAD``), at ``alt_m`` (m
+        above the origin; default: the altitude commanded before).
 
         Waypoint ``k`` is reported as reached with ``seq = k + 1`` (item 0 is home, as in
         a MAVLink mission).
@@ -230,15 +254,68 @@ class World:
                       for k, (x, y) in enumerate(wps))
         self.set_route(i, route)
 
-    def loiter(self, i: int, centre=None, *, radius_m: float = DEFAULT_LOITER_RADIUS_M) -> None:
-        """Circle ``centre`` (ENU m; default: where the aircraft is)."""
+    def loiter(self, i: int, centre=None, *, radius_m: float | None = None) -> None:
+        """Circle ``centre`` (ENU m; default: where the aircraft is), at ``radius_m``
+        (clockwise) or by default the aircraft's ``WP_LOITER_RAD`` (followed when it changes)."""
         self.navigator.loiter(i, self.fleet.xy[i].copy() if centre is None else centre, radius_m=radius_m)
 
     def return_to_launch(self, i: int, *, home=None) -> None:
-        """Fly to ``home`` (default the launch point) and circle it."""
-        home = self.start_xy[i] if home is None else np.asarray(home, dtype=float)
-        self.set_route(i, (NavPoint(float(home[0]), float(home[1]), seq=-1, acceptance_m=self.acceptance_m,
-                                    loiter=True),))
+        """Fly to ``home`` (default the launch point) and circle it (:meth:`rtl_point`)."""
+        home = self.start_xy[i] if home is None else home
+        self.set_route(i, (self.rtl_point(i, home),))
+
+    def rtl_point(self, i: int, home, *, seq: int = -1) -> NavPoint:
+        """Where RTL takes aircraft ``i``: circling ``home`` (ENU m) at ``RTL_RADIUS`` (0: at
+        ``WP_LOITER_RAD``), at ``RTL_ALTITUDE`` above home (<= 0: the altitude it has),
+        both read now (ArduPlane reads RTL_ALTITUDE when RTL starts). ``seq`` is the
+        mission item's (-1: the RTL mode)."""
+        p = self.params[i]
+        r, alt = p.get("RTL_RADIUS"), p.get("RTL_ALTITUDE")
+        return NavPoint(float(home[0]), float(home[1]), seq=seq, acceptance_m=self.acceptance_m, loiter=True,
+                        loiter_radius_m=abs(r) if r else None, direction=-1 if r < 0 else 1,
+                        alt_m=alt if alt > 0 else None)
+
+    # -- parameters ----------------------------------------------------------------------
+    def set_parameter(self, i: int, name: str, value) -> SetResult:
+        """Store parameter ``name`` of aircraft ``i`` and, if accepted, apply it at once.
+
+        Returns
+        -------
+        SetResult
+            ``(accepted, stored_value, reason)`` (:meth:`ParameterStore.set`).
+
+        Raises
+        ------
+        KeyError
+            ``name`` is not a parameter.
+        """
+        got = self.params[i].set(name, value)
+        if got.accepted and name in APPLIED:
+            self._apply_parameter(i, name)
+        return got
+
+    def parameters(self) -> list[dict[str, float]]:
+        """Per aircraft, name -> value as the MAVLink server reports it (``PARAM_VALUE``'s
+        single-precision value; an integer parameter's is the integer)."""
+        return [p.wire_values() for p in self.params]
+
+    def _apply_parameter(self, i: int, name: str) -> None:
+        p, nav = self.params[i], self.navigator
+        if name == "WP_RADIUS":
+            nav.set_wp_radius(i, p.get(name))
+        elif name == "WP_LOITER_RAD":
+            nav.set_loiter_radius(i, p.get(name))
+        elif name.startswith("AIRSPEED_"):
+            # No longitudinal dynamics: the forward speed steps to the new demand.
+            u = effective_airspeed({k: p.get(k) for k in ("AIRSPEED_CRUISE", "AIRSPEED_MIN", "AIRSPEED_MAX")})
+            self.fleet.speed[i] = u
+            nav.set_speed(i, u)
+        elif name == "ROLL_LIMIT_DEG":
+            nav.set_bank_limit(i, p.get(name))
+        elif name == "NAVL1_PERIOD":
+            nav.set_l1(i, period_s=p.get(name))
+        elif name == "NAVL1_DAMPING":
+            nav.set_l1(i, damping=p.get(name))
 
     def hold_heading(self, i: int) -> None:
         """Keep the current heading (MANUAL)."""

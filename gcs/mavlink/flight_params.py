@@ -156,8 +156,7 @@ def flight_params(values: Mapping[str, float], autopilot: int) -> FlightParams:
             if quantity == "loiter_radius_m":
                 value = abs(value)
             if quantity == "rtl_alt_m" and raw < 0:
-                problems.append(f"{name} = {raw:g}: the altitude it had (not a fixed altitude)")
-                break
+                break   # -1: RTL keeps the altitude it has; no fixed altitude to know
             lo, hi = _PLAUSIBLE[quantity]
             if not (math.isfinite(value) and lo <= value <= hi):
                 problems.append(f"{name} = {raw:g}: not used (outside {lo:g}..{hi:g} {_unit(quantity)})")

@@ -51,7 +51,8 @@ def test_values_no_aircraft_flies_with_are_not_used_and_said():
     fp = flight_params({"AIRSPEED_CRUISE": 0.0, "ROLL_LIMIT_DEG": 89.0, "ALT_HOLD_RTL": -1, "WP_RADIUS": 40}, ARDU)
     assert fp.cruise_speed_mps is None and fp.bank_limit_deg is None and fp.rtl_alt_m is None
     assert fp.wp_radius_m == 40
-    assert len(fp.problems) == 3 and any("ROLL_LIMIT_DEG = 89" in p for p in fp.problems)
+    # ALT_HOLD_RTL = -1 is no problem: RTL keeps its altitude.
+    assert len(fp.problems) == 2 and any("ROLL_LIMIT_DEG = 89" in p for p in fp.problems)
 
 
 def test_flight_params_round_trip_through_their_table():

@@ -1,5 +1,6 @@
 """The ``swarm-sim`` process end to end: exit codes, signals, feed and truth files, and
-MAVProxy (headless, commands on stdin) loading a QGC WPL 110 file and reading it back."""
+MAVProxy (headless, commands on stdin) loading a QGC WPL 110 file and reading it back, and
+fetching and setting the simulated vehicle's parameters."""
 
 from __future__ import annotations
 
@@ -15,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sim_mavpeer import SimThread, free_port_base
 
-from sim_mavpeer import free_port_base
+from vehicle_sim.scenario import load_sim_scenario
 
 SIM = [sys.executable, "-m", "vehicle_sim.cli"]
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
@@ -40,6 +42,58 @@ def _end(proc: subprocess.Popen) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(timeout=5)
+
+
+class _MavProxy:
+    """``mavproxy.py`` on ``udpin:127.0.0.1:port``, headless: commands on stdin, every output
+    line collected by a reader thread. ``close()`` exits it (killed if it will not)."""
+
+    def __init__(self, port: int, tmp_path: Path, *, modules: str) -> None:
+        env = dict(os.environ, HOME=str(tmp_path), MAVLINK20="1")
+        self.lines: list[str] = []
+        self.proc = subprocess.Popen([sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{port}",
+                                      f"--state-basedir={tmp_path / 'mpstate'}", f"--default-modules={modules}"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, env=env, cwd=tmp_path)
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in iter(self.proc.stdout.readline, ""):
+            self.lines.append(line)
+
+    @property
+    def log(self) -> str:
+        return "".join(self.lines)
+
+    def say(self, cmd: str) -> None:
+        self.proc.stdin.write(cmd + "\n")
+        self.proc.stdin.flush()
+
+    def wait_for(self, text: str, timeout: float, *, after: int = 0) -> bool:
+        """Whether a line from line ``after`` on contains ``text`` within ``timeout`` s."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if any(text in line for line in self.lines[after:]):
+                return True
+            if self.proc.poll() is not None:
+                # MAVProxy exited (a broken install, a bad option): say so now, with its
+                # output, rather than after the timeout.
+                self._reader.join(timeout=2)
+                pytest.fail(f"mavproxy.py exited with code {self.proc.returncode} before printing {text!r}:\n"
+                            + self.log, pytrace=False)
+            time.sleep(0.1)
+        return False
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            try:
+                self.say("exit")
+                self.proc.wait(timeout=10)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+        _end(self.proc)
+        self._reader.join(timeout=5)
 
 
 def test_bad_scenario_exits_2_naming_the_key(write_scenario):
@@ -108,63 +162,58 @@ def test_mavproxy_loads_qgc_wpl_and_reads_back_identical_list(write_scenario, tm
     wp_in = tmp_path / "in.txt"
     wp_out = tmp_path / "out.txt"
     wp_in.write_text(WPL)
-    env = dict(os.environ, HOME=str(tmp_path), MAVLINK20="1")
     sim = subprocess.Popen(SIM + [str(path), "--port-base", str(base), "--out", str(tmp_path / "run")],
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     mp = None
     try:
-        mp = subprocess.Popen([sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{base}",
-                               f"--state-basedir={tmp_path / 'mpstate'}", "--default-modules=wp,mode"],
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              text=True, env=env, cwd=tmp_path)
-
-        lines: list[str] = []
-
-        def read_output() -> None:
-            for line in iter(mp.stdout.readline, ""):
-                lines.append(line)
-
-        reader = threading.Thread(target=read_output, daemon=True)
-        reader.start()
-
-        def say(cmd: str) -> None:
-            mp.stdin.write(cmd + "\n")
-            mp.stdin.flush()
-
-        def wait_for(text: str, timeout: float) -> bool:
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                if any(text in line for line in list(lines)):
-                    return True
-                if mp.poll() is not None:
-                    # MAVProxy exited (a broken install, a bad option): say so now, with its
-                    # output, rather than after the timeout.
-                    reader.join(timeout=2)
-                    pytest.fail(f"mavproxy.py exited with code {mp.returncode} before printing {text!r}:\n"
-                                + "".join(lines), pytrace=False)
-                time.sleep(0.1)
-            return False
-
+        mp = _MavProxy(base, tmp_path, modules="wp,mode")
         # MAVProxy reads commands from stdin; send them once it has seen the vehicle.
-        assert wait_for("Detected vehicle 1:1", 30.0), "".join(lines)
-        say(f"wp load {wp_in}")
-        assert wait_for("Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 20.0), "".join(lines)
-        say(f"wp save {wp_out}")
-        assert wait_for("Saved 4 waypoints", 20.0), "".join(lines)
-        say("exit")
-        try:
-            mp.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            mp.kill()
-            mp.wait(timeout=5)
-        reader.join(timeout=5)
-        log = "".join(lines)
+        assert mp.wait_for("Detected vehicle 1:1", 30.0), mp.log
+        mp.say(f"wp load {wp_in}")
+        assert mp.wait_for("Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 20.0), mp.log
+        mp.say(f"wp save {wp_out}")
+        assert mp.wait_for("Saved 4 waypoints", 20.0), mp.log
     finally:
         if mp is not None:
-            _end(mp)
+            mp.close()
         _end(sim)
-    assert "Got MISSION_ACK: TYPE_MISSION: ACCEPTED" in log, log
+    assert "Got MISSION_ACK: TYPE_MISSION: ACCEPTED" in mp.log, mp.log
     assert wp_out.read_text() == WPL
+
+
+@pytest.mark.slow
+def test_mavproxy_fetches_shows_and_sets_the_simulated_parameters(write_scenario, tmp_path):
+    """MAVProxy's own parameter module against the simulator (in a thread, so its store can
+    be looked at): the list arrives whole, ``param show`` has the vehicle's own value (a
+    ``[[sim.vehicle_params]]`` override), and ``param set`` changes it in the vehicle."""
+    _require_mavproxy()
+    sc = load_sim_scenario(write_scenario("[[sim.vehicle_params]]\nagent = 0\nWP_RADIUS = 60\n"))
+    base = free_port_base(2)
+    mp = None
+    with SimThread(sc, speedup=1.0, port_base=base) as sim:
+        try:
+            mp = _MavProxy(base, tmp_path, modules="param")
+            assert mp.wait_for("Detected vehicle 1:1", 30.0), mp.log
+            n = len(mp.lines)
+            mp.say("param fetch")
+            assert mp.wait_for("Received 31 parameters", 20.0, after=n), mp.log
+            n = len(mp.lines)
+            mp.say("param show WP_RADIUS")
+            assert mp.wait_for("WP_RADIUS        60.0", 10.0, after=n), mp.log
+            mp.say("param set WP_RADIUS 75")
+            deadline = time.monotonic() + 10.0
+            while sim.world.params[0].get("WP_RADIUS") != 75.0 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert sim.world.params[0].get("WP_RADIUS") == 75.0, mp.log
+            assert sim.world.navigator.wp_radius[0] == 75.0
+            # and the vehicle says so when asked again
+            n = len(mp.lines)
+            mp.say("param fetch WP_RADIUS")
+            assert mp.wait_for("WP_RADIUS = 75.0", 10.0, after=n), mp.log
+            assert sim.rt.vehicles[0].params.unknown == 0 and sim.rt.vehicles[0].errors == 0
+        finally:
+            if mp is not None:
+                mp.close()
 
 
 def test_unwritable_run_folder_exits_1(write_scenario, tmp_path):

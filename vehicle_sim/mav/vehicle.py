@@ -1,8 +1,10 @@
 """One simulated ArduPlane-like vehicle on MAVLink 2.
 
 The vehicle is a view onto aircraft ``index`` of a :class:`vehicle_sim.world.World`: it
-reports the aircraft's state, serves its mission (:class:`MissionServer`), and turns
-modes and mission changes into :class:`~vehicle_sim.navigator.NavPoint` routes.
+reports the aircraft's state, serves its mission (:class:`MissionServer`) and its
+parameters (:class:`~vehicle_sim.mav.param_server.ParamServer`, ArduPlane's names; the
+values live in the world, see :mod:`vehicle_sim.params`), and turns modes and mission
+changes into :class:`~vehicle_sim.navigator.NavPoint` routes.
 
 Identity: ``sysid = index + 1``, ``compid = 1`` (MAV_COMP_ID_AUTOPILOT1), HEARTBEAT type
 ``MAV_TYPE_FIXED_WING`` and autopilot ``MAV_AUTOPILOT_ARDUPILOTMEGA`` with ArduPlane's
@@ -12,6 +14,8 @@ Modes (ArduPlane numbers)
     ``AUTO`` (10) flies the mission from the current item; ``LOITER`` (12) and
     ``CIRCLE`` (1) circle where the aircraft is; ``RTL`` (11) flies home and circles it;
     ``MANUAL`` (0) keeps the heading. Other modes are refused (``MAV_RESULT_DENIED``).
+    Circles without a radius of their own follow ``WP_LOITER_RAD``; RTL flies at
+    ``RTL_ALTITUDE`` and circles at ``RTL_RADIUS`` (:meth:`vehicle_sim.world.World.rtl_point`).
     The vehicle starts airborne, armed, in AUTO without a mission, circling its launch
     point.
 
@@ -30,8 +34,9 @@ Reboot (``[faults]`` ``kind = "reboot"``, :meth:`Vehicle.reboot`)
     cleared (home only), current item 0, LOITER where it is, ``time_boot_ms`` from 0,
     sequence numbers from 0, no upload in progress. It stays **armed** (a simplification: a
     real autopilot boots disarmed and cannot be rebooted in flight safely; here the aircraft
-    keeps flying so the ground station's recovery can be tested). Home, stream intervals and
-    the signing state are kept (they live in parameters and storage).
+    keeps flying so the ground station's recovery can be tested). Home, stream intervals,
+    the parameter values and the signing state are kept (they live in parameters and
+    storage); a parameter list being sent is dropped.
 
 Targeting: messages with ``target_system``/``target_component`` are handled when they name
 this vehicle or broadcast (0). Any exception while handling one message is counted and
@@ -49,9 +54,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from planner.geodesy import LocalFrame
 
-from ..guidance import DEFAULT_LOITER_RADIUS_M
 from ..navigator import NavPoint
 from .mission_server import MISSION, MissionServer, StoredItem
+from .param_server import ParamServer
 from .signing import LinkSigner
 
 __all__ = ["MODES", "Vehicle"]
@@ -138,6 +143,7 @@ class Vehicle:
         self.home_xy = np.array(home_xy, dtype=float)
         self.missions = MissionServer(self.mav, self._send_msg, home=self._home_item,
                                       on_change=self._mission_changed, capacity=capacity, clock=clock)
+        self.params = ParamServer(index, world, self.mav, self._send_msg)
         self._nav_seqs: list[int] = []
         self._after_ack: list = []
         #: message id -> interval in world steps (0: off); and the step each is next due.
@@ -159,6 +165,8 @@ class Vehicle:
         self.mav = self._new_encoder()
         self.missions = MissionServer(self.mav, self._send_msg, home=self._home_item,
                                       on_change=self._mission_changed, capacity=self._capacity, clock=self._clock)
+        # The values are in the world's store (storage); only a list being sent is lost.
+        self.params = ParamServer(self.index, self.world, self.mav, self._send_msg)
         self.mode = LOITER
         self.armed = True
         self.current = 0
@@ -202,8 +210,7 @@ class Vehicle:
         for it in self.missions.items(MISSION)[1:]:
             cmd = it.command
             if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                pts.append(NavPoint(float(self.home_xy[0]), float(self.home_xy[1]), seq=it.seq,
-                                    acceptance_m=acc_default, loiter=True))
+                pts.append(self.world.rtl_point(self.index, self.home_xy, seq=it.seq))
                 continue
             if cmd not in (mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_UNLIM,
                            mavlink.MAV_CMD_NAV_LOITER_TURNS, mavlink.MAV_CMD_NAV_LOITER_TIME,
@@ -216,7 +223,7 @@ class Vehicle:
             given = cmd == mavlink.MAV_CMD_NAV_WAYPOINT and math.isfinite(it.param2) and it.param2 > 0
             if given:
                 acc = float(it.param2)
-            radius, direction = DEFAULT_LOITER_RADIUS_M, 1
+            radius, direction = None, 1  # None: the aircraft's WP_LOITER_RAD, as ArduPlane's param3 = 0
             if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM and math.isfinite(it.param3) and it.param3 != 0:
                 radius, direction = abs(float(it.param3)), (1 if it.param3 > 0 else -1)
             pts.append(NavPoint(float(xy[0]), float(xy[1]), seq=it.seq, acceptance_m=acc, acceptance_given=given,
@@ -315,7 +322,7 @@ class Vehicle:
         if not self._addressed(msg):
             return
         self.handled += 1
-        if self.missions.handle(msg):
+        if self.missions.handle(msg) or self.params.handle(msg):
             return
         if t == "MISSION_SET_CURRENT":
             if not self._set_current(int(msg.seq)):
@@ -336,10 +343,6 @@ class Vehicle:
         elif t == "SET_MODE":
             if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 self._set_mode(int(msg.custom_mode))
-        elif t == "PARAM_REQUEST_LIST":
-            # No parameters; say so, so tools stop asking.
-            self._send_msg(self.mav.param_value_encode(b"SYSID_THISMAV", float(self.sysid),
-                                                       mavlink.MAV_PARAM_TYPE_INT32, 1, 0))
 
     def _command(self, cmd: int, p: list) -> int:
         ok, no, unsup = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED, mavlink.MAV_RESULT_UNSUPPORTED
@@ -424,8 +427,10 @@ class Vehicle:
         return out
 
     def next_due_step(self) -> int:
-        """The earliest step at which a stream is due (a large number when all are off)."""
-        return min((self.next_due[k] for k, n in self.interval_steps.items() if n), default=1 << 62)
+        """The earliest step at which a stream, or the next values of a parameter list, is
+        due (a large number when nothing is)."""
+        streams = min((self.next_due[k] for k, n in self.interval_steps.items() if n), default=1 << 62)
+        return min(streams, self.params.next_due_step())
 
     # -- events from the world -----------------------------------------------------------
     def on_reached(self, seq: int) -> None:

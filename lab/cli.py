@@ -141,6 +141,9 @@ def _run_parser(sub) -> None:
     run.add_argument("--on-exit", choices=("leave", "loiter", "rtl"), default="leave",
                      help="when the run stops before the mission is complete (Ctrl-C, wall timeout, duration, "
                           "error): leave the vehicles in their missions (default), or switch them to LOITER or RTL")
+    run.add_argument("--no-fence", action="store_true",
+                     help="do not give the vehicles the area and obstacles as their geofence (default: uploaded, "
+                          "checked and enabled before the first mission)")
     run.add_argument("--resume", action="store_true",
                      help="continue the run recorded in --out DIR (after the ground station was killed): rebuild "
                           "the brain from its journal, download every mission before sending anything")
@@ -348,7 +351,7 @@ def _cmd_run(args) -> int:
                            discover_s=args.discover, verify=args.verify, start_vehicles=not args.no_start,
                            brain=BrainConfig(position_source=args.position_source), feed_key=feed_key,
                            resume=args.resume, stop_on_complete=not args.keep_going, feed_format=args.feed_format,
-                           asterix=_asterix(args), on_exit=args.on_exit)
+                           asterix=_asterix(args), on_exit=args.on_exit, fence=not args.no_fence)
     except ValueError as exc:
         _error(str(exc))
         return EXIT_USAGE

@@ -130,6 +130,20 @@ class GridGeometry:
         y = self.ymin + (rc[..., 0] + 0.5) * self.cell_m
         return np.stack([x, y], axis=-1).astype(float)
 
+    def block_corners(self, row0: int, col0: int, row1: int, col1: int) -> np.ndarray:
+        """Corners of the rectangle of cells ``row0..row1`` x ``col0..col1`` (inclusive).
+
+        Returns
+        -------
+        ndarray of shape (4, 2)
+            ENU ``(x, y)`` (m), anticlockwise from the south-west corner.
+        """
+        if not (0 <= row0 <= row1 < self.n_rows and 0 <= col0 <= col1 < self.n_cols):
+            raise ValueError(f"cells {row0}..{row1} x {col0}..{col1} are not inside the grid")
+        x0, x1 = self.xmin + col0 * self.cell_m, self.xmin + (col1 + 1) * self.cell_m
+        y0, y1 = self.ymin + row0 * self.cell_m, self.ymin + (row1 + 1) * self.cell_m
+        return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """Whether each ENU point lies inside the covered area (boundary included)."""
         xy = np.asarray(xy, dtype=float)

@@ -16,7 +16,9 @@ seconds of flight, turns included; an agent keeping its target is sent a new mis
 when its path changed; moving targets are met where they will be (intercept); an agent
 that reached its target stays on it (a captured target is no longer reassigned); a vehicle
 whose link is lost keeps its target for ``link_grace_s`` and is never sent a mission while
-offline.
+offline; a vehicle that left its mission by itself (a failsafe, a fence breach, its pilot)
+is released at once: its target goes to another agent at the next check, and it is sent
+nothing until it flies its mission again.
 """
 
 from __future__ import annotations
@@ -100,6 +102,7 @@ class Brain:
         self.captured: dict[int, float] = {}          # agent -> feed time it reached its target
         self.lost: set[int] = set()
         self.offline: dict[int, float] = {}       # agent -> feed time its link was lost
+        self.released: dict[int, tuple[float, str]] = {}   # agent -> (feed time, why) it left its mission
         self.orders: list[MissionOrder] = []
         self.replans: list[ReplanRecord] = []
         self.agent_estimates: list = []
@@ -239,10 +242,39 @@ class Brain:
         if not mission_intact:
             self._redo[agent] = "its mission on the vehicle differs from the plan"
 
+    def on_control(self, agent: int, *, commandable: bool, t: float | None = None, why: str = "") -> None:
+        """Whether ``agent``'s vehicle flies the ground station's missions.
+
+        Parameters
+        ----------
+        agent : int
+        commandable : bool, keyword-only
+            False when the vehicle left its mission by itself (a failsafe's RTL, a fence
+            breach, a pilot's mode change): the agent is released at once, gives up its
+            target and capture (another agent is assigned at the next check) and is sent
+            no mission. True when it flies its mission again: it rejoins as a free agent
+            and is planned at the next check (its mission on board is a stale one).
+        t : float, optional
+            Feed time of the change (default: the brain's time).
+        why : str
+            In words, for the replan's reasons.
+        """
+        if not 0 <= agent < self._n:
+            return
+        t = (self.t if self.t is not None else 0.0) if t is None else float(t)
+        if not commandable:
+            if agent not in self.released:
+                self.released[agent] = (t, why)
+                self.captured.pop(agent, None)
+                self._redo.pop(agent, None)
+            return
+        if self.released.pop(agent, None) is not None:
+            self._redo[agent] = "back on its mission" + (f" ({why})" if why else "")
+
     def on_upload_failed(self, agent: int, why: str) -> None:
         """An order did not reach its vehicle (timeouts, refusals): the agent is planned
         again at the next check, once per check at most (no retry storm)."""
-        if 0 <= agent < self._n:
+        if 0 <= agent < self._n and agent not in self.released:
             self._redo[agent] = f"its last mission did not reach it ({why})"
 
     def on_scan(self, scan: ScanInput) -> list[MissionOrder]:
@@ -277,8 +309,9 @@ class Brain:
         missed = {i: d for i, d in self._missed.items() if i in self.assignment and i not in self.captured}
         self._missed = {}
         # A mission cannot reach an offline vehicle: its redo waits until the link is back.
-        redo = {i: why for i, why in self._redo.items() if i not in self.offline}
-        self._redo = {i: why for i, why in self._redo.items() if i in self.offline}
+        # A released vehicle is sent nothing; it is planned again when it is back.
+        redo = {i: why for i, why in self._redo.items() if i not in self.offline and i not in self.released}
+        self._redo = {i: why for i, why in self._redo.items() if i in self.offline and i not in self.released}
         if decision is None and not missed and not redo:
             return []
         reasons = tuple(decision.reasons) if decision is not None else ()
@@ -311,9 +344,10 @@ class Brain:
         return [i for i in range(self._n) if i not in self.lost]
 
     def planning_agents(self) -> list[int]:
-        """Agents the plan counts on: alive, and commandable or offline for less than
-        ``link_grace_s`` (still flying the last mission they were sent)."""
-        alive = self.alive_agents()
+        """Agents the plan counts on: alive, not released (:meth:`on_control`), and
+        commandable or offline for less than ``link_grace_s`` (still flying the last
+        mission they were sent)."""
+        alive = [i for i in self.alive_agents() if i not in self.released]
         if not self.offline:
             return alive
         t = self.t if self.t is not None else 0.0
@@ -353,7 +387,7 @@ class Brain:
         where = dict(zip(ids, xy))
         radius = self.scenario.planner.acceptance_radius_m
         for i, tid in self.assignment.items():
-            if i in self.captured or i in self.lost or tid not in where:
+            if i in self.captured or i in self.lost or i in self.released or tid not in where:
                 continue
             pos, _, _ = self.agent_state(i, t)
             d = float(np.hypot(*(pos - where[tid])))

@@ -63,6 +63,9 @@ class LiveOptions:
         When the run stops before the mission is complete (interrupted, wall timeout,
         duration, feed ended): ``"leave"`` sends nothing (each vehicle flies on with its
         mission), ``"loiter"`` and ``"rtl"`` switch every vehicle heard to that mode.
+    fence : bool
+        Give each vehicle the area and the obstacles as its own geofence before the first
+        mission (:mod:`gcs.live.fence_setup`); off with ``--no-fence``.
     """
 
     connect: tuple[str, ...]
@@ -81,6 +84,7 @@ class LiveOptions:
     feed_format: str = "json"
     asterix: AsterixOptions | None = None
     on_exit: str = "leave"
+    fence: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "connect", tuple(self.connect))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import sys
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +27,7 @@ from planner.mission import agent_altitudes
 
 from ..brain import Brain, MissionOrder, VehicleState
 from ..feeds import FeedValidator, make_adapter
-from ..mavlink.events import LinkLost, LinkRestored, VehicleDiscovered
+from ..mavlink.events import LinkLost, LinkRestored, StatusText, VehicleDiscovered
 from ..missions import Reconciler, build_mission, waypoint_param2
 from ..report import write_failed_report, write_live_report
 from ..runfolder import (
@@ -43,11 +44,13 @@ from ..runfolder import (
 from ..scenario import Scenario
 from .clock import FeedClock
 from .commands import flies_mission, start_mission
+from .control import ControlWatch
+from .fence_setup import FenceOutcome, set_up_fence
 from .options import LiveOptions
 from .resume import rebuild_brain
 from .status import process_health, status_line
-from .uploads import UploadOutcome, UploadScheduler
 from .telemetry_watch import TelemetryWatch
+from .uploads import UploadOutcome, UploadScheduler
 from .vehicle_params import ParameterFetches, describe_fetch
 
 __all__ = ["LiveRun", "record_failed_start", "run_live"]
@@ -59,6 +62,8 @@ DRAIN_S = 3.0
 #: Longest wait (wall s) after discovery for the vehicles' parameters before the first plan
 #: (a fetch is bounded by its own retries; this bounds a slow radio link).
 PARAMS_WAIT_S = 10.0
+#: Longest wait (wall s) for the vehicles' fences before the first plan.
+FENCE_WAIT_S = 60.0
 #: Wall seconds the end's mode changes may take, all vehicles together.
 END_ACTION_S = 5.0
 #: The mode each end choice switches the vehicles to (None: nothing is sent).
@@ -199,6 +204,13 @@ class _Station:
         self.altitudes = agent_altitudes(scenario.mission, scenario.planner)
         self.params = ParameterFetches(hub)
         self.telemetry_watch = TelemetryWatch(hub)
+        self.control = ControlWatch()
+        self.released: dict[int, str] = {}   # sysid -> why it left its mission (while it is away)
+        # Fence set-up blocks on several exchanges per vehicle: off the main loop.
+        self._fence_pool = ThreadPoolExecutor(max_workers=8, thread_name_prefix="gcs-fence") if options.fence \
+            else None
+        self._fence_jobs: dict[int, Future] = {}
+        self.fences: dict[int, FenceOutcome] = {}
         self._aircraft_before_start: dict = {}   # agent -> FlightParams applied before the first plan
         self.wp_radius_known: set[int] = set()   # agents whose vehicle reported its waypoint radius
         self.started: set[int] = set()
@@ -281,6 +293,13 @@ class _Station:
         while self.params.in_flight() and self.clock() < wait_end and not self.stopped():
             time.sleep(0.05)
         self.take_params()
+        for sysid in sorted(heard):
+            self.fence_request(sysid)
+        wait_end = self.clock() + min(FENCE_WAIT_S, max(self.wall_left(), 0.0))
+        while any(not f.done() for f in self._fence_jobs.values()) and self.clock() < wait_end \
+                and not self.stopped():
+            time.sleep(0.05)
+        self.take_fences()
         self.heard_at_start = set(heard)
         if self.stopped():
             return False
@@ -332,7 +351,9 @@ class _Station:
                 for e in self.hub.events():
                     self.on_hub_event(e)
                 self.take_params()
+                self.take_fences()
                 self.watch_telemetry()
+                self.watch_control()
                 self.reconcile()
             self.reap()
             if self.options.status_period_s and now >= next_status:
@@ -417,9 +438,13 @@ class _Station:
         sysid = getattr(e, "sysid", None)
         if sysid is None or not 1 <= sysid <= self.n:
             return
+        if isinstance(e, StatusText):
+            self.control.on_text(sysid, e.text, e.severity, time.monotonic())
         if isinstance(e, VehicleDiscovered | LinkRestored):
             self.params.request(sysid)      # at discovery, and after a reboot or an outage
             self.telemetry_watch.request(sysid, self.clock())
+            if self.heard_at_start is not None:
+                self.fence_request(sysid)   # a reboot may have lost it; a late vehicle has none
         if isinstance(e, LinkLost):
             self.link(sysid - 1, ok=False)
             self.reconciler.cancel(sysid)
@@ -450,6 +475,51 @@ class _Station:
                 else:
                     self._aircraft_before_start[sysid - 1] = fp
             self.say(f"vehicle {sysid}: {head}" + ("; planned with its own " + "; ".join(notes) if notes else ""))
+
+    def fence_request(self, sysid: int) -> None:
+        """Set up vehicle ``sysid``'s fence in the background (none while one is being set up)."""
+        if self._fence_pool is None:
+            return
+        f = self._fence_jobs.get(sysid)
+        if f is not None and not f.done():
+            return
+        self._fence_jobs[sysid] = self._fence_pool.submit(set_up_fence, self.hub, sysid, self.frame, self.brain.grid)
+
+    def take_fences(self) -> None:
+        """Finished fence set-ups, said and recorded; a vehicle without a fence still flies."""
+        for sysid, f in list(self._fence_jobs.items()):
+            if not f.done():
+                continue
+            del self._fence_jobs[sysid]
+            try:
+                out = f.result()
+            except Exception as exc:  # noqa: BLE001 - one vehicle's fence never stops the run
+                out = FenceOutcome(sysid, "FAILED", f"{type(exc).__name__}: {exc}")
+            self.fences[sysid] = out
+            self.rec.event("fence", sysid=sysid, result=out.result, detail=out.detail, kept=out.kept,
+                           left_out=out.left_out, cells_left_out=out.cells_left_out, vertices=out.vertices,
+                           uploads=out.uploads)
+            self.say(f"vehicle {sysid}: fence {out.result.lower()}: {out.detail}")
+
+    def watch_control(self) -> None:
+        """Vehicles that left their mission by themselves, or came back to it: the brain
+        releases or takes them back; nothing is sent to a released one (:mod:`.control`)."""
+        skip = {s for s in range(1, self.n + 1) if s - 1 in self.brain.offline or s in self.reconciler}
+        for c in self.control.update(self.hub.vehicles(), time.monotonic(), skip=skip):
+            agent = c.sysid - 1
+            self.brain.on_control(agent, commandable=c.commandable, why=c.why)
+            self.journal.control(agent, commandable=c.commandable, t=self.brain.t, why=c.why)
+            self.rec.event("control", sysid=c.sysid, commandable=c.commandable, mode=c.mode, armed=c.armed,
+                           why=c.why, feed_t=self.brain.t)
+            if c.commandable:
+                self.released.pop(c.sysid, None)
+                self.say(f"vehicle {c.sysid}: {c.why}; planned again at the next check")
+            else:
+                self.released[c.sysid] = c.why
+                if self.uploads.drop_pending(c.sysid):
+                    self.rec.event("order-dropped", sysid=c.sysid, why="left its mission")
+                self.say(f"vehicle {c.sysid}: {c.why}; released: its target goes to another agent, "
+                         "nothing is sent to it until it is back in its mission")
 
     def watch_telemetry(self) -> None:
         """Telemetry requests answered, and messages gone stale or back, said and recorded."""
@@ -491,6 +561,7 @@ class _Station:
             v = self.hub.vehicle(check.sysid)
             if not check.intact and not (v is not None and v.armed and flies_mission(v.mode)):
                 self.started.discard(check.sysid)   # e.g. rebooted: arm, AUTO and start after the next upload
+                self.control.forget(check.sysid)
             self.uploads.release(check.sysid)
 
     def reap(self) -> None:
@@ -523,6 +594,9 @@ class _Station:
             self.reap()
             time.sleep(0.05)
         self.end_action()
+        if self._fence_pool is not None:
+            self._fence_pool.shutdown(wait=False, cancel_futures=True)
+            self.take_fences()
         self.record_replans()
         self.run.heard = sorted(self.heard_ever)
         self.run.metrics = self.metrics()
@@ -544,10 +618,13 @@ class _Station:
         complete = self.run.ended_by == "mission complete"
         choice = self.scenario.run.on_complete if complete else self.options.on_exit
         mode = END_MODES[choice] if not (complete and choice == "loiter") else None
-        sysids = sorted(self.heard_ever)
+        # A vehicle that left its mission (its pilot, a failsafe) is never overridden.
+        sysids = sorted(s for s in self.heard_ever if s not in self.released)
         if mode is None or not sysids or not self.hub.running:
             return
         why = f"[run] on_complete = {choice}" if complete else f"--on-exit {choice}"
+        if self.released:
+            why += f"; left alone: {', '.join(f'v{s}' for s in sorted(self.released))} (off their mission)"
         futures = {s: self.hub.set_mode(s, mode) for s in sysids}
         results = {}
         deadline = self.clock() + END_ACTION_S
@@ -592,6 +669,8 @@ class _Station:
             "offline_agents": sorted(int(i) for i in brain.offline),
             "reconciliations": [{"sysid": c.sysid, "intact": c.intact, "current_seq": c.current_seq}
                                 for c in run.reconciliations],
+            "fences": {str(s): o.result for s, o in sorted(self.fences.items())},
+            "released": {str(s): why for s, why in sorted(self.released.items())},
             "assignment": self._assignment(),
             "captured": {str(a + 1): round(t, 2) for a, t in sorted(brain.captured.items())},
         }

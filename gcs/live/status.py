@@ -6,8 +6,9 @@ The status line, once per second::
 
 ``t`` is feed time and ``x`` the feed's rate (feed s per wall s). Per vehicle:
 ``v<sysid>:<mode>->T<target id>`` and its distance to that target's estimate, ``*`` when
-it has reached its target, ``LOST`` when its link is lost, ``v<sysid>:--`` when it was
-never heard (``T-``: no target). ``tracks A<n> T<m>``: agent and target tracks;
+it has reached its target, ``LOST`` when its link is lost, ``OFF`` when it left its
+mission by itself (released), ``v<sysid>:--`` when it was never heard (``T-``: no
+target). ``tracks A<n> T<m>``: agent and target tracks;
 ``scans`` accepted (refused), and for an ASTERIX feed ``dg`` datagrams, ``plots``,
 ``nm`` north markers; ``uploads`` finished (in flight). Vehicles are numbered by MAVLink
 sysid and targets by their id everywhere a person reads them (``docs/run.md``).
@@ -23,7 +24,8 @@ import numpy as np
 __all__ = ["STATUS_LEGEND", "process_health", "status_line"]
 
 STATUS_LEGEND = ("status line: t feed time, x feed seconds per wall second; v<sysid>:<mode>->T<target id> "
-                 "<distance>, * reached, LOST link lost, -- never heard; tracks A agents T targets; "
+                 "<distance>, * reached, LOST link lost, OFF left its mission (released), -- never heard; "
+                 "tracks A agents T targets; "
                  "scans accepted (bad refused); uploads done (+ in flight)")
 
 
@@ -61,6 +63,8 @@ def status_line(brain, vehicles: dict, feed_status: dict, *, rate: float, n: int
             dist = f" {np.hypot(*(xy - where[tid])):.0f}m"
         mark = "*" if (sysid - 1) in brain.captured else ""
         link = "" if v.link_ok else " LOST"
+        if (sysid - 1) in getattr(brain, "released", ()):
+            link += " OFF"       # left its mission by itself: released (gcs.live.control)
         parts.append(f"v{sysid}:{v.mode or '?'}->T{tid if tid is not None else '-'}{dist}{mark}{link}")
     parts.append(f"| tracks A{len(brain.agent_estimates)} T{len(brain.target_estimates)}")
     bad = sum(feed_status.get("scans_rejected", {}).values())

@@ -35,6 +35,7 @@ Every message carries ``mission_type``; answers of another ``mission_type`` are 
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import deque
 
@@ -84,6 +85,11 @@ def check_items(items) -> list[MissionItem]:
         if it.seq != k:
             raise ValueError(f"items must be numbered 0..n-1 in order; got seq {it.seq} at position {k}")
     return items
+
+
+#: The three lists of the mission protocol, by ``mission_type``, for messages.
+_LIST_NAMES = {mavlink.MAV_MISSION_TYPE_MISSION: "mission", mavlink.MAV_MISSION_TYPE_FENCE: "fence",
+               mavlink.MAV_MISSION_TYPE_RALLY: "rally"}
 
 
 def _mtype(msg) -> int:
@@ -194,7 +200,10 @@ class UploadStep(Step):
             elif code in RETRYABLE:
                 self._retry(io, now, name, f"{name} ({_meaning(code)})")
             else:
-                log.error("vehicle %d: mission upload rejected: %s (%s); not retried", io.sysid, name, _meaning(code))
+                # NO_SPACE is the caller's to handle (a fence is cut to fit): a warning, not an error.
+                level = logging.WARNING if code == mavlink.MAV_MISSION_NO_SPACE else logging.ERROR
+                log.log(level, "vehicle %d: %s upload rejected: %s (%s); not retried", io.sysid,
+                        _LIST_NAMES.get(self.mission_type, "mission"), name, _meaning(code))
                 self._finish(False, name, _meaning(code))
 
     def on_timer(self, io: VehicleIO, now: float) -> None:
@@ -573,8 +582,10 @@ class UploadMission(Transaction):
                     self.verified = False
                     self.resolve(self._result(False, "VERIFY_FAILED", now, f"verify download: {s.error}"))
                     return
+                # ArduPilot rewrites a mission's item 0 (home); a fence or rally list has no home.
                 diff = items_match(self.wire, s.wire,
-                                   skip_home=io.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA)
+                                   skip_home=io.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+                                   and self.mission_type == mavlink.MAV_MISSION_TYPE_MISSION)
                 if diff is not None and self.upload_result == "NO_FINAL_ACK" and self.retries < self.t.max_retries:
                     # The upload did not complete on the vehicle after all: upload again.
                     log.warning("vehicle %d: no final ACK and the vehicle lacks the mission (%s); uploading again",

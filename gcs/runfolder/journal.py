@@ -27,6 +27,8 @@ One JSON object per line (``brain.jsonl`` in the run folder), flushed as written
     ``Brain.on_link``.
 ``{"k": "failed", "a": 0, "why": "TIMEOUT"}``
     ``Brain.on_upload_failed``.
+``{"k": "control", "a": 0, "ok": false, "t": 41.5, "why": "RTL: Fence breached"}``
+    ``Brain.on_control`` (``ok``: commandable).
 
 Floats are written with ``repr`` precision (``json`` does), so they read back bit for bit.
 A run killed mid-write leaves at most one partial last line, which readers skip.
@@ -99,6 +101,10 @@ class JournalWriter:
 
     def upload_failed(self, agent: int, why: str) -> None:
         self._write({"k": "failed", "a": int(agent), "why": str(why)})
+
+    def control(self, agent: int, *, commandable: bool, t: float | None, why: str) -> None:
+        self._write({"k": "control", "a": int(agent), "ok": bool(commandable), "t": None if t is None else float(t),
+                     "why": str(why)})
 
     def close(self) -> None:
         self._f.close()
@@ -217,6 +223,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
             brain.on_link(int(rec["a"]), ok=bool(rec["ok"]), t=rec.get("t"), mission_intact=bool(rec.get("intact", True)))
         elif k == "failed":
             brain.on_upload_failed(int(rec["a"]), str(rec.get("why", "")))
+        elif k == "control":
+            brain.on_control(int(rec["a"]), commandable=bool(rec["ok"]), t=rec.get("t"), why=str(rec.get("why", "")))
         elif k == "aircraft":
             brain.set_flight_params(int(rec["a"]), _aircraft(rec.get("p") or {}))
     if brain is None:

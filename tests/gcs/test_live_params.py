@@ -1,6 +1,7 @@
 """A live run reads each vehicle's parameters and plans it with them (real processes on
 loopback): an aircraft whose own cruise speed, bank limit and loiter radius differ from the
-scenario is told apart, said so, and sent missions that leave the waypoint radius to it."""
+scenario is told apart, said so, and sent missions that leave the waypoint radius to it.
+Each vehicle is also given the area and obstacles as its fence, checked and enabled."""
 
 import os
 import subprocess
@@ -25,14 +26,14 @@ WP_LOITER_RAD = 150
 """
 
 
-def _download(port: int, sysid: int):
-    """The vehicle's mission, read with pymavlink's own mission protocol calls."""
+def _download(port: int, sysid: int, mission_type: int = 0):
+    """The vehicle's mission (or fence), read with pymavlink's own mission protocol calls."""
     peer = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=250)
     try:
         hb = peer.wait_heartbeat(timeout=10)
         assert hb is not None and peer.target_system == sysid
         for _ in range(5):
-            peer.mav.mission_request_list_send(sysid, 1, 0)
+            peer.mav.mission_request_list_send(sysid, 1, mission_type)
             count = peer.recv_match(type="MISSION_COUNT", blocking=True, timeout=2.0)
             if count is not None:
                 break
@@ -40,12 +41,12 @@ def _download(port: int, sysid: int):
         items = []
         for seq in range(count.count):
             for _ in range(5):
-                peer.mav.mission_request_int_send(sysid, 1, seq, 0)
+                peer.mav.mission_request_int_send(sysid, 1, seq, mission_type)
                 it = peer.recv_match(type="MISSION_ITEM_INT", blocking=True, timeout=1.0)
                 if it is not None and it.seq == seq:
                     items.append(it)
                     break
-        peer.mav.mission_ack_send(sysid, 1, 0, 0)
+        peer.mav.mission_ack_send(sysid, 1, 0, mission_type)
         return items
     finally:
         peer.close()
@@ -88,6 +89,14 @@ def test_a_vehicle_with_its_own_parameters_is_planned_with_them(write_scenario, 
         assert items[-1].command == mavutil.mavlink.MAV_CMD_NAV_LOITER_UNLIM and abs(items[-1].param3) >= 150.0
         wps = [it for it in items[1:] if it.command == mavutil.mavlink.MAV_CMD_NAV_WAYPOINT]
         assert wps and all(it.param2 == 0.0 for it in wps)
+        # Each vehicle's fence: the area and the obstacles, read back by another client.
+        fences = {e["sysid"]: e for e in events if e["kind"] == "fence"}
+        assert set(fences) == {1, 2} and all(e["result"] == "ENABLED" for e in fences.values()), fences
+        fence = _download(base + 10, 2, mission_type=1)
+        assert len(fence) == fences[2]["vertices"] and fence[0].command == 5001 and fence[0].param1 == 4
+        excl = [it for it in fence if it.command == 5002]
+        assert len(excl) == 4 * fences[2]["kept"] and fences[2]["kept"] > 0
+        assert "fence enabled" in run.stdout
     finally:
         sim.terminate()
         sim.wait(timeout=10)

@@ -259,7 +259,20 @@ def write_live_report(run: RunRecord, out_dir: Path) -> Path:
              f"{_fmt(m['target_switches_per_agent_min'])} / {_fmt(m['uploads_per_vehicle_min'])} |",
              f"| assignment (sysid: target) | {m['assignment']} |",
              f"| reached (sysid: feed time) | {m['captured']} |",
-             f"| agents lost | {m['lost_agents']} |", ""]
+             f"| agents lost | {m['lost_agents']} |"]
+    if m.get("fences"):
+        lines.append(f"| fences (sysid: result) | {m['fences']} |")
+    if m.get("released"):
+        lines.append(f"| left their mission (sysid: why) | {m['released']} |")
+    lines.append("")
+    ground = m.get("ground_start") or {}
+    if ground:
+        lines += ["Aircraft started from the ground (wall seconds from being found):", "",
+                  "| sysid | state | ready | armed | airborne | arm attempts | last word |", "|---|---|---|---|---|---|---|"]
+        for s, g in ground.items():
+            lines.append(f"| {s} | {g['state']} | {_fmt(g['ready_s'], ' s')} | {_fmt(g['armed_s'], ' s')} | "
+                         f"{_fmt(g['airborne_s'], ' s')} | {g['arm_attempts']} | {g['why'] or '-'} |")
+        lines.append("")
     for name in figures:
         lines += [f"![{name}]({name}.png)", ""]
     report = out_dir / "report.md"

@@ -141,6 +141,9 @@ def _run_parser(sub) -> None:
     run.add_argument("--on-exit", choices=("leave", "loiter", "rtl"), default="leave",
                      help="when the run stops before the mission is complete (Ctrl-C, wall timeout, duration, "
                           "error): leave the vehicles in their missions (default), or switch them to LOITER or RTL")
+    run.add_argument("--ready-timeout", type=float, default=120.0, metavar="S",
+                     help="a vehicle found on the ground (disarmed) must be ready and armed within S wall seconds, "
+                          "else it is given up and its target goes to another (default 120)")
     run.add_argument("--no-fence", action="store_true",
                      help="do not give the vehicles the area and obstacles as their geofence (default: uploaded, "
                           "checked and enabled before the first mission)")
@@ -329,6 +332,7 @@ def _open_feed(args, scenario):
 def _cmd_run(args) -> int:
     from gcs.brain import BrainConfig
     from gcs.live import LiveOptions, record_failed_start, run_live
+    from gcs.live.ground_start import GroundStartConfig
     from gcs.mavlink import MavlinkHub
     from gcs.runfolder import JournalError
     from gcs.scenario import load_scenario
@@ -351,7 +355,8 @@ def _cmd_run(args) -> int:
                            discover_s=args.discover, verify=args.verify, start_vehicles=not args.no_start,
                            brain=BrainConfig(position_source=args.position_source), feed_key=feed_key,
                            resume=args.resume, stop_on_complete=not args.keep_going, feed_format=args.feed_format,
-                           asterix=_asterix(args), on_exit=args.on_exit, fence=not args.no_fence)
+                           asterix=_asterix(args), on_exit=args.on_exit, fence=not args.no_fence,
+                           ground=GroundStartConfig(ready_timeout_s=args.ready_timeout))
     except ValueError as exc:
         _error(str(exc))
         return EXIT_USAGE

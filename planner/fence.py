@@ -89,7 +89,7 @@ class FencePlan:
     Parameters
     ----------
     inclusion : ndarray of shape (4, 2)
-        The area's corners (ENU m), anticlockwise from the south-west.
+        The area's corners (ENU m), anticlockwise from the south-west, grown by ``margin_m``.
     exclusions : tuple of ndarray of shape (4, 2)
         One rectangle per kept block, largest first.
     kept : tuple of CellBlock
@@ -101,6 +101,8 @@ class FencePlan:
     exclusions: tuple[np.ndarray, ...]
     kept: tuple[CellBlock, ...]
     left_out: tuple[CellBlock, ...]
+    margin_m: float = 0.0
+    obstacles: bool = True
 
     @property
     def n_vertices(self) -> int:
@@ -113,7 +115,10 @@ class FencePlan:
     def summary(self) -> str:
         """One line: what the fence holds and what it leaves out."""
         kept_cells = sum(b.n_cells for b in self.kept)
-        text = (f"area inclusion polygon + {len(self.kept)} exclusion rectangles ({kept_cells} blocked cells, "
+        area = "area inclusion polygon" + (f" (grown by {self.margin_m:g} m)" if self.margin_m else "")
+        if not self.obstacles:
+            return f"{area}, obstacles not fenced ({self.n_vertices} vertices)"
+        text = (f"{area} + {len(self.kept)} exclusion rectangles ({kept_cells} blocked cells, "
                 f"{self.n_vertices} vertices)")
         if self.left_out:
             text += (f"; left out: {len(self.left_out)} rectangles ({self.cells_left_out} cells, the smallest, "
@@ -121,7 +126,8 @@ class FencePlan:
         return text
 
 
-def plan_fence(grid: OccupancyGrid, *, max_vertices: int | None = None) -> FencePlan:
+def plan_fence(grid: OccupancyGrid, *, max_vertices: int | None = None, obstacles: bool = True,
+               margin_m: float = 0.0) -> FencePlan:
     """The area as an inclusion polygon and the obstacles as exclusion rectangles.
 
     Parameters
@@ -130,6 +136,11 @@ def plan_fence(grid: OccupancyGrid, *, max_vertices: int | None = None) -> Fence
     max_vertices : int, optional
         Fence capacity in vertices (the inclusion polygon's 4 included); the largest
         blocks that fit are kept. None: all.
+    obstacles : bool, keyword-only
+        False: the area only (no exclusions).
+    margin_m : float, keyword-only
+        The inclusion polygon is the area grown by this on every side (m, >= 0): room for
+        a loiter over a target at the edge and the turns back in.
 
     Raises
     ------
@@ -138,10 +149,14 @@ def plan_fence(grid: OccupancyGrid, *, max_vertices: int | None = None) -> Fence
     """
     if max_vertices is not None and max_vertices < 4:
         raise ValueError("a fence needs at least the 4 vertices of the area")
+    if not 0 <= margin_m < 1e5:
+        raise ValueError("margin_m must be in [0, 1e5) m")
     g = grid.geometry
-    inclusion = g.block_corners(0, 0, g.n_rows - 1, g.n_cols - 1)
-    blocks = obstacle_blocks(grid)
+    grow = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * float(margin_m)
+    inclusion = g.block_corners(0, 0, g.n_rows - 1, g.n_cols - 1) + grow
+    blocks = obstacle_blocks(grid) if obstacles else ()
     n = len(blocks) if max_vertices is None else min(len(blocks), (max_vertices - 4) // 4)
     kept, left = blocks[:n], blocks[n:]
     return FencePlan(inclusion=inclusion, exclusions=tuple(g.block_corners(b.row0, b.col0, b.row1, b.col1)
-                                                           for b in kept), kept=kept, left_out=left)
+                                                           for b in kept), kept=kept, left_out=left,
+                     margin_m=float(margin_m), obstacles=bool(obstacles))

@@ -310,11 +310,20 @@ class RunConfig:
         What the ground station has the vehicles do when the mission is complete:
         ``"loiter"`` leaves each circling its target (its mission's last item);
         ``"rtl"`` switches every vehicle it heard to RTL.
+    fence : {"area", "area+obstacles", "none"}
+        The geofence the ground station gives each vehicle: the area only (the default),
+        the area and the obstacles as exclusion zones (for obstacles that are no-fly zones,
+        on maps whose free space is flyable), or none.
+    fence_margin_m : float
+        The fence's area is the mission's grown by this on every side (m): a loiter over a
+        target at the edge and a turn back in stay inside it.
     """
 
     duration_s: float = 900.0
     seed: int = 1
     on_complete: str = "loiter"
+    fence: str = "area"
+    fence_margin_m: float = 250.0
 
     def __post_init__(self) -> None:
         if not self.duration_s > 0:
@@ -323,6 +332,10 @@ class RunConfig:
             raise ValueError("seed must be >= 0")
         if self.on_complete not in ON_COMPLETE:
             raise ValueError(f"on_complete must be one of {ON_COMPLETE}")
+        if self.fence not in FENCE_CHOICES:
+            raise ValueError(f"fence must be one of {FENCE_CHOICES}")
+        if not 0 <= self.fence_margin_m <= 10_000:
+            raise ValueError("fence_margin_m must be in [0, 10000] m")
 
 
 def parse_run_config(root: Table) -> RunConfig:
@@ -333,6 +346,8 @@ def parse_run_config(root: Table) -> RunConfig:
         duration_s=t.number("duration_s", defaults.duration_s, gt=0.0, max=7 * 86400.0),
         seed=t.integer("seed", defaults.seed, min=0, max=2**63 - 1),
         on_complete=t.string("on_complete", defaults.on_complete, choices=ON_COMPLETE),
+        fence=t.string("fence", defaults.fence, choices=FENCE_CHOICES),
+        fence_margin_m=t.number("fence_margin_m", defaults.fence_margin_m, min=0.0, max=10_000.0),
     )
     t.done()
     return cfg
@@ -343,6 +358,8 @@ EXTRA_TARGET_POLICIES = ("optimal", "drop-farthest")
 PATH_MODELS = ("fitted", "flyable", "grid")
 #: ``[run] on_complete``: what the vehicles do once the mission is complete.
 ON_COMPLETE = ("loiter", "rtl")
+#: ``[run] fence``: what the ground station fences.
+FENCE_CHOICES = ("area", "area+obstacles", "none")
 
 
 def parse_mission(root: Table) -> Mission:

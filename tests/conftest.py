@@ -7,7 +7,7 @@ import pytest
 
 
 def small_scenario(*, agents, targets, density=0.15, seed=4, clutter=5.0, faults="", duration=400.0,
-                   spare="closest", extra=""):
+                   spare="closest", extra="", run_extra=""):
     """Scenario text: 2 km x 1.2 km, 50 m cells, the given agents ((x, y)) and targets ((x, y, vx, vy))."""
     parts = [textwrap.dedent(f"""\
         [area]
@@ -45,6 +45,7 @@ def small_scenario(*, agents, targets, density=0.15, seed=4, clutter=5.0, faults
         duration_s = {duration}
         seed = 3
         """))
+    parts.append(run_extra + ("\n" if run_extra else ""))
     if faults:
         parts.append(faults)
     parts.append(extra)

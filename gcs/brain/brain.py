@@ -103,6 +103,7 @@ class Brain:
         self.lost: set[int] = set()
         self.offline: dict[int, float] = {}       # agent -> feed time its link was lost
         self.released: dict[int, tuple[float, str]] = {}   # agent -> (feed time, why) it left its mission
+        self._takeoff_m: dict[int, float] = {}    # agent on the ground -> its takeoff run (m)
         self.orders: list[MissionOrder] = []
         self.replans: list[ReplanRecord] = []
         self.agent_estimates: list = []
@@ -271,6 +272,29 @@ class Brain:
         if self.released.pop(agent, None) is not None:
             self._redo[agent] = "back on its mission" + (f" ({why})" if why else "")
 
+    def set_takeoff(self, agent: int, distance_m: float | None) -> None:
+        """``agent`` is on the ground and will take off straight ahead, covering
+        ``distance_m`` before its mission's first waypoint (its climb to the flight
+        altitude); None once it is airborne. Its missions start that far along its
+        heading (halved while obstacles are in the way), the initial plan's too. Once
+        airborne it is planned again at the next check, from where it is.
+        """
+        if not 0 <= agent < self._n:
+            raise ValueError(f"agent {agent} is not in the mission (0..{self._n - 1})")
+        if distance_m is None:
+            if self._takeoff_m.pop(agent, None) is not None and agent not in self.released:
+                # Its takeoff run was an estimate (a runway's roll, a climb steeper or not):
+                # the next check plans it again from where it really is.
+                self._redo[agent] = "airborne: planned again from where it is"
+            return
+        if not 0 <= distance_m < 1e5:
+            raise ValueError("distance_m must be in [0, 1e5) m")
+        self._takeoff_m[agent] = float(distance_m)
+
+    def on_ground(self, agent: int) -> bool:
+        """Whether ``agent`` is planned as taking off (:meth:`set_takeoff`)."""
+        return agent in self._takeoff_m
+
     def on_upload_failed(self, agent: int, why: str) -> None:
         """An order did not reach its vehicle (timeouts, refusals): the agent is planned
         again at the next check, once per check at most (no retry storm)."""
@@ -406,13 +430,14 @@ class Brain:
                                    move_threshold_m=self.scenario.planner.move_threshold_m)
         return decision if decision.replan else None
 
-    def _lead_point(self, xy: np.ndarray, heading: float, speed: float) -> np.ndarray:
-        """Where the vehicle will be after ``lead_time_s`` on its heading, kept in the area
-        and short of any obstacle in the way (halved until the straight leg is clear)."""
+    def _lead_point(self, xy: np.ndarray, heading: float, speed: float, *, at_least_m: float = 0.0) -> np.ndarray:
+        """Where the vehicle will be after ``lead_time_s`` on its heading (``at_least_m``
+        ahead: an aircraft's takeoff run), kept in the area and short of any obstacle in
+        the way (halved until the straight leg is clear)."""
         xmin, ymin, xmax, ymax = self.bounds
         eps = 1e-6
         xy = np.clip(xy, [xmin + eps, ymin + eps], [xmax - eps, ymax - eps])
-        step = heading_vector(heading) * speed * self.config.lead_time_s
+        step = heading_vector(heading) * max(speed * self.config.lead_time_s, at_least_m)
         geom = self.grid.geometry
         own = tuple(int(v) for v in geom.world_to_cell(xy))
         for _ in range(6):
@@ -484,7 +509,10 @@ class Brain:
         xy = np.array([states[i][0] for i in free_agents]).reshape(-1, 2)
         heading = np.array([states[i][1] for i in free_agents], dtype=float)
         speeds = self.speeds[free_agents]
-        start_xy = xy if initial else np.array([self._lead_point(p, h, u) for p, h, u in zip(xy, heading, speeds)])
+        # An aircraft on the ground is planned from the end of its takeoff, the first plan too.
+        start_xy = np.array([xy[k] if initial and a not in self._takeoff_m else
+                             self._lead_point(xy[k], heading[k], speeds[k], at_least_m=self._takeoff_m.get(a, 0.0))
+                             for k, a in enumerate(free_agents)]).reshape(-1, 2)
         xmin, ymin, xmax, ymax = self.bounds
         start_xy = np.clip(start_xy.reshape(-1, 2), [xmin, ymin], [xmax, ymax])
         cost = self.planner.cost_matrix(start_xy, f_xy)
@@ -586,7 +614,9 @@ class Brain:
 
     def _order(self, agent, tid, aim, state, t, why, *, lead: bool) -> MissionOrder | None:
         xy, heading, _ = state
-        start = self._lead_point(xy, heading, self.speeds[agent]) if lead else xy
+        lead = lead or agent in self._takeoff_m
+        start = self._lead_point(xy, heading, self.speeds[agent], at_least_m=self._takeoff_m.get(agent, 0.0)) \
+            if lead else xy
         # The lead point is on the current heading, so the path leaves it on that heading.
         plans = self.planner.paths(np.array([start]), np.array([aim]), [(0, 0)], headings=[heading],
                                    turn_radius_m=[self.turn_radii[agent]], speeds=[self.speeds[agent]],

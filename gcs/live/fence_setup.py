@@ -33,6 +33,9 @@ MAX_ATTEMPTS = 10
 #: Growing steps after the first fit (each halves the gap to the first size that did not).
 REFINE_STEPS = 3
 POLYGON_BIT = 4
+#: ``FENCE_TYPE`` bit of the altitude ceiling, and the room kept below it (m).
+ALT_MAX_BIT = 1
+CEILING_MARGIN_M = 10.0
 #: Longest wait (s) for the vehicle's parameters before enabling by command instead.
 PARAMS_WAIT_S = 3.0
 
@@ -69,10 +72,12 @@ class FenceOutcome:
 
 
 def _plan_with(full: FencePlan, grid: OccupancyGrid, k: int) -> FencePlan:
-    return plan_fence(grid, max_vertices=4 + 4 * k) if k < len(full.kept) else full
+    return plan_fence(grid, max_vertices=4 + 4 * k, obstacles=full.obstacles, margin_m=full.margin_m) \
+        if k < len(full.kept) else full
 
 
-def set_up_fence(hub, sysid: int, frame, grid: OccupancyGrid, *, timeout_s: float = 60.0) -> FenceOutcome:
+def set_up_fence(hub, sysid: int, frame, grid: OccupancyGrid, *, obstacles: bool = True, margin_m: float = 0.0,
+                 flight_alt_m: float | None = None, timeout_s: float = 60.0) -> FenceOutcome:
     """Upload, check and enable vehicle ``sysid``'s fence (blocking; run it off the main loop).
 
     Parameters
@@ -82,10 +87,17 @@ def set_up_fence(hub, sysid: int, frame, grid: OccupancyGrid, *, timeout_s: floa
     frame : LocalFrame
         The mission's ENU origin.
     grid : OccupancyGrid
+    obstacles : bool, keyword-only
+        Fence the obstacles too (``[run] fence = "area+obstacles"``), not only the area.
+    margin_m : float, keyword-only
+        The inclusion polygon is the area grown by this (``[run] fence_margin_m``).
+    flight_alt_m : float, optional
+        The vehicle's flight altitude: a fence whose ceiling (``FENCE_TYPE`` bit 1,
+        ``FENCE_ALT_MAX``) is below it would breach at once, and is not enabled.
     timeout_s : float
         Longest wait for one hub operation.
     """
-    full = plan_fence(grid)
+    full = plan_fence(grid, obstacles=obstacles, margin_m=margin_m)
     fits, too_big = None, None       # rectangle counts known to fit / not to fit
     k, uploads, refined, last = len(full.kept), 0, 0, None
     while uploads < MAX_ATTEMPTS:
@@ -132,10 +144,25 @@ def set_up_fence(hub, sysid: int, frame, grid: OccupancyGrid, *, timeout_s: floa
     if v is None or v.autopilot != mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
         return FenceOutcome(sysid, "UPLOADED", plan.summary() + "; checked, not enabled (not an ArduPilot vehicle)",
                             **kw)
+    ceiling = _ceiling_below(hub.parameters(sysid), flight_alt_m)
+    if ceiling:
+        return FenceOutcome(sysid, "UPLOADED", plan.summary() + f"; checked, not enabled: {ceiling}", **kw)
     enabled, how = _enable(hub, sysid, timeout_s)
     if not enabled:
         return FenceOutcome(sysid, "FAILED", plan.summary() + f"; checked, but enabling failed: {how}", **kw)
     return FenceOutcome(sysid, "ENABLED", plan.summary() + f"; {how}", **kw)
+
+
+def _ceiling_below(params: dict, flight_alt_m: float | None) -> str:
+    """Why the vehicle's own altitude fence would breach at the flight altitude ("" if not)."""
+    ftype, alt_max = params.get("FENCE_TYPE"), params.get("FENCE_ALT_MAX")
+    if flight_alt_m is None or ftype is None or alt_max is None or not int(ftype.value) & ALT_MAX_BIT:
+        return ""
+    if float(alt_max.value) >= flight_alt_m + CEILING_MARGIN_M:
+        return ""
+    return (f"FENCE_ALT_MAX {float(alt_max.value):g} m is below the flight altitude {flight_alt_m:g} m "
+            f"(+{CEILING_MARGIN_M:g} m) with the altitude fence on (FENCE_TYPE {int(ftype.value)}): raise it on the "
+            "vehicle")
 
 
 def _enable(hub, sysid: int, timeout_s: float) -> tuple[bool, str]:

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 from ..brain import BrainConfig
 from ..feeds import FEED_FORMATS
+from .ground_start import GroundStartConfig
 
 if TYPE_CHECKING:
     from ..feeds.asterix import AsterixOptions
@@ -66,6 +67,9 @@ class LiveOptions:
     fence : bool
         Give each vehicle the area and the obstacles as its own geofence before the first
         mission (:mod:`gcs.live.fence_setup`); off with ``--no-fence``.
+    ground : GroundStartConfig
+        How vehicles found on the ground are started (:mod:`gcs.live.ground_start`;
+        ``--ready-timeout``).
     """
 
     connect: tuple[str, ...]
@@ -85,6 +89,7 @@ class LiveOptions:
     asterix: AsterixOptions | None = None
     on_exit: str = "leave"
     fence: bool = True
+    ground: GroundStartConfig = GroundStartConfig()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "connect", tuple(self.connect))

@@ -46,6 +46,7 @@ from .clock import FeedClock
 from .commands import flies_mission, start_mission
 from .control import ControlWatch
 from .fence_setup import FenceOutcome, set_up_fence
+from .ground_start import GroundStart
 from .options import LiveOptions
 from .resume import rebuild_brain
 from .status import process_health, status_line
@@ -200,18 +201,21 @@ class _Station:
         self.reconciler = Reconciler(hub.download_mission, lambda s: getattr(hub.vehicle(s), "mission_seq", None))
         self.uploads = UploadScheduler(
             lambda sysid, items: hub.upload_mission(sysid, items, set_current=1, verify=options.verify),
-            self.items_of, busy=lambda sysid: sysid in self.reconciler, on_sent=self._sent)
+            self.items_of, busy=lambda sysid: sysid in self.reconciler or self.ground.holding(sysid),
+            on_sent=self._sent)
         self.altitudes = agent_altitudes(scenario.mission, scenario.planner)
         self.params = ParameterFetches(hub)
         self.telemetry_watch = TelemetryWatch(hub)
         self.control = ControlWatch()
+        self.ground = GroundStart(options.ground, arm=options.start_vehicles)
         self.released: dict[int, str] = {}   # sysid -> why it left its mission (while it is away)
         # Fence set-up blocks on several exchanges per vehicle: off the main loop.
-        self._fence_pool = ThreadPoolExecutor(max_workers=8, thread_name_prefix="gcs-fence") if options.fence \
-            else None
+        self._fence_pool = ThreadPoolExecutor(max_workers=8, thread_name_prefix="gcs-fence") \
+            if options.fence and scenario.run.fence != "none" else None
         self._fence_jobs: dict[int, Future] = {}
         self.fences: dict[int, FenceOutcome] = {}
         self._aircraft_before_start: dict = {}   # agent -> FlightParams applied before the first plan
+        self._takeoff_before_start: dict = {}    # agent -> takeoff run (m) of those on the ground then
         self.wp_radius_known: set[int] = set()   # agents whose vehicle reported its waypoint radius
         self.started: set[int] = set()
         self.heard_ever: set[int] = set()
@@ -241,9 +245,10 @@ class _Station:
         param2 = waypoint_param2(len(order.waypoints), order_acceptance_m=order.acceptance_m,
                                  waypoint_radius_m=pc.waypoint_radius_m, acceptance_radius_m=pc.acceptance_radius_m,
                                  vehicle_radius_known=order.agent in self.wp_radius_known)
+        takeoff = self.ground.config.takeoff_pitch_deg if self.ground.on_ground(order.agent + 1) else None
         return build_mission(self.frame, order.waypoints, alt_m=float(self.altitudes[order.agent]),
                              acceptance_radius_m=pc.acceptance_radius_m, loiter_radius_m=order.loiter_radius_m,
-                             waypoint_acceptance_m=param2)
+                             waypoint_acceptance_m=param2, takeoff_pitch_deg=takeoff)
 
     def _assignment(self) -> dict:
         return {str(a + 1): tid for a, tid in sorted(self.brain.assignment.items())}
@@ -300,6 +305,9 @@ class _Station:
                 and not self.stopped():
             time.sleep(0.05)
         self.take_fences()
+        if self.replay is None:
+            for sysid in sorted(heard):
+                self.ground_check(sysid)
         self.heard_at_start = set(heard)
         if self.stopped():
             return False
@@ -312,7 +320,8 @@ class _Station:
         """The initial plan to the vehicles heard; after a resume, a reconciliation of each."""
         heard = self.heard_at_start
         if self.replay is None:
-            self.journal.start(0.0, self.options.brain, aircraft=self._aircraft_before_start)
+            self.journal.start(0.0, self.options.brain, aircraft=self._aircraft_before_start,
+                               takeoff={a: m for a, m in self._takeoff_before_start.items()})
             initial = self.brain.start(0.0)
         else:
             # Resumed: nothing is sent before each vehicle's mission has been downloaded and
@@ -354,12 +363,14 @@ class _Station:
                 self.take_fences()
                 self.watch_telemetry()
                 self.watch_control()
+                self.watch_ground()
                 self.reconcile()
             self.reap()
             if self.options.status_period_s and now >= next_status:
                 next_status = now + self.options.status_period_s
                 self.say(status_line(self.brain, self.hub.vehicles(), self.adapter.status(), rate=self.fclock.rate,
-                                     n=self.n, uploads=len(self.run.uploads), in_flight=self.uploads.in_flight()))
+                                     n=self.n, uploads=len(self.run.uploads), in_flight=self.uploads.in_flight(),
+                                     notes={s: self.ground.status(s) for s in self.ground.vehicles}))
             if self.options.health_period_s and now >= next_health:
                 next_health = now + self.options.health_period_s
                 self.rec.event("health", **process_health(), t=self.brain.t, scans=self.adapter.accepted,
@@ -445,6 +456,8 @@ class _Station:
             self.telemetry_watch.request(sysid, self.clock())
             if self.heard_at_start is not None:
                 self.fence_request(sysid)   # a reboot may have lost it; a late vehicle has none
+                if isinstance(e, VehicleDiscovered) and sysid not in self.heard_at_start and self.replay is None:
+                    self.ground_check(sysid)
         if isinstance(e, LinkLost):
             self.link(sysid - 1, ok=False)
             self.reconciler.cancel(sysid)
@@ -483,7 +496,10 @@ class _Station:
         f = self._fence_jobs.get(sysid)
         if f is not None and not f.done():
             return
-        self._fence_jobs[sysid] = self._fence_pool.submit(set_up_fence, self.hub, sysid, self.frame, self.brain.grid)
+        rc = self.scenario.run
+        self._fence_jobs[sysid] = self._fence_pool.submit(
+            set_up_fence, self.hub, sysid, self.frame, self.brain.grid, obstacles=rc.fence == "area+obstacles",
+            margin_m=rc.fence_margin_m, flight_alt_m=float(self.altitudes[sysid - 1]))
 
     def take_fences(self) -> None:
         """Finished fence set-ups, said and recorded; a vehicle without a fence still flies."""
@@ -500,6 +516,62 @@ class _Station:
                            left_out=out.left_out, cells_left_out=out.cells_left_out, vertices=out.vertices,
                            uploads=out.uploads)
             self.say(f"vehicle {sysid}: fence {out.result.lower()}: {out.detail}")
+
+    def ground_check(self, sysid: int) -> None:
+        """A vehicle heard disarmed is on the ground: planned to take off (:mod:`.ground_start`)."""
+        v = self.hub.vehicle(sysid)
+        if v is None or v.armed or sysid in self.ground.vehicles:
+            return
+        agent = sysid - 1
+        run_m = self.ground.add(sysid, float(self.altitudes[agent]), time.monotonic())
+        self.brain.set_takeoff(agent, run_m)
+        if self.journal_started:
+            self.journal.takeoff(agent, run_m)
+        else:
+            self._takeoff_before_start[agent] = run_m
+        ready, why = self.ground.readiness(v)
+        self.rec.event("ground", sysid=sysid, state="found", why=why, takeoff_run_m=round(run_m, 1))
+        self.say(f"vehicle {sysid}: on the ground (disarmed); takes off to {self.altitudes[agent]:.0f} m "
+                 f"({run_m:.0f} m run) once ready" + ("" if ready else f"; not ready: {why}"))
+
+    def watch_ground(self) -> None:
+        """Vehicles on the ground: armed and started once ready, released when airborne,
+        given up after the ready timeout."""
+        if not self.ground.vehicles:
+            return
+        for action, sysid, text in self.ground.update(self.hub.vehicles(), time.monotonic()):
+            agent = sysid - 1
+            if action == "state":
+                state = self.ground.vehicles[sysid].state
+                self.rec.event("ground", sysid=sysid, state=state, why=text)
+                if state != "given-up":          # said with its consequence below
+                    self.say(f"vehicle {sysid}: {text}")
+            elif action == "arm":
+                steps = start_mission(self.hub, sysid)
+                for step in steps:
+                    self.rec.event("command", sysid=sysid, **step)
+                ok = all(st["ok"] for st in steps[:2])      # armed, and in AUTO
+                bad = "; ".join(f"{st['command']} {st['result']}" for st in steps if not st["ok"])
+                v = self.hub.vehicle(sysid)
+                if not ok and v is not None and v.last_text:
+                    bad += f" ({v.last_text})"
+                self.ground.arm_result(sysid, ok, bad, time.monotonic())
+                if ok:
+                    self.started.add(sysid)
+            elif action == "airborne":
+                self.brain.set_takeoff(agent, None)
+                self.journal.takeoff(agent, None)
+                self.rec.event("ground", sysid=sysid, state="airborne", why="")
+                self.uploads.release(sysid)      # a newer mission held during the takeoff goes now
+            elif action == "give-up":
+                self.brain.on_control(agent, commandable=False, why=text)
+                self.journal.control(agent, commandable=False, t=self.brain.t, why=text)
+                self.released[sysid] = text
+                if self.uploads.drop_pending(sysid):
+                    self.rec.event("order-dropped", sysid=sysid, why="not ready")
+                self.rec.event("control", sysid=sysid, commandable=False, mode="", armed=False, why=text,
+                               feed_t=self.brain.t)
+                self.say(f"vehicle {sysid}: given up: {text}; its target goes to another agent")
 
     def watch_control(self) -> None:
         """Vehicles that left their mission by themselves, or came back to it: the brain
@@ -580,6 +652,8 @@ class _Station:
                 # Nothing newer is waiting: the brain plans this vehicle again at its next check.
                 self.brain.on_upload_failed(sysid - 1, str(info.get("result")))
                 self.journal.upload_failed(sysid - 1, str(info.get("result")))
+        elif self.ground.on_ground(sysid):
+            self.ground.uploaded(sysid)     # armed and started once it is ready (watch_ground)
         elif self.options.start_vehicles and sysid not in self.started:
             self.started.add(sysid)
             for step in start_mission(self.hub, sysid):
@@ -671,6 +745,7 @@ class _Station:
                                 for c in run.reconciliations],
             "fences": {str(s): o.result for s, o in sorted(self.fences.items())},
             "released": {str(s): why for s, why in sorted(self.released.items())},
+            "ground_start": self.ground.summary(),
             "assignment": self._assignment(),
             "captured": {str(a + 1): round(t, 2) for a, t in sorted(brain.captured.items())},
         }

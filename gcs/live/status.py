@@ -30,7 +30,7 @@ STATUS_LEGEND = ("status line: t feed time, x feed seconds per wall second; v<sy
 
 
 def status_line(brain, vehicles: dict, feed_status: dict, *, rate: float, n: int, uploads: int,
-                in_flight: int) -> str:
+                in_flight: int, notes: dict | None = None) -> str:
     """One status line.
 
     Parameters
@@ -46,6 +46,9 @@ def status_line(brain, vehicles: dict, feed_status: dict, *, rate: float, n: int
         Vehicles in the scenario (sysids 1..n).
     uploads, in_flight : int
         Uploads finished and in flight.
+    notes : dict of int to str, optional
+        A word on a vehicle by sysid, shown in brackets after it (a vehicle on the ground:
+        its state and why, e.g. ``[WAITING no GPS fix]``).
     """
     parts = [f"t={brain.t if brain.t is not None else 0.0:7.1f}s x{rate:4.1f}"]
     ids, txy, _ = brain.live_targets() if brain.targets is not None else ((), np.zeros((0, 2)), None)
@@ -65,7 +68,9 @@ def status_line(brain, vehicles: dict, feed_status: dict, *, rate: float, n: int
         link = "" if v.link_ok else " LOST"
         if (sysid - 1) in getattr(brain, "released", ()):
             link += " OFF"       # left its mission by itself: released (gcs.live.control)
-        parts.append(f"v{sysid}:{v.mode or '?'}->T{tid if tid is not None else '-'}{dist}{mark}{link}")
+        note = (notes or {}).get(sysid)
+        note = f" [{note}]" if note else ""
+        parts.append(f"v{sysid}:{v.mode or '?'}->T{tid if tid is not None else '-'}{dist}{mark}{link}{note}")
     parts.append(f"| tracks A{len(brain.agent_estimates)} T{len(brain.target_estimates)}")
     bad = sum(feed_status.get("scans_rejected", {}).values())
     scans = f"| scans {feed_status.get('scans_accepted', 0)} (bad {bad})"

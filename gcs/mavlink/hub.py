@@ -55,7 +55,7 @@ from .signing import LinkSigner, SigningConfig, SigningState
 from .telemetry_request import RequestTelemetry
 from .tlog import TlogRecorder
 from .transaction import Transaction
-from .vehicles import VehicleRecord, VehicleSnapshot, is_autopilot_heartbeat
+from .vehicles import STATE_MESSAGES, VehicleRecord, VehicleSnapshot, is_autopilot_heartbeat
 
 __all__ = ["MavlinkHub"]
 
@@ -577,10 +577,10 @@ class MavlinkHub:
             v.link, v.peer = link, peer
         v.last_heard = now
         v.rx_last[t] = now
-        if t in ("GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_CURRENT", "HEARTBEAT"):
+        if t in STATE_MESSAGES:
             with self._lock:
                 v.update(msg)
-        elif t == "MISSION_ITEM_REACHED":
+        if t == "MISSION_ITEM_REACHED":
             self._events.append(ItemReached(src, int(msg.seq)))
         elif t == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")

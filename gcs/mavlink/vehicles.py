@@ -67,6 +67,22 @@ class VehicleSnapshot:
     x_m, y_m : float or None
         Position in the mission's local ENU frame (pymap3d), when the hub was given an
         ``origin``.
+    system_status : int
+        HEARTBEAT ``system_status`` (``MAV_STATE``: 3 standby, 4 active, ...).
+    gps_fix : int or None
+        ``GPS_RAW_INT.fix_type`` (``GPS_FIX_TYPE``: 3 is a 3D fix); None before one.
+    satellites : int or None
+        ``GPS_RAW_INT.satellites_visible``.
+    sensors_present, sensors_enabled, sensors_health : int or None
+        ``SYS_STATUS`` bitmasks (``MAV_SYS_STATUS_SENSOR``); None before one.
+    battery_remaining : int or None
+        Percent (``SYS_STATUS``, or ``BATTERY_STATUS`` of battery 0); None when unknown.
+    voltage_v : float or None
+        Battery voltage (``SYS_STATUS.voltage_battery``).
+    last_text : str
+        The last ``STATUSTEXT`` (``""`` before one), and ``last_text_severity``.
+    groundspeed_mps, climb_mps : float or None
+        ``VFR_HUD``.
     """
 
     sysid: int
@@ -89,6 +105,29 @@ class VehicleSnapshot:
     last_heartbeat: float = 0.0
     x_m: float | None = None
     y_m: float | None = None
+    system_status: int = 0
+    gps_fix: int | None = None
+    satellites: int | None = None
+    sensors_present: int | None = None
+    sensors_enabled: int | None = None
+    sensors_health: int | None = None
+    battery_remaining: int | None = None
+    voltage_v: float | None = None
+    last_text: str = ""
+    last_text_severity: int = 6
+    groundspeed_mps: float | None = None
+    climb_mps: float | None = None
+
+    def sensor_ok(self, bit: int) -> bool | None:
+        """Whether ``SYS_STATUS`` reports sensor ``bit`` healthy (None: not reported present)."""
+        if self.sensors_present is None or not self.sensors_present & bit:
+            return None
+        return bool(self.sensors_health & bit)
+
+
+#: The messages :meth:`VehicleRecord.update` folds in (the hub hands it these only).
+STATE_MESSAGES = frozenset({"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "MISSION_CURRENT", "GPS_RAW_INT",
+                            "SYS_STATUS", "BATTERY_STATUS", "VFR_HUD", "STATUSTEXT"})
 
 
 @dataclass
@@ -122,6 +161,18 @@ class VehicleRecord:
     params: dict = field(default_factory=dict)
     #: message type -> monotonic time it was last heard from the autopilot
     rx_last: dict = field(default_factory=dict)
+    system_status: int = 0
+    gps_fix: int | None = None
+    satellites: int | None = None
+    sensors_present: int | None = None
+    sensors_enabled: int | None = None
+    sensors_health: int | None = None
+    battery_remaining: int | None = None
+    voltage_v: float | None = None
+    last_text: str = ""
+    last_text_severity: int = 6
+    groundspeed_mps: float | None = None
+    climb_mps: float | None = None
 
     def update(self, msg) -> None:
         """Fold one telemetry message into the state."""
@@ -131,6 +182,7 @@ class VehicleRecord:
             self.mav_type = int(msg.type)
             self.mode = mode_name(msg)
             self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.system_status = int(msg.system_status)
         elif t == "GLOBAL_POSITION_INT":
             self.lat = msg.lat * 1e-7
             self.lon = msg.lon * 1e-7
@@ -143,6 +195,26 @@ class VehicleRecord:
             self.mission_seq = int(msg.seq)
             total = int(getattr(msg, "total", 0) or 0)
             self.mission_total = None if total in (0, 65535) else total
+        elif t == "GPS_RAW_INT":
+            self.gps_fix = int(msg.fix_type)
+            self.satellites = None if msg.satellites_visible == 255 else int(msg.satellites_visible)
+        elif t == "SYS_STATUS":
+            self.sensors_present = int(msg.onboard_control_sensors_present)
+            self.sensors_enabled = int(msg.onboard_control_sensors_enabled)
+            self.sensors_health = int(msg.onboard_control_sensors_health)
+            if msg.battery_remaining >= 0:
+                self.battery_remaining = int(msg.battery_remaining)
+            if msg.voltage_battery != 65535:
+                self.voltage_v = msg.voltage_battery * 1e-3
+        elif t == "BATTERY_STATUS" and int(msg.id) == 0 and msg.battery_remaining >= 0:
+            self.battery_remaining = int(msg.battery_remaining)
+        elif t == "VFR_HUD":
+            self.groundspeed_mps = float(msg.groundspeed)
+            self.climb_mps = float(msg.climb)
+        elif t == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
+            self.last_text = text.rstrip("\0")
+            self.last_text_severity = int(msg.severity)
 
     def snapshot(self) -> VehicleSnapshot:
         return VehicleSnapshot(
@@ -151,4 +223,8 @@ class VehicleRecord:
             last_heard=self.last_heard, link_ok=self.link_ok, mavlink_version=self.mavlink_version,
             compid=self.compid, autopilot=self.autopilot, mav_type=self.mav_type,
             peer=None if self.peer is None else f"{self.peer[0]}:{self.peer[1]}", mission_total=self.mission_total,
-            last_heartbeat=self.last_heartbeat)
+            last_heartbeat=self.last_heartbeat, system_status=self.system_status, gps_fix=self.gps_fix,
+            satellites=self.satellites, sensors_present=self.sensors_present, sensors_enabled=self.sensors_enabled,
+            sensors_health=self.sensors_health, battery_remaining=self.battery_remaining, voltage_v=self.voltage_v,
+            last_text=self.last_text, last_text_severity=self.last_text_severity,
+            groundspeed_mps=self.groundspeed_mps, climb_mps=self.climb_mps)

@@ -7,7 +7,10 @@ Layout (ArduPilot's convention, which PX4 accepts too):
 
 * seq 0: home, ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL`` at the agent's start
   position and the origin's altitude (ArduPilot overwrites it with its own home);
-* seq 1..: ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL_RELATIVE_ALT``, the acceptance
+* seq 1, for an aircraft on the ground only: ``MAV_CMD_NAV_TAKEOFF`` to the flight
+  altitude, the minimum pitch in param1 (ArduPlane holds its heading and climbs to it, then
+  goes on to the next item);
+* then ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL_RELATIVE_ALT``, the acceptance
   radius in param2;
 * last: ``MAV_CMD_NAV_LOITER_UNLIM`` at the target (a fixed-wing cannot stop), the loiter
   radius in param3 (positive: clockwise).
@@ -23,12 +26,13 @@ import numpy as np
 
 from planner.geodesy import LocalFrame
 
-__all__ = ["MAV_CMD_NAV_LOITER_UNLIM", "MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL",
+__all__ = ["MAV_CMD_NAV_LOITER_UNLIM", "MAV_CMD_NAV_TAKEOFF", "MAV_CMD_NAV_WAYPOINT", "MAV_FRAME_GLOBAL",
            "MAV_FRAME_GLOBAL_RELATIVE_ALT", "MissionItem", "build_mission", "waypoint_param2"]
 
 # Numbers from the MAVLink common dialect (stable across versions).
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_LOITER_UNLIM = 17
+MAV_CMD_NAV_TAKEOFF = 22
 MAV_FRAME_GLOBAL = 0
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
@@ -116,7 +120,8 @@ def waypoint_param2(n_waypoints: int, *, order_acceptance_m=None, waypoint_radiu
 
 
 def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_radius_m: float,
-                  loiter_radius_m: float | None = None, waypoint_acceptance_m=None) -> tuple[MissionItem, ...]:
+                  loiter_radius_m: float | None = None, waypoint_acceptance_m=None,
+                  takeoff_pitch_deg: float | None = None) -> tuple[MissionItem, ...]:
     """Mission items for one agent's plan.
 
     Parameters
@@ -135,11 +140,14 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
     waypoint_acceptance_m : array_like of shape (W,), optional
         Per-waypoint param2 instead of ``acceptance_radius_m`` (m, 0 to 255; 0 leaves the
         autopilot's own: ArduPlane's turn distance). Entries 0 and W - 1 are unused.
+    takeoff_pitch_deg : float, optional
+        For an aircraft on the ground: a ``MAV_CMD_NAV_TAKEOFF`` item to ``alt_m`` follows
+        home, with this minimum climb pitch (deg, in (0, 45]).
 
     Returns
     -------
     tuple of MissionItem
-        ``W`` items: home, ``W - 2`` waypoints, the loiter.
+        ``W`` items: home, ``W - 2`` waypoints, the loiter (``W + 1`` with the takeoff).
     """
     wps = np.asarray(waypoints_xy, dtype=float).reshape(-1, 2)
     if len(wps) < 2:
@@ -152,14 +160,21 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
         per_wp = np.asarray(waypoint_acceptance_m, dtype=float).reshape(-1)
         if per_wp.shape != (len(wps),) or not np.all((per_wp >= 0) & (per_wp <= 255)):
             raise ValueError(f"waypoint_acceptance_m needs {len(wps)} values in [0, 255] m")
+    if takeoff_pitch_deg is not None and not 0 < takeoff_pitch_deg <= 45:
+        raise ValueError("takeoff_pitch_deg must be in (0, 45]")
     latlon = frame.xy_to_latlon(wps)
     items = [MissionItem(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 0.0, 0.0,
                          float(latlon[0, 0]), float(latlon[0, 1]), float(frame.alt0), current=1)]
+    if takeoff_pitch_deg is not None:
+        # Where it is: ArduPlane takes off along its heading and ignores the position.
+        items.append(MissionItem(1, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_TAKEOFF, float(takeoff_pitch_deg),
+                                 0.0, 0.0, 0.0, float(latlon[0, 0]), float(latlon[0, 1]), float(alt_m)))
+    off = len(items) - 1
     for i in range(1, len(wps) - 1):
-        items.append(MissionItem(i, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
+        items.append(MissionItem(i + off, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
                                  0.0, float(per_wp[i]), 0.0, 0.0,
                                  float(latlon[i, 0]), float(latlon[i, 1]), float(alt_m)))
-    items.append(MissionItem(len(wps) - 1, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_LOITER_UNLIM,
+    items.append(MissionItem(len(wps) - 1 + off, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_LOITER_UNLIM,
                              0.0, 0.0, float(loiter), 0.0,
                              float(latlon[-1, 0]), float(latlon[-1, 1]), float(alt_m)))
     return tuple(items)

@@ -12,9 +12,10 @@ target ids, the assignment, the captures. Two users:
 
 One JSON object per line (``brain.jsonl`` in the run folder), flushed as written:
 
-``{"k": "start", "t0": 0.0, "config": {...}, "aircraft": {"0": {...}}}``
+``{"k": "start", "t0": 0.0, "config": {...}, "aircraft": {"0": {...}}, "takeoff": {"1": 373.2}}``
     :class:`gcs.brain.BrainConfig` of the run, as a table; the flight parameters each
-    vehicle reported before the first plan (``Brain.set_flight_params``, by agent index).
+    vehicle reported before the first plan (``Brain.set_flight_params``, by agent index);
+    the aircraft on the ground then (``Brain.set_takeoff``).
 ``{"k": "aircraft", "a": 0, "p": {...}}``
     ``Brain.set_flight_params`` later in the run (a vehicle's parameters fetched again,
     e.g. after its link came back).
@@ -29,6 +30,8 @@ One JSON object per line (``brain.jsonl`` in the run folder), flushed as written
     ``Brain.on_upload_failed``.
 ``{"k": "control", "a": 0, "ok": false, "t": 41.5, "why": "RTL: Fence breached"}``
     ``Brain.on_control`` (``ok``: commandable).
+``{"k": "takeoff", "a": 0, "m": 373.2}``
+    ``Brain.set_takeoff`` (``m`` null: airborne).
 
 Floats are written with ``repr`` precision (``json`` does), so they read back bit for bit.
 A run killed mid-write leaves at most one partial last line, which readers skip.
@@ -74,10 +77,13 @@ class JournalWriter:
         self._f.write(json.dumps(obj, separators=(",", ":")) + "\n")
         self._f.flush()
 
-    def start(self, t0: float, config: BrainConfig, aircraft: dict | None = None) -> None:
-        """``aircraft``: agent -> FlightParams applied before the first plan."""
+    def start(self, t0: float, config: BrainConfig, aircraft: dict | None = None,
+              takeoff: dict | None = None) -> None:
+        """``aircraft``: agent -> FlightParams applied before the first plan; ``takeoff``:
+        agent -> takeoff run (m) of the aircraft on the ground at the first plan."""
         self._write({"k": "start", "t0": float(t0), "config": dataclasses.asdict(config),
-                     "aircraft": {str(a): p.to_dict() for a, p in sorted((aircraft or {}).items())}})
+                     "aircraft": {str(a): p.to_dict() for a, p in sorted((aircraft or {}).items())},
+                     "takeoff": {str(a): float(m) for a, m in sorted((takeoff or {}).items())}})
 
     def aircraft(self, agent: int, params) -> None:
         self._write({"k": "aircraft", "a": int(agent), "p": params.to_dict()})
@@ -101,6 +107,9 @@ class JournalWriter:
 
     def upload_failed(self, agent: int, why: str) -> None:
         self._write({"k": "failed", "a": int(agent), "why": str(why)})
+
+    def takeoff(self, agent: int, distance_m: float | None) -> None:
+        self._write({"k": "takeoff", "a": int(agent), "m": None if distance_m is None else float(distance_m)})
 
     def control(self, agent: int, *, commandable: bool, t: float | None, why: str) -> None:
         self._write({"k": "control", "a": int(agent), "ok": bool(commandable), "t": None if t is None else float(t),
@@ -194,6 +203,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
             brain = brain_factory(scenario, rng=rng_factory(), config=config)
             for a, table in (rec.get("aircraft") or {}).items():
                 brain.set_flight_params(int(a), _aircraft(table))
+            for a, m in (rec.get("takeoff") or {}).items():
+                brain.set_takeoff(int(a), float(m))
             for o in brain.start(float(rec.get("t0", 0.0))):
                 last[o.agent] = o
             continue
@@ -223,6 +234,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
             brain.on_link(int(rec["a"]), ok=bool(rec["ok"]), t=rec.get("t"), mission_intact=bool(rec.get("intact", True)))
         elif k == "failed":
             brain.on_upload_failed(int(rec["a"]), str(rec.get("why", "")))
+        elif k == "takeoff":
+            brain.set_takeoff(int(rec["a"]), None if rec.get("m") is None else float(rec["m"]))
         elif k == "control":
             brain.on_control(int(rec["a"]), commandable=bool(rec["ok"]), t=rec.get("t"), why=str(rec.get("why", "")))
         elif k == "aircraft":

@@ -23,6 +23,10 @@ agent = 1
 AIRSPEED_CRUISE = 20.0
 ROLL_LIMIT_DEG = 35.0
 WP_LOITER_RAD = 150
+FENCE_ACTION = 0
+[[sim.vehicle_params]]
+agent = 0
+FENCE_ACTION = 0
 """
 
 
@@ -56,7 +60,8 @@ def _download(port: int, sysid: int, mission_type: int = 0):
 def test_a_vehicle_with_its_own_parameters_is_planned_with_them(write_scenario, tmp_path):
     path = write_scenario(agents=((100.0, 300.0), (100.0, 900.0)),
                           targets=((1800.0, 350.0, 0.0, 0.0), (1800.0, 950.0, 0.0, 0.0)),
-                          duration=500.0)
+                          duration=500.0, run_extra='fence = "area+obstacles"')
+    # The obstacles fenced (random cells the flown tracks may cut): breaches reported only.
     path.write_text(path.read_text() + OWN)
     base, feed_port = free_port_base(2), free_udp_port()
     out = tmp_path / "run"

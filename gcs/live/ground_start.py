@@ -77,6 +77,7 @@ class GroundVehicle:
     sysid: int
     alt_m: float
     found: float
+    takeoff_seq: int = 1
     state: str = "waiting"        # waiting, ready, arming, taking-off, airborne, given-up
     why: str = ""
     uploaded: bool = False
@@ -100,9 +101,12 @@ class GroundStart:
         self.arm = bool(arm)      # False (--no-start): its pilot arms it
         self.vehicles: dict[int, GroundVehicle] = {}
 
-    def add(self, sysid: int, alt_m: float, now: float) -> float:
-        """``sysid`` is on the ground and will fly at ``alt_m``; returns its takeoff run (m)."""
-        self.vehicles[sysid] = GroundVehicle(sysid, float(alt_m), now)
+    def add(self, sysid: int, alt_m: float, now: float, *, takeoff_seq: int = 1) -> float:
+        """``sysid`` is on the ground and will fly at ``alt_m``; returns its takeoff run (m).
+
+        ``takeoff_seq``: its missions' takeoff item (1 after ArduPilot's home item, 0 on PX4).
+        """
+        self.vehicles[sysid] = GroundVehicle(sysid, float(alt_m), now, takeoff_seq=int(takeoff_seq))
         return takeoff_run_m(alt_m, self.config.takeoff_pitch_deg)
 
     def on_ground(self, sysid: int) -> bool:
@@ -151,7 +155,7 @@ class GroundStart:
                 continue
             before = (g.state, g.why)
             if g.state == "taking-off":
-                seq_past = v.mission_seq is not None and v.mission_seq >= 2
+                seq_past = v.mission_seq is not None and v.mission_seq > g.takeoff_seq
                 high = v.alt_rel_m is not None and v.alt_rel_m >= g.alt_m - self.config.airborne_margin_m
                 if seq_past or high:
                     g.state, g.t_airborne, g.why = "airborne", now, ""

@@ -27,6 +27,7 @@ from planner.mission import agent_altitudes
 
 from ..brain import Brain, MissionOrder, VehicleState
 from ..feeds import FeedValidator, make_adapter
+from ..mavlink import mavlink
 from ..mavlink.events import LinkLost, LinkRestored, StatusText, VehicleDiscovered
 from ..missions import Reconciler, build_mission, waypoint_param2
 from ..report import write_failed_report, write_live_report
@@ -200,7 +201,8 @@ class _Station:
         self.duration = scenario.run.duration_s if options.duration_s is None else options.duration_s
         self.reconciler = Reconciler(hub.download_mission, lambda s: getattr(hub.vehicle(s), "mission_seq", None))
         self.uploads = UploadScheduler(
-            lambda sysid, items: hub.upload_mission(sysid, items, set_current=1, verify=options.verify),
+            lambda sysid, items: hub.upload_mission(sysid, items, set_current=self.first_seq(sysid),
+                                                    verify=options.verify),
             self.items_of, busy=lambda sysid: sysid in self.reconciler or self.ground.holding(sysid),
             on_sent=self._sent)
         self.altitudes = agent_altitudes(scenario.mission, scenario.planner)
@@ -248,7 +250,14 @@ class _Station:
         takeoff = self.ground.config.takeoff_pitch_deg if self.ground.on_ground(order.agent + 1) else None
         return build_mission(self.frame, order.waypoints, alt_m=float(self.altitudes[order.agent]),
                              acceptance_radius_m=pc.acceptance_radius_m, loiter_radius_m=order.loiter_radius_m,
-                             waypoint_acceptance_m=param2, takeoff_pitch_deg=takeoff)
+                             waypoint_acceptance_m=param2, takeoff_pitch_deg=takeoff,
+                             home_item=self.first_seq(order.agent + 1) == 1)
+
+    def first_seq(self, sysid: int) -> int:
+        """The first item a vehicle flies: 1 after ArduPilot's home item; 0 on PX4, which
+        flies item 0 as a waypoint (its missions have no home item)."""
+        v = self.hub.vehicle(sysid)
+        return 0 if v is not None and v.autopilot == mavlink.MAV_AUTOPILOT_PX4 else 1
 
     def _assignment(self) -> dict:
         return {str(a + 1): tid for a, tid in sorted(self.brain.assignment.items())}
@@ -523,7 +532,8 @@ class _Station:
         if v is None or v.armed or sysid in self.ground.vehicles:
             return
         agent = sysid - 1
-        run_m = self.ground.add(sysid, float(self.altitudes[agent]), time.monotonic())
+        run_m = self.ground.add(sysid, float(self.altitudes[agent]), time.monotonic(),
+                                takeoff_seq=self.first_seq(sysid))
         self.brain.set_takeoff(agent, run_m)
         if self.journal_started:
             self.journal.takeoff(agent, run_m)

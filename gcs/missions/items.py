@@ -20,7 +20,7 @@ The plan's first waypoint is the agent's own position and is not repeated as an 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -121,7 +121,7 @@ def waypoint_param2(n_waypoints: int, *, order_acceptance_m=None, waypoint_radiu
 
 def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_radius_m: float,
                   loiter_radius_m: float | None = None, waypoint_acceptance_m=None,
-                  takeoff_pitch_deg: float | None = None) -> tuple[MissionItem, ...]:
+                  takeoff_pitch_deg: float | None = None, home_item: bool = True) -> tuple[MissionItem, ...]:
     """Mission items for one agent's plan.
 
     Parameters
@@ -143,6 +143,9 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
     takeoff_pitch_deg : float, optional
         For an aircraft on the ground: a ``MAV_CMD_NAV_TAKEOFF`` item to ``alt_m`` follows
         home, with this minimum climb pitch (deg, in (0, 45]).
+    home_item : bool
+        False for an autopilot that flies item 0 as a waypoint (PX4): no home item, the
+        list starts with the takeoff or the first waypoint at seq 0.
 
     Returns
     -------
@@ -164,11 +167,12 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
         raise ValueError("takeoff_pitch_deg must be in (0, 45]")
     latlon = frame.xy_to_latlon(wps)
     items = [MissionItem(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 0.0, 0.0,
-                         float(latlon[0, 0]), float(latlon[0, 1]), float(frame.alt0), current=1)]
+                         float(latlon[0, 0]), float(latlon[0, 1]), float(frame.alt0), current=1)] if home_item else []
     if takeoff_pitch_deg is not None:
         # Where it is: ArduPlane takes off along its heading and ignores the position.
-        items.append(MissionItem(1, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_TAKEOFF, float(takeoff_pitch_deg),
-                                 0.0, 0.0, 0.0, float(latlon[0, 0]), float(latlon[0, 1]), float(alt_m)))
+        items.append(MissionItem(len(items), MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_TAKEOFF,
+                                 float(takeoff_pitch_deg), 0.0, 0.0, 0.0, float(latlon[0, 0]), float(latlon[0, 1]),
+                                 float(alt_m), current=0 if home_item else 1))
     off = len(items) - 1
     for i in range(1, len(wps) - 1):
         items.append(MissionItem(i + off, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
@@ -177,4 +181,6 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
     items.append(MissionItem(len(wps) - 1 + off, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_LOITER_UNLIM,
                              0.0, 0.0, float(loiter), 0.0,
                              float(latlon[-1, 0]), float(latlon[-1, 1]), float(alt_m)))
+    if not home_item and takeoff_pitch_deg is None:
+        items[0] = replace(items[0], current=1)
     return tuple(items)

@@ -117,3 +117,23 @@ def test_the_brain_plans_an_aircraft_on_the_ground_from_the_end_of_its_takeoff(w
     assert not brain.on_ground(0)
     with pytest.raises(ValueError):
         brain.set_takeoff(5, 10.0)
+
+
+def test_a_px4_mission_has_no_home_item():
+    frame = LocalFrame(33.2, -87.5, 0.0)
+    wps = [[0.0, 0.0], [400.0, 0.0], [900.0, 300.0], [1500.0, 300.0]]
+    ardu = build_mission(frame, wps, alt_m=120.0, acceptance_radius_m=50.0, takeoff_pitch_deg=15.0)
+    px4 = build_mission(frame, wps, alt_m=120.0, acceptance_radius_m=50.0, takeoff_pitch_deg=15.0, home_item=False)
+    assert [it.seq for it in px4] == list(range(len(ardu) - 1))
+    assert [(it.command, it.lat, it.lon, it.alt) for it in px4] == [(it.command, it.lat, it.lon, it.alt)
+                                                                    for it in ardu[1:]]
+    assert px4[0].command == MAV_CMD_NAV_TAKEOFF and px4[0].current == 1
+    flying = build_mission(frame, wps, alt_m=120.0, acceptance_radius_m=50.0, home_item=False)
+    assert flying[0].command == MAV_CMD_NAV_WAYPOINT and flying[0].current == 1 and len(flying) == len(wps) - 1
+    # PX4's takeoff item is item 0: airborne once the mission is past it.
+    g = GroundStart()
+    g.add(4, 100.0, now=0.0, takeoff_seq=0)
+    g.uploaded(4)
+    g.update({4: V(gps_fix=3)}, 1.0)
+    g.arm_result(4, True, "", 1.5)
+    assert ("airborne", 4, "") in g.update({4: V(gps_fix=3, armed=True, mission_seq=1, alt_rel_m=40.0)}, 5.0)

@@ -53,6 +53,14 @@ class Fleet:
         Dead aircraft are frozen where they died.
     alt_cmd : ndarray (N,)
         Commanded altitudes (m); the start altitudes until a mission commands another.
+    climb_rate : ndarray (N,)
+        Each aircraft's climb and sink rate limit (m/s): ``climb_rate_mps``, except during a
+        takeoff climb (:mod:`vehicle_sim.ground`), which climbs at its own.
+    climb : ndarray (N,)
+        Vertical speed over the last step (m/s, up positive).
+    parked : ndarray of bool (N,)
+        Aircraft on the ground and not rolling: frozen as dead ones are (they still count as
+        alive: seen by the sensor, answering on MAVLink).
     """
 
     def __init__(self, xy, heading, speed, alt, *, loop: HeadingLoop, climb_rate_mps: float = 5.0) -> None:
@@ -66,6 +74,9 @@ class Fleet:
         if not climb_rate_mps > 0:
             raise ValueError("climb_rate_mps must be > 0")
         self.climb_rate_mps = float(climb_rate_mps)
+        self.climb_rate = np.full(n, self.climb_rate_mps)
+        self.climb = np.zeros(n)
+        self.parked = np.zeros(n, dtype=bool)
         self.lat = np.zeros((n, 5))
         h = np.asarray(heading, dtype=float).reshape(n)
         self.lat[:, 4] = np.pi - np.mod(np.pi - h, 2.0 * np.pi)
@@ -101,15 +112,19 @@ class Fleet:
         old_vel = self._vel if self._vel is not None else self.ground_velocity()
         new = self.loop.step(self.lat, psi_des)
         new_vel = self.ground_velocity(new)
-        if not self.alive.all():
-            dead = ~self.alive
-            new[dead] = self.lat[dead]
-            new_vel[dead] = 0.0
+        moving = self.alive
+        if not self.alive.all() or self.parked.any():
+            still = ~self.alive | self.parked
+            moving = ~still
+            new[still] = self.lat[still]
+            new_vel[still] = 0.0
             old_vel = old_vel.copy()
-            old_vel[dead] = 0.0
+            old_vel[still] = 0.0
         self.xy += (0.5 * self.dt) * (old_vel + new_vel)
-        step = self.climb_rate_mps * self.dt
-        self.alt += np.where(self.alive, np.clip(self.alt_cmd - self.alt, -step, step), 0.0)
+        step = self.climb_rate * self.dt
+        dz = np.where(moving, np.clip(self.alt_cmd - self.alt, -step, step), 0.0)
+        self.alt += dz
+        self.climb = dz / self.dt
         self.lat = new
         # The end velocity of this step is the start velocity of the next one.
         self._vel = new_vel

@@ -124,11 +124,17 @@ class NavPoint:
 
 @dataclass(frozen=True)
 class Reached:
-    """Aircraft ``agent`` reached mission item ``seq`` at simulated time ``t`` (s)."""
+    """Aircraft ``agent`` reached mission item ``seq`` at simulated time ``t`` (s).
+
+    ``takeoff``: the item is a NAV_TAKEOFF flown from the ground (:mod:`vehicle_sim.ground`),
+    reached at its altitude; the navigator's route has not moved on (the MAVLink layer
+    sets the next item).
+    """
 
     agent: int
     seq: int
     t: float
+    takeoff: bool = False
 
 
 class Navigator:

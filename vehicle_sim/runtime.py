@@ -9,6 +9,12 @@ being sent (at most :data:`vehicle_sim.mav.param_server.PARAMS_PER_STEP` per ste
 world stepped one step at a time while a list is pending), hands reached items to their
 vehicles, and writes the scans (feed) and truth.
 
+Telemetry: each vehicle's :class:`~vehicle_sim.mav.telemetry.TelemetrySchedule` says what
+is due (``[sim] telemetry``: every stream from the start, or only HEARTBEAT until a ground
+station asks); a request that changes it is looked at after the link is read, so a stream
+asked for starts at the next step. The ``PreArm:`` texts of aircraft parked on the ground
+go out on the same instants (:meth:`vehicle_sim.mav.vehicle.Vehicle.pump_prearm`).
+
 Link modes
     default: vehicle ``i`` has its own socket sending to ``127.0.0.1:port_base + 10 i``;
     ``single_port``: every vehicle shares one socket sending to one ``HOST:PORT`` and
@@ -50,6 +56,10 @@ ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 SYS_STATUS = mavlink.MAVLINK_MSG_ID_SYS_STATUS
 MISSION_CURRENT = mavlink.MAVLINK_MSG_ID_MISSION_CURRENT
 HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION
+GPS_RAW_INT = mavlink.MAVLINK_MSG_ID_GPS_RAW_INT
+VFR_HUD = mavlink.MAVLINK_MSG_ID_VFR_HUD
+BATTERY_STATUS = mavlink.MAVLINK_MSG_ID_BATTERY_STATUS
+FENCE_STATUS = mavlink.MAVLINK_MSG_ID_FENCE_STATUS
 
 
 @dataclass(frozen=True)
@@ -199,10 +209,11 @@ class SimRuntime:
                                jsonl=(out / "feed.jsonl") if out is not None else None, key=options.feed_key)
         self._truth = open(out / "truth.jsonl", "a", encoding="utf-8") if out is not None else None
         if options.position_hz != 4.0:
+            # The default rate of the position messages: streamed at it, or (telemetry on
+            # request) what an interval of 0 asks for.
             for v in self.vehicles:
-                us = 1e6 / options.position_hz
-                v.set_interval(GLOBAL_POSITION_INT, us)
-                v.set_interval(ATTITUDE, us)
+                for msgid in (GLOBAL_POSITION_INT, ATTITUDE):
+                    v.telemetry.set_default(msgid, 1.0 / options.position_hz)
         self._next_due = 0
         self._last_wall_hb = -math.inf
         self._stop = False
@@ -271,6 +282,10 @@ class SimRuntime:
                 # A list was asked for: its first values go out after the next step, not
                 # at the next stream instant.
                 self._next_due = min(self._next_due, self.world.n_steps + 1)
+            if v.telemetry.changed:
+                # A stream asked for starts at the next step, not at the next instant due.
+                v.telemetry.changed = False
+                self._next_due = min(self._next_due, v.next_due_step())
         if self.signing_state is not None:
             self.signing_state.maybe_save()
         return n
@@ -296,13 +311,16 @@ class SimRuntime:
             if wall_hb and HEARTBEAT not in due:
                 v.send_heartbeat()
             for msgid in due:
-                if msgid == GLOBAL_POSITION_INT:
+                if msgid == GLOBAL_POSITION_INT or msgid == GPS_RAW_INT:
                     if latlon is None:
                         xy = w.fleet.xy
                         lat, lon, _ = self.frame.enu_to_geodetic(xy[:, 0], xy[:, 1], 0.0)
                         # MAVLink vx is north, vy east: the vehicle swaps; dead ones report 0.
                         latlon = (np.atleast_1d(lat), np.atleast_1d(lon), w.agent_velocity)
-                    v.send_position(float(latlon[0][v.index]), float(latlon[1][v.index]), latlon[2][v.index])
+                    send = v.send_position if msgid == GLOBAL_POSITION_INT else v.send_gps_raw
+                    send(float(latlon[0][v.index]), float(latlon[1][v.index]), latlon[2][v.index])
+                elif msgid == VFR_HUD:
+                    v.send_vfr_hud()
                 elif msgid == HEARTBEAT:
                     v.send_heartbeat()
                 elif msgid == ATTITUDE:
@@ -314,8 +332,13 @@ class SimRuntime:
                     v.send_mission_current()
                 elif msgid == HOME_POSITION:
                     v.send_home_position()
+                elif msgid == BATTERY_STATUS:
+                    v.send_battery_status()    # nothing without a battery monitor
+                elif msgid == FENCE_STATUS:
+                    v.send_fence_status()      # nothing while the fence is off
             if v.params.pending:
                 v.params.pump(steps)
+            v.pump_prearm(steps)
         if steps >= self._next_due:
             self._next_due = min(v.next_due_step() for v in self.vehicles)
 
@@ -327,7 +350,7 @@ class SimRuntime:
                 self.vehicles[i].reboot()
         for ev in w.drain_reached():
             if self.vehicles:
-                self.vehicles[ev.agent].on_reached(ev.seq)
+                self.vehicles[ev.agent].on_reached(ev.seq, takeoff=ev.takeoff)
         for s in w.drain_scans():
             self.feed.write(s)
             if self.asterix is not None:

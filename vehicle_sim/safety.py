@@ -7,7 +7,9 @@ how long, how deep, and whether it was made *on station* (within ``station_radiu
 live target, where an aircraft circling a target that sits on an obstacle must cross it) or
 *in transit* (every other entry: the ones a flyable plan must avoid). Between agents, the
 minimum 3D distance and the time any two live agents spent closer than the separation
-minimum.
+minimum. Per agent the autopilot's own decisions (:mod:`vehicle_sim.autopilot`): each
+fence breach, battery failsafe and pilot mode switch, with the number of fence breaches and
+the time of the first.
 
 An agent's *assigned* target is not known to the simulator; ``World.safety_summary``
 reports, per agent, the target closest to the last point of its route (what the GCS sent
@@ -104,12 +106,18 @@ class SafetyMonitor:
         self.t_min_sep = None
         self.min_sep_pair: tuple[int, int] | None = None
         self.time_below_sep_s = 0.0
+        self.fence_breaches = np.zeros(n_agents, dtype=np.int64)
+        self.t_first_breach = np.full(n_agents, np.nan)
+        self._autopilot: list[dict] = []
 
     # -- per step ---------------------------------------------------------------------
     def update(self, t: float, agent_xy: np.ndarray, agent_alive: np.ndarray, target_xy: np.ndarray,
-               target_alive: np.ndarray, *, agent_alt: np.ndarray | None = None) -> None:
+               target_alive: np.ndarray, *, agent_alt: np.ndarray | None = None,
+               flying: np.ndarray | None = None) -> None:
         """Record one step at simulated time ``t``; positions are (N, 2) and (M, 2) ENU m,
-        altitudes (N,) m (default: those given at construction)."""
+        altitudes (N,) m (default: those given at construction). ``flying`` (N,) bool: the
+        agents that have left the ground (default: all); separation is kept between live
+        flying agents only (aircraft parked or rolling on the ground are not traffic)."""
         self._t = float(t)
         if agent_alt is not None:
             self._alt = np.asarray(agent_alt, dtype=float)
@@ -117,7 +125,7 @@ class SafetyMonitor:
         self._obstacles(t, agent_xy, agent_alive, near_target)
         if t + 1e-9 >= self._next_sep:
             self._next_sep = t + self.separation_period_s
-            self._separation(t, agent_xy, agent_alive)
+            self._separation(t, agent_xy, agent_alive if flying is None else agent_alive & flying)
 
     def _approach(self, t, agent_xy, agent_alive, target_xy, target_alive) -> np.ndarray:
         """Update the pair matrices; returns each agent's distance to its nearest live target."""
@@ -188,6 +196,16 @@ class SafetyMonitor:
         if dmin < self.min_separation_m:
             self.time_below_sep_s += self.separation_period_s
 
+    def autopilot_event(self, record: dict, *, breaches: int = 0) -> None:
+        """Record one autopilot decision (``record``: ``agent, t, kind, mode, text``), which
+        was ``breaches`` new fence breaches (one per fence type)."""
+        self._autopilot.append(dict(record))
+        if breaches:
+            i = int(record["agent"])
+            self.fence_breaches[i] += breaches
+            if np.isnan(self.t_first_breach[i]):
+                self.t_first_breach[i] = float(record["t"])
+
     # -- records ----------------------------------------------------------------------
     @property
     def entries(self) -> list[ObstacleEntry]:
@@ -226,4 +244,7 @@ class SafetyMonitor:
                 "time_below_s": round(self.time_below_sep_s, 3),
                 "sample_period_s": self.separation_period_s,
             },
+            "fence_breaches": [int(v) for v in self.fence_breaches],
+            "fence_first_breach_s": [None if np.isnan(v) else round(float(v), 3) for v in self.t_first_breach],
+            "autopilot_events": list(self._autopilot),
         }

@@ -23,17 +23,22 @@ from planner.radar import RadarConfig, parse_radar
 from planner.schema import SECTIONS, ScenarioError, Table, load_toml
 
 from . import params as _params
+from .battery import CRUISE_CURRENT_A
 from .guidance import GUIDANCE_MODES
+from .modes import MODES
 
 __all__ = [
+    "AgentSim",
     "FaultConfig",
     "KillEvent",
     "LinkLossWindow",
+    "ModeChangeEvent",
     "RebootEvent",
     "SENSOR_KINDS",
     "SensorConfig",
     "SimConfig",
     "SimScenario",
+    "TELEMETRY_MODES",
     "VehicleParams",
     "load_sim_scenario",
     "parse_faults",
@@ -156,6 +161,25 @@ class RebootEvent:
 
 
 @dataclass(frozen=True)
+class ModeChangeEvent:
+    """At simulated time ``t`` the pilot of agent ``agent`` (0-based) moves the mode switch on
+    the transmitter: the vehicle switches to ``mode`` (a :data:`vehicle_sim.modes.MODES`
+    name) by itself, as ArduPlane does on an RC mode change."""
+
+    t: float
+    agent: int
+    mode: str
+
+    def __post_init__(self) -> None:
+        if not self.t >= 0.0:
+            raise ValueError("t must be >= 0")
+        if self.agent < 0:
+            raise ValueError("agent must be >= 0")
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}")
+
+
+@dataclass(frozen=True)
 class FaultConfig:
     """Section ``[faults]``.
 
@@ -167,12 +191,15 @@ class FaultConfig:
         Probability in ``[0, 1)`` that any one MAVLink packet (either direction) is
         dropped; drawn from the run's seeded generator.
     reboots : tuple of RebootEvent
+    mode_changes : tuple of ModeChangeEvent
+        The pilots' mode switches.
     """
 
     kills: tuple[KillEvent, ...] = ()
     link_loss: tuple[LinkLossWindow, ...] = ()
     packet_loss: float = 0.0
     reboots: tuple[RebootEvent, ...] = ()
+    mode_changes: tuple[ModeChangeEvent, ...] = ()
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.packet_loss < 1.0:
@@ -230,6 +257,69 @@ class VehicleParams:
                 raise ValueError(why or f"{name} must be a whole number ({spec.type_name})")
 
 
+#: ``[[sim.agents]] gps_fix_s`` meaning "never": the aircraft never passes its prearm checks.
+GPS_NEVER = -1.0
+#: Largest ``gps_fix_s`` (s).
+GPS_FIX_MAX_S = 3600.0
+#: ``[sim] telemetry`` values: ``"streaming"`` sends every stream at its default rate from
+#: the start (the default); ``"on-request"`` only HEARTBEAT until the ground station asks.
+TELEMETRY_MODES = ("streaming", "on-request")
+#: Largest ``battery_used_mah`` (mAh), as ``BATT_CAPACITY``'s range.
+BATTERY_MAH_MAX = 1e6
+#: Largest ``fence_capacity`` (items): the mission server's own capacity of every list.
+FENCE_CAPACITY_MAX = 724
+#: Largest ``[sim] battery_current_a`` (A).
+BATTERY_CURRENT_MAX_A = 1000.0
+
+
+@dataclass(frozen=True)
+class AgentSim:
+    """One agent's simulator-only settings, a ``[[sim.agents]]`` table.
+
+    Parameters
+    ----------
+    agent : int
+        0-based agent index.
+    on_ground : bool
+        Start parked at the launch point, disarmed, altitude 0 above home, speed 0, heading
+        kept, waiting for an arm and an AUTO takeoff (:mod:`vehicle_sim.ground`). False
+        (the default): airborne, armed, in AUTO, at its altitude layer, as every agent
+        without a table.
+    gps_fix_s : float
+        Simulated time (s, in [0, 3600]) of the first 3D fix of an aircraft on the ground;
+        until then it fails its prearm checks. :data:`GPS_NEVER` (-1): never (a vehicle that
+        never gets ready). Only with ``on_ground``.
+    battery_used_mah : float
+        Charge already used from its battery at launch (mAh, in [0, 10^6]; default 0, a full
+        pack), so a test of the low-battery failsafe needs no long flight
+        (:mod:`vehicle_sim.battery`).
+    fence_capacity : int, optional
+        FENCE items its autopilot can store (``MISSION_COUNT`` over it: ``NO_SPACE``); None
+        (the default): ``[sim] fence_capacity``.
+    """
+
+    agent: int
+    on_ground: bool = False
+    gps_fix_s: float = 5.0
+    battery_used_mah: float = 0.0
+    fence_capacity: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.agent < 0:
+            raise ValueError("agent must be >= 0")
+        if not 0.0 <= self.battery_used_mah <= BATTERY_MAH_MAX:
+            raise ValueError(f"battery_used_mah must be in [0, {BATTERY_MAH_MAX:g}]")
+        if self.fence_capacity is not None and not 0 <= self.fence_capacity <= FENCE_CAPACITY_MAX:
+            raise ValueError(f"fence_capacity must be in [0, {FENCE_CAPACITY_MAX}]")
+        if not (self.gps_fix_s == GPS_NEVER or 0.0 <= self.gps_fix_s <= GPS_FIX_MAX_S):
+            raise ValueError(f"gps_fix_s must be in [0, {GPS_FIX_MAX_S:g}] or {GPS_NEVER:g} (never)")
+
+    @property
+    def fix_at_s(self) -> float:
+        """The fix time (s) as :class:`vehicle_sim.ground.GroundState` takes it (``inf``: never)."""
+        return float("inf") if self.gps_fix_s == GPS_NEVER else float(self.gps_fix_s)
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """How the simulated autopilots steer along their missions, section ``[sim]``.
@@ -261,6 +351,22 @@ class SimConfig:
         Agents' own parameter values at launch (``[[sim.vehicle_params]]``), at most one
         table per agent; the agent indices are checked against the mission by
         :class:`SimScenario`.
+    agents : tuple of AgentSim
+        Agents' simulator settings (``[[sim.agents]]``: a ground start), at most one table
+        per agent, checked against the mission by :class:`SimScenario`; agents without
+        one start airborne.
+    telemetry : {"streaming", "on-request"}
+        What every vehicle sends unasked: ``"streaming"`` (default) every stream at its
+        default rate; ``"on-request"`` only HEARTBEAT (1 Hz) and answers until the ground
+        station asks (``MAV_CMD_SET_MESSAGE_INTERVAL``, ``REQUEST_DATA_STREAM``).
+    fence_capacity : int
+        FENCE items each vehicle can store (default 724, as every list; an ``[[sim.agents]]``
+        table may give one its own): a real autopilot's fence store is small (ArduPilot's
+        is about 84 items on a Pixhawk), and a ``MISSION_COUNT`` over it is answered
+        ``MAV_MISSION_NO_SPACE``.
+    battery_current_a : float
+        Current every aircraft draws while flying (A, in [0, 1000], default
+        :data:`vehicle_sim.battery.CRUISE_CURRENT_A`, 15).
     """
 
     guidance: str = "pursuit"
@@ -268,8 +374,16 @@ class SimConfig:
     l1_damping: float = 0.75
     wp_radius_m: float = 90.0
     vehicle_params: tuple[VehicleParams, ...] = ()
+    agents: tuple[AgentSim, ...] = ()
+    telemetry: str = "streaming"
+    fence_capacity: int = FENCE_CAPACITY_MAX
+    battery_current_a: float = CRUISE_CURRENT_A
 
     def __post_init__(self) -> None:
+        if not 0 <= self.fence_capacity <= FENCE_CAPACITY_MAX:
+            raise ValueError(f"fence_capacity must be in [0, {FENCE_CAPACITY_MAX}]")
+        if not 0.0 <= self.battery_current_a <= BATTERY_CURRENT_MAX_A:
+            raise ValueError(f"battery_current_a must be in [0, {BATTERY_CURRENT_MAX_A:g}]")
         if self.guidance not in GUIDANCE_MODES:
             raise ValueError(f"guidance must be one of {GUIDANCE_MODES}")
         lo, hi = L1_PERIOD_RANGE_S
@@ -283,11 +397,25 @@ class SimConfig:
         agents = [v.agent for v in self.vehicle_params]
         if len(agents) != len(set(agents)):
             raise ValueError("vehicle_params has two tables for one agent")
+        agents = [a.agent for a in self.agents]
+        if len(agents) != len(set(agents)):
+            raise ValueError("agents has two tables for one agent")
+        if self.telemetry not in TELEMETRY_MODES:
+            raise ValueError(f"telemetry must be one of {TELEMETRY_MODES}")
 
     @property
     def l1(self) -> bool:
         """Whether the L1 guidance is used."""
         return self.guidance == "l1"
+
+    def agent(self, i: int) -> AgentSim:
+        """Agent ``i``'s ``[[sim.agents]]`` settings (the defaults when it has no table)."""
+        return next((a for a in self.agents if a.agent == i), AgentSim(agent=i))
+
+    def fence_capacity_of(self, i: int) -> int:
+        """FENCE items agent ``i``'s autopilot can store (its own, else ``fence_capacity``)."""
+        own = self.agent(i).fence_capacity
+        return self.fence_capacity if own is None else own
 
 
 @dataclass(frozen=True)
@@ -330,12 +458,18 @@ class SimScenario:
         for r in self.faults.reboots:
             if r.agent >= n:
                 raise ValueError(f"reboot event names agent {r.agent}, the scenario has {n}")
+        for m in self.faults.mode_changes:
+            if m.agent >= n:
+                raise ValueError(f"mode_change event names agent {m.agent}, the scenario has {n}")
         for v in self.sim.vehicle_params:
             if v.agent >= n:
                 raise ValueError(f"vehicle_params names agent {v.agent}, the scenario has {n}")
+        for a in self.sim.agents:
+            if a.agent >= n:
+                raise ValueError(f"sim.agents names agent {a.agent}, the scenario has {n}")
 
 
-FAULT_KINDS = ("kill", "link_loss", "reboot")
+FAULT_KINDS = ("kill", "link_loss", "reboot", "mode_change")
 
 
 def parse_sensor(root: Table) -> SensorConfig:
@@ -384,7 +518,9 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
     - ``kind = "link_loss"``: ``t_end`` (s, > t) and optional ``agent`` (all agents
       when absent);
     - ``kind = "reboot"``: ``agent`` (required) and optional ``down_s`` (s, in (0, 3600],
-      default 10).
+      default 10);
+    - ``kind = "mode_change"``: ``agent`` (required) and ``mode`` (required, one of
+      :data:`vehicle_sim.modes.MODES`' names): the pilot's mode switch.
 
     ``packet_loss`` (probability per packet, default 0) applies to every link.
     """
@@ -392,6 +528,7 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
     kills: list[KillEvent] = []
     windows: list[LinkLossWindow] = []
     reboots: list[RebootEvent] = []
+    modes: list[ModeChangeEvent] = []
     for ev in t.tables("events"):
         kind = ev.string("kind", choices=FAULT_KINDS)
         start = ev.number("t", min=0.0)
@@ -402,6 +539,9 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
             agent = ev.integer("agent", min=0, max=n_agents - 1)
             down = ev.number("down_s", RebootEvent.down_s, gt=0.0, max=3600.0)
             reboots.append(RebootEvent(t=start, agent=agent, down_s=down))
+        elif kind == "mode_change":
+            agent = ev.integer("agent", min=0, max=n_agents - 1)
+            modes.append(ModeChangeEvent(t=start, agent=agent, mode=ev.string("mode", choices=tuple(MODES))))
         else:
             t_end = ev.number("t_end")
             if not t_end > start:
@@ -410,7 +550,8 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
             windows.append(LinkLossWindow(t=start, t_end=t_end, agent=agent))
         ev.done()
     cfg = FaultConfig(kills=tuple(kills), link_loss=tuple(windows),
-                      packet_loss=t.number("packet_loss", 0.0, min=0.0, lt=1.0), reboots=tuple(reboots))
+                      packet_loss=t.number("packet_loss", 0.0, min=0.0, lt=1.0), reboots=tuple(reboots),
+                      mode_changes=tuple(modes))
     t.done()
     return cfg
 
@@ -422,6 +563,14 @@ def parse_sim(root: Table, *, n_agents: int | None = None) -> SimConfig:
     ``[0, n_agents - 1]`` when ``n_agents`` is given) and parameter names of
     :data:`vehicle_sim.params.PARAMS` with values in their ranges (integer parameters:
     whole numbers); one table per agent.
+
+    ``[[sim.agents]]`` tables each take ``agent`` (as above), ``on_ground`` (boolean,
+    default false) and ``gps_fix_s`` (s in [0, 3600], or -1 for never; default 5; only with
+    ``on_ground = true``), ``battery_used_mah`` (mAh in [0, 10^6], default 0) and
+    ``fence_capacity`` (items in [0, 724], default ``[sim] fence_capacity``); one table per
+    agent. ``telemetry`` is ``"streaming"`` (default) or ``"on-request"``;
+    ``fence_capacity`` (default 724) and ``battery_current_a`` (A, default 15) apply to every
+    vehicle.
     """
     t = root.table("sim")
     d = SimConfig()
@@ -431,9 +580,40 @@ def parse_sim(root: Table, *, n_agents: int | None = None) -> SimConfig:
         l1_damping=t.number("l1_damping", d.l1_damping, min=L1_DAMPING_RANGE[0], max=L1_DAMPING_RANGE[1]),
         wp_radius_m=t.number("wp_radius_m", d.wp_radius_m, min=0.0, max=WP_RADIUS_MAX_M),
         vehicle_params=_parse_vehicle_params(t, n_agents),
+        agents=_parse_agents(t, n_agents),
+        telemetry=t.string("telemetry", d.telemetry, choices=TELEMETRY_MODES),
+        fence_capacity=t.integer("fence_capacity", d.fence_capacity, min=0, max=FENCE_CAPACITY_MAX),
+        battery_current_a=t.number("battery_current_a", d.battery_current_a, min=0.0, max=BATTERY_CURRENT_MAX_A),
     )
     t.done()
     return cfg
+
+
+def _parse_agents(t: Table, n_agents: int | None) -> tuple[AgentSim, ...]:
+    out: list[AgentSim] = []
+    first: dict[int, str] = {}
+    hi = None if n_agents is None else n_agents - 1
+    for at in t.tables("agents"):
+        agent = at.integer("agent", min=0, max=hi)
+        if agent in first:
+            raise ScenarioError(at.key("agent"), f"agent {agent} already has its table ({first[agent]})")
+        first[agent] = at.path
+        on_ground = at.boolean("on_ground", AgentSim.on_ground)
+        fix = AgentSim.gps_fix_s
+        if at.has("gps_fix_s"):
+            if not on_ground:
+                # An airborne start has its fix already: a fix time there would be ignored.
+                raise ScenarioError(at.key("gps_fix_s"), "only with on_ground = true")
+            fix = at.number("gps_fix_s", min=GPS_NEVER, max=GPS_FIX_MAX_S)
+            if fix != GPS_NEVER and fix < 0:
+                raise ScenarioError(at.key("gps_fix_s"),
+                                    f"must be in [0, {GPS_FIX_MAX_S:g}] or -1 (never), got {fix:g}")
+        used = at.number("battery_used_mah", AgentSim.battery_used_mah, min=0.0, max=BATTERY_MAH_MAX)
+        capacity = at.integer("fence_capacity", min=0, max=FENCE_CAPACITY_MAX) if at.has("fence_capacity") else None
+        at.done()
+        out.append(AgentSim(agent=agent, on_ground=on_ground, gps_fix_s=fix, battery_used_mah=used,
+                            fence_capacity=capacity))
+    return tuple(out)
 
 
 def _parse_vehicle_params(t: Table, n_agents: int | None) -> tuple[VehicleParams, ...]:

@@ -6,13 +6,23 @@ simulator (:mod:`vehicle_sim.runtime`) and the GCS's offline runner both drive t
 class, so both fly the same dynamics. For a given scenario and seed every run is
 identical. The waypoint guidance (pure pursuit or L1) is the scenario's ``[sim]``
 (:class:`vehicle_sim.scenario.SimConfig`); each aircraft is launched at the altitude of
-its altitude layer (:func:`planner.mission.agent_altitudes`).
+its altitude layer (:func:`planner.mission.agent_altitudes`), or, with ``[[sim.agents]]
+on_ground = true``, parked on the ground at its launch point until it is armed
+(:meth:`World.arm`) and takes off (:meth:`World.takeoff`; :mod:`vehicle_sim.ground`).
 
 Each aircraft has its autopilot's parameters (:class:`vehicle_sim.params.ParameterStore`,
 ArduPlane's names; defaults from the scenario, then its ``[[sim.vehicle_params]]``
 overrides): :meth:`World.set_parameter` stores one and applies it to that aircraft at once
 (:data:`APPLIED`), :meth:`World.parameters` reads them all. With no overrides the defaults
 are the scenario's own values, so the aircraft fly as the scenario says.
+
+What the autopilots decide by themselves (:class:`vehicle_sim.autopilot.AutopilotMonitor`:
+fence breaches, battery failsafes, the pilot's mode switch of a ``mode_change`` fault) is
+decided here at the step it happens and handed to the aircraft's MAVLink vehicle when one is
+attached (:meth:`World.attach_autopilot`), which reports it and switches its mode;
+otherwise the world flies the mode itself (:meth:`World.fly_mode`). Each decision is in the
+safety record. With no fence enabled, no failsafe threshold and no such fault, nothing of
+it touches the flight.
 
 Random streams are spawned from ``numpy.random.SeedSequence(seed)`` in a fixed order:
 ``[targets, sensor, links]``, so e.g. adding packet loss does not change the sensor's
@@ -30,6 +40,9 @@ from planner.mission import agent_altitudes
 from planner.radar import RadarGeometry
 
 from .aircraft import Fleet
+from .autopilot import AUTOPILOT_PARAMS, AutopilotEvent, AutopilotMonitor
+from .fence import FenceZones
+from .ground import CLIMB, GroundState, TakeoffDone
 from .guidance import heading_rate_gain
 from .lqr import HeadingLoop
 from .navigator import HOLD, LOITER, ROUTE, Navigator, NavPoint, Reached
@@ -75,6 +88,9 @@ class World:
         Each aircraft's autopilot parameters (change them with :meth:`set_parameter`).
     l1 : bool
         Whether that guidance is L1 (it needs the ground velocities each step).
+    ground : vehicle_sim.ground.GroundState
+        Ground starts: each aircraft's phase (parked, roll, climb, airborne), GPS fix,
+        arming and takeoff times; idle when every aircraft starts in the air.
     safety : SafetyMonitor
     grid : planner.grid.OccupancyGrid
     rng_links : numpy.random.Generator
@@ -95,8 +111,11 @@ class World:
         self.start_xy = np.array([[a.x, a.y] for a in agents], dtype=float)
         # The autopilots' storage: without overrides the speed and bank limit are the agents'.
         self.params = [ParameterStore.for_agent(scenario, i) for i in range(len(agents))]
-        # Launched in its altitude layer, so no two agents share an altitude while climbing.
-        start_alt = agent_altitudes(m, scenario.planner)
+        # Launched in its altitude layer, so no two agents share an altitude while climbing;
+        # an agent that starts on the ground is at 0 above home (flat ground at the origin).
+        on_ground = np.array([scenario.sim.agent(i).on_ground for i in range(len(agents))], dtype=bool)
+        start_alt = np.where(on_ground, 0.0, agent_altitudes(m, scenario.planner)) if on_ground.any() \
+            else agent_altitudes(m, scenario.planner)
         self.fleet = Fleet(self.start_xy, [a.heading_rad for a in agents],
                            [effective_airspeed(p.values()) for p in self.params], start_alt,
                            loop=HeadingLoop(BASE_DT, design))
@@ -109,6 +128,12 @@ class World:
             self.navigator.set_wp_radius(i, p.get("WP_RADIUS"))
             self.navigator.set_l1(i, period_s=p.get("NAVL1_PERIOD"), damping=p.get("NAVL1_DAMPING"))
             self.navigator.set_loiter_radius(i, p.get("WP_LOITER_RAD"))
+        # Ground starts: parked, speed 0 (the navigator keeps the cruise speed its L1
+        # distances are taken from); every other aircraft is airborne and the state idle.
+        self.ground = GroundState(on_ground, [scenario.sim.agent(i).fix_at_s for i in range(len(agents))],
+                                  self.fleet.speed.copy())
+        self.fleet.parked[:] = on_ground
+        self.fleet.speed[on_ground] = 0.0
         self.grid = build_occupancy(m)
         self.acceptance_m = scenario.planner.acceptance_radius_m
         self.safety = SafetyMonitor(self.grid, len(agents), len(m.targets),
@@ -130,6 +155,21 @@ class World:
         self._reboots = sorted([(r.t, r.agent, "off") for r in scenario.faults.reboots]
                                + [(r.t + r.down_s, r.agent, "on") for r in scenario.faults.reboots])
         self._booted: list[int] = []
+        # What the autopilots decide by themselves (fence, battery, the pilot's mode switch),
+        # handed to the MAVLink vehicle attached for an aircraft, else flown here.
+        sim = scenario.sim
+        self.autopilot = AutopilotMonitor(self.params, home_xy=self.start_xy, dt=BASE_DT,
+                                          used_mah=[sim.agent(i).battery_used_mah for i in range(len(agents))],
+                                          current_a=sim.battery_current_a, mode_changes=scenario.faults.mode_changes)
+        #: FENCE items each aircraft's autopilot can store.
+        self.fence_capacity = [sim.fence_capacity_of(i) for i in range(len(agents))]
+        self._autopilots: list = [None] * len(agents)
+        self._ap_off = np.zeros(len(agents), dtype=bool)     # autopilot rebooting
+        self._fences: dict[tuple, FenceZones] = {}           # interned zones: one object per fence
+        # The last route given from outside (a mission), resumed by AUTO when no vehicle
+        # is attached; and the index it was left at.
+        self._auto_route: list[tuple[NavPoint, ...]] = [()] * len(agents)
+        self._auto_index = [0] * len(agents)
         self._lag = self.fleet.loop.ramp_lag_s
         self._apply_kills()
         self._maybe_scan()
@@ -173,15 +213,30 @@ class World:
             psi_des = nav.headings(f.xy, f.speed, f.heading, lag_s=self._lag,
                                    velocity=f.ground_velocity() if self.l1 else None)
             f.alt_cmd = np.where(np.isnan(nav.alt_cmd), f.alt_cmd, nav.alt_cmd)
+            g = self.ground
+            if g.moving:   # a takeoff holds its heading and flies its own speed and climb
+                g.before_step(f, psi_des, BASE_DT)
             f.step(psi_des)
+            # The step just flown drew its current: alive and not parked (idle draw neglected).
+            self.autopilot.tick(f.alive if g.all_airborne else f.alive & ~f.parked)
             self.n_steps += 1
             t = self.t
-            events.extend(nav.update(f.xy, t, active=f.alive))
-            self.safety.update(t, f.xy, f.alive, self.targets.xy, self.targets.alive(t), agent_alt=f.alt)
+            if g.all_airborne:
+                events.extend(nav.update(f.xy, t, active=f.alive))
+                self.safety.update(t, f.xy, f.alive, self.targets.xy, self.targets.alive(t), agent_alt=f.alt)
+            else:
+                # Guidance reaches nothing before the takeoff is over; separation is kept in the air.
+                events.extend(nav.update(f.xy, t, active=f.alive & g.airborne))
+                self.safety.update(t, f.xy, f.alive, self.targets.xy, self.targets.alive(t), agent_alt=f.alt,
+                                   flying=g.phase >= CLIMB)
+                if g.moving:
+                    events.extend(self._takeoffs_done(g.after_step(f, t)))
             if self._kills:
                 self._apply_kills()
             if self._reboots:
                 self._apply_reboots()
+            if self.autopilot.due(self.n_steps, self.t):
+                self._autopilot_step()
             self._maybe_scan()
         self._reached.extend(events)
         return events
@@ -199,8 +254,14 @@ class World:
                 continue
             if what == "off":
                 self.hold_heading(i)
+                self._ap_off[i] = True
             else:
+                self._ap_off[i] = False
+                # No breach, no failsafe level yet; its storage was reset with the mission.
+                self.autopilot.restart(i)
+                self.set_fence(i, None)
                 self.loiter(i)
+                self.ground.on_reboot(i)   # parked: it boots disarmed
                 self._booted.append(i)
 
     def drain_booted(self) -> list[int]:
@@ -230,7 +291,10 @@ class World:
     # -- missions and modes (what the MAVLink layer or the offline runner calls) ---------
     def set_route(self, i: int, route: tuple[NavPoint, ...], *, index: int = 0) -> None:
         """Fly ``route`` (a tuple of :class:`NavPoint`) from ``route[index]``; with L1
-        guidance the first leg starts where the aircraft is now."""
+        guidance the first leg starts where the aircraft is now. It is also the route AUTO
+        resumes when no MAVLink vehicle is attached (:meth:`attach_autopilot`)."""
+        route = tuple(route)
+        self._auto_route[i] = route
         self.navigator.set_route(i, route, index=index, from_xy=self.fleet.xy[i])
 
     def set_mission(self, i: int, waypoints, *, acceptance_m: float | None = None,
@@ -262,7 +326,8 @@ class World:
     def return_to_launch(self, i: int, *, home=None) -> None:
         """Fly to ``home`` (default the launch point) and circle it (:meth:`rtl_point`)."""
         home = self.start_xy[i] if home is None else home
-        self.set_route(i, (self.rtl_point(i, home),))
+        # Not set_route: RTL is not a mission for AUTO to resume.
+        self.navigator.set_route(i, (self.rtl_point(i, home),), from_xy=self.fleet.xy[i])
 
     def rtl_point(self, i: int, home, *, seq: int = -1) -> NavPoint:
         """Where RTL takes aircraft ``i``: circling ``home`` (ENU m) at ``RTL_RADIUS`` (0: at
@@ -292,6 +357,8 @@ class World:
         got = self.params[i].set(name, value)
         if got.accepted and name in APPLIED:
             self._apply_parameter(i, name)
+        if got.accepted and name in AUTOPILOT_PARAMS:
+            self.autopilot.refresh(i)
         return got
 
     def parameters(self) -> list[dict[str, float]]:
@@ -308,7 +375,9 @@ class World:
         elif name.startswith("AIRSPEED_"):
             # No longitudinal dynamics: the forward speed steps to the new demand.
             u = effective_airspeed({k: p.get(k) for k in ("AIRSPEED_CRUISE", "AIRSPEED_MIN", "AIRSPEED_MAX")})
-            self.fleet.speed[i] = u
+            self.ground.set_cruise(i, u)   # what a ground roll accelerates to
+            if self.ground.flying(i):      # on the ground the speed is the roll's (or 0)
+                self.fleet.speed[i] = u
             nav.set_speed(i, u)
         elif name == "ROLL_LIMIT_DEG":
             nav.set_bank_limit(i, p.get(name))
@@ -320,6 +389,98 @@ class World:
     def hold_heading(self, i: int) -> None:
         """Keep the current heading (MANUAL)."""
         self.navigator.hold(i, float(self.fleet.heading[i]))
+
+    # -- what the autopilots decide by themselves (vehicle_sim.autopilot) ------------------
+    def attach_autopilot(self, i: int, autopilot) -> None:
+        """Hand aircraft ``i``'s own decisions (fence breach, battery failsafe, pilot mode
+        switch) to ``autopilot``, its MAVLink vehicle: an object with ``armed`` (bool) and
+        ``on_autopilot_event(event)``, called at the step the decision is made, which reports
+        it and switches its mode. None detaches: the world flies the mode itself
+        (:meth:`fly_mode`)."""
+        self._autopilots[i] = autopilot
+
+    def set_fence(self, i: int, zones: FenceZones | None) -> None:
+        """Aircraft ``i``'s fence zones (ENU; None: none). Equal fences share one object, so
+        one array computation checks every aircraft that has it."""
+        if zones is not None and not zones.empty:
+            zones = self._fences.setdefault(zones.key, zones)
+        self.autopilot.set_zones(i, zones)
+
+    def fly_mode(self, i: int, mode: str) -> None:
+        """Fly aircraft ``i`` in ``mode`` (a :data:`vehicle_sim.modes.MODES` name) without a
+        MAVLink vehicle: ``LOITER``/``CIRCLE`` circle where it is, ``RTL`` flies home,
+        ``MANUAL``/``FBWA`` keep the heading, ``AUTO`` resumes the last route given
+        (:meth:`set_route`, :meth:`set_mission`) from the point it was flying to when it left
+        it (no route: circle the launch point)."""
+        nav = self.navigator
+        route = self._auto_route[i]
+        if mode != "AUTO" and route and nav.mode[i] == ROUTE and nav.routes[i] is route:
+            self._auto_index[i] = int(nav.index[i])
+        if mode == "AUTO":
+            if route:
+                nav.set_route(i, route, index=self._auto_index[i], from_xy=self.fleet.xy[i])
+            else:
+                self.loiter(i, self.start_xy[i])
+        elif mode in ("LOITER", "CIRCLE"):
+            self.loiter(i)
+        elif mode == "RTL":
+            self.return_to_launch(i)
+        else:
+            self.hold_heading(i)
+
+    def _autopilot_step(self) -> None:
+        f = self.fleet
+        running = f.alive & ~self._ap_off
+        armed = self.ground.armed.copy()
+        for i, ap in enumerate(self._autopilots):
+            if ap is not None:
+                armed[i] = bool(ap.armed)
+        for i in self._booted:
+            # Back from a reboot, its MAVLink layer not yet (drain_booted): it decides from then on.
+            if self._autopilots[i] is not None:
+                running[i] = False
+        for ev in self.autopilot.step(self.n_steps, self.t, xy=f.xy, alt=f.alt, running=running, armed=armed):
+            self._autopilot_event(ev)
+
+    def _autopilot_event(self, ev: AutopilotEvent) -> None:
+        self.safety.autopilot_event(ev.record(), breaches=bin(ev.fence_types).count("1"))
+        ap = self._autopilots[ev.agent]
+        if ap is not None:
+            ap.on_autopilot_event(ev)
+        elif ev.mode is not None:
+            self.fly_mode(ev.agent, ev.mode)
+
+    # -- ground start and takeoff (vehicle_sim.ground) -----------------------------------
+    def arm(self, i: int) -> str | None:
+        """Arm aircraft ``i``: None if armed (always, for one that is flying), else the
+        prearm failure (ArduPilot's text less ``"PreArm: "``, e.g. ``"GPS 1: Bad fix"``)."""
+        if self.ground.flying(i):
+            return None
+        return self.ground.arm(i, self.t)
+
+    def disarm(self, i: int) -> bool:
+        """Disarm aircraft ``i`` on the ground (a ground roll stops at once); False once it has
+        left the ground (in flight ArduPlane disarms only when forced)."""
+        return self.ground.disarm(i, self.fleet)
+
+    def takeoff(self, i: int, *, alt_m: float, pitch_deg: float, seq: int = -1) -> bool:
+        """Start the takeoff of parked, armed aircraft ``i``: ground roll along its heading to
+        its cruise speed, then a straight climb at ``pitch_deg`` (deg) to ``alt_m`` (m above
+        home), when :class:`Reached` ``(i, seq, takeoff=True)`` is reported (``seq`` >= 0)
+        and the aircraft holds its heading until it is given a route. False (nothing done)
+        if it is not parked and armed."""
+        return self.ground.start_takeoff(i, self.fleet, self.t, alt_m=alt_m, pitch_deg=pitch_deg, seq=seq)
+
+    def _takeoffs_done(self, done: list[TakeoffDone]) -> list[Reached]:
+        out = []
+        for d in done:
+            # Straight on at the takeoff altitude until the autopilot gives a route; a route
+            # set while on the ground no longer commands its altitude.
+            self.navigator.hold(d.agent, float(self.ground.heading[d.agent]))
+            self.navigator.alt_cmd[d.agent] = self.ground.target_alt[d.agent]
+            if d.seq >= 0:
+                out.append(Reached(agent=d.agent, seq=d.seq, t=d.t, takeoff=True))
+        return out
 
     def kill(self, i: int) -> None:
         """Agent ``i`` dies: frozen, no longer seen by the sensor or checked for safety."""
@@ -417,6 +578,8 @@ class World:
                              "t_arrival_s": round(float(ta), 3) if np.isfinite(ta) else None})
         out["assigned"] = assigned
         out["killed_at_s"] = {str(k): v for k, v in self.killed_at.items()}
+        # Per agent: when it was ready, armed, started and finished its takeoff (ground starts).
+        out["ground"] = self.ground.summary(self.t)
         return out
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from sim_mavpeer import SimThread, free_port_base
 
+from vehicle_sim.params import PARAMS
 from vehicle_sim.scenario import load_sim_scenario
 
 SIM = [sys.executable, "-m", "vehicle_sim.cli"]
@@ -196,7 +197,7 @@ def test_mavproxy_fetches_shows_and_sets_the_simulated_parameters(write_scenario
             assert mp.wait_for("Detected vehicle 1:1", 30.0), mp.log
             n = len(mp.lines)
             mp.say("param fetch")
-            assert mp.wait_for("Received 31 parameters", 20.0, after=n), mp.log
+            assert mp.wait_for(f"Received {len(PARAMS)} parameters", 20.0, after=n), mp.log
             n = len(mp.lines)
             mp.say("param show WP_RADIUS")
             assert mp.wait_for("WP_RADIUS        60.0", 10.0, after=n), mp.log

@@ -318,7 +318,8 @@ def test_set_message_interval_changes_stream_rates(scenario):
             assert ack.result == mavlink.MAV_RESULT_ACCEPTED
             ack = command(g, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ATTITUDE, -1)
             assert ack.result == mavlink.MAV_RESULT_ACCEPTED
-            ack = command(g, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, 100000)
+            # a message the vehicle does not send
+            ack = command(g, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_RAW_IMU, 100000)
             assert ack.result == mavlink.MAV_RESULT_UNSUPPORTED
             assert command(g, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
                            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT).result == mavlink.MAV_RESULT_ACCEPTED

@@ -55,8 +55,8 @@ def last(out, name="MISSION_ACK"):
     return [m for m in out if m.get_type() == name][-1]
 
 
-def item(peer, frame, seq, lat, lon, *, cmd=16, fr=6, p2=0.0, p3=0.0, mission_type=0):
-    return peer.msg("mission_item_int", 1, 1, seq, fr, cmd, 0, 1, 0.0, p2, p3, 0.0,
+def item(peer, frame, seq, lat, lon, *, cmd=16, fr=6, p1=0.0, p2=0.0, p3=0.0, mission_type=0):
+    return peer.msg("mission_item_int", 1, 1, seq, fr, cmd, 0, 1, p1, p2, p3, 0.0,
                     int(round(lat * 1e7)), int(round(lon * 1e7)), 100.0, mission_type)
 
 
@@ -133,11 +133,16 @@ def test_unsupported_command_in_mission_and_bad_position(world):
     v.handle(item(peer, frame, 0, 33.2, -87.5))
     v.handle(item(peer, frame, 1, 95.0, -87.5))
     assert last(out).type == ml.MAV_MISSION_INVALID_PARAM5_X
-    # fence items go to the fence list, not the mission
+    # fence items go to the fence list, not the mission; a polygon of one vertex is refused
     v.handle(peer.msg("mission_count", 1, 1, 1, 1))
     v.handle(item(peer, frame, 0, 33.21, -87.54, cmd=ml.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, mission_type=1))
+    assert last(out).type == ml.MAV_MISSION_INVALID_PARAM1 and v.missions.count(1) == 0
+    v.handle(peer.msg("mission_count", 1, 1, 3, 1))
+    for seq, (lat, lon) in enumerate([(33.21, -87.54), (33.22, -87.54), (33.22, -87.53)]):
+        v.handle(item(peer, frame, seq, lat, lon, cmd=ml.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, p1=3.0,
+                      mission_type=1))
     assert last(out).type == ml.MAV_MISSION_ACCEPTED and last(out).mission_type == 1
-    assert v.missions.count(1) == 1 and v.missions.count(0) == 1
+    assert v.missions.count(1) == 3 and v.missions.count(0) == 1
 
 
 def test_item_params_drive_guidance_and_modes(world):

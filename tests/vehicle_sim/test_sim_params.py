@@ -30,6 +30,11 @@ from vehicle_sim.params import ParameterStore, check_value, effective_airspeed
 from vehicle_sim.scenario import SimConfig, VehicleParams, load_sim_scenario
 from vehicle_sim.world import World
 
+#: How many parameters the vehicle has (the table's size), and a list's pacing: values
+#: sent per world step.
+N_PARAMS = len(P.PARAMS)
+PACING = [10] * (N_PARAMS // 10) + ([N_PARAMS % 10] if N_PARAMS % 10 else [])
+
 OVERRIDE = """
 [[sim.vehicle_params]]
 agent = 1
@@ -84,7 +89,7 @@ def scenario(write_scenario):
 # -- the table and the store ---------------------------------------------------------------
 def test_the_table_is_sorted_with_arduplane_types():
     names = [s.name for s in P.PARAMS]
-    assert names == sorted(names) and len(set(names)) == len(names) == 31 and P.NAMES == tuple(names)
+    assert names == sorted(names) and len(set(names)) == len(names) == N_PARAMS and P.NAMES == tuple(names)
     assert all(len(n) <= 16 for n in names)
     assert (P.INT8, P.INT16, P.INT32, P.REAL32) == (ml.MAV_PARAM_TYPE_INT8, ml.MAV_PARAM_TYPE_INT16,
                                                     ml.MAV_PARAM_TYPE_INT32, ml.MAV_PARAM_TYPE_REAL32)
@@ -111,11 +116,11 @@ def test_the_table_is_sorted_with_arduplane_types():
 
 def test_store_indices_rounding_and_refusals_keep_the_old_value():
     s = ParameterStore()
-    assert s.count == 31
+    assert s.count == N_PARAMS
     for k, spec in enumerate(P.PARAMS):
         assert s.index(spec.name) == k and s.by_index(k) == (spec, spec.default)
     with pytest.raises(IndexError):
-        s.by_index(31)
+        s.by_index(N_PARAMS)
     with pytest.raises(KeyError):
         s.get("WP_RADUIS")
     # integer types are rounded to the nearest whole number, halves away from zero
@@ -373,15 +378,15 @@ def test_list_is_paced_per_step_and_a_second_request_restarts_it(scenario):
     v, out = _vehicle(w)
     peer = Peer()
     v.handle(peer.msg("param_request_list", 1, 1))
-    assert _values(out) == [] and v.params.pending == 31 and v.next_due_step() == 0
+    assert _values(out) == [] and v.params.pending == N_PARAMS and v.next_due_step() == 0
     assert v.params.pump(5) == PARAMS_PER_STEP and v.params.pump(5) == 0   # at most 10 a step
     assert v.params.pump(6) == 10 and v.params.next_due_step() == 7
     v.handle(peer.msg("param_request_list", 1, 1))                         # restart from index 0
     sent = [v.params.pump(step) for step in range(7, 12)]
-    assert sent == [10, 10, 10, 1, 0] and v.params.pending == 0 and v.params.next_due_step() > 1e15
+    assert sent == PACING + [0] and v.params.pending == 0 and v.params.next_due_step() > 1e15
     got = _values(out)[20:]
-    assert [m.param_index for m in got] == list(range(31))
-    assert all(m.param_count == 31 for m in got)
+    assert [m.param_index for m in got] == list(range(N_PARAMS))
+    assert all(m.param_count == N_PARAMS for m in got)
     assert [m.param_id for m in got] == list(P.NAMES)
     assert [m.param_type for m in got] == [s.param_type for s in P.PARAMS]
 
@@ -393,7 +398,7 @@ def test_read_set_and_the_unknown_in_process(scenario):
     v.handle(peer.msg("param_request_read", 1, 1, b"WP_RADIUS", -1))
     m = _values(out)[-1]
     assert (m.param_id, m.param_value, m.param_index, m.param_count, m.param_type) == \
-        ("WP_RADIUS", 90.0, P.NAMES.index("WP_RADIUS"), 31, ml.MAV_PARAM_TYPE_INT16)
+        ("WP_RADIUS", 90.0, P.NAMES.index("WP_RADIUS"), N_PARAMS, ml.MAV_PARAM_TYPE_INT16)
     v.handle(peer.msg("param_request_read", 1, 1, b"", 0))
     assert _values(out)[-1].param_id == "AIRSPEED_CRUISE"
     # the sent type is not looked at; an integer is rounded, echoed outside the list
@@ -412,7 +417,7 @@ def test_read_set_and_the_unknown_in_process(scenario):
     # unknown name, index out of range, unknown set: silence, counted
     n = len(out)
     v.handle(peer.msg("param_request_read", 1, 1, b"NO_SUCH_PARAM", -1))
-    v.handle(peer.msg("param_request_read", 1, 1, b"", 31))
+    v.handle(peer.msg("param_request_read", 1, 1, b"", N_PARAMS))
     v.handle(peer.msg("param_request_read", 1, 1, b"", -2))
     v.handle(peer.msg("param_set", 1, 1, b"NO_SUCH_PARAM", 1.0, ml.MAV_PARAM_TYPE_REAL32))
     assert out[n:] == [] and v.params.unknown == 4 and v.errors == 0
@@ -432,7 +437,7 @@ def test_values_survive_a_reboot_and_a_list_in_progress_is_dropped(scenario):
     v.handle(peer.msg("param_set", 1, 1, b"WP_LOITER_RAD", -120.0, ml.MAV_PARAM_TYPE_INT16))
     v.handle(peer.msg("param_request_list", 1, 1))
     v.params.pump(1)
-    assert v.params.pending == 21
+    assert v.params.pending == N_PARAMS - 10
     v.reboot()
     assert v.params.pending == 0 and v.params.pump(2) == 0
     assert w.params[0].get("WP_LOITER_RAD") == -120.0
@@ -479,26 +484,26 @@ def test_fetch_read_and_set_over_udp(write_scenario):
             g.mav.param_request_list_send(2, 1)
             got = {}
             deadline = time.monotonic() + 10.0
-            while len(got) < 31 and time.monotonic() < deadline:
+            while len(got) < N_PARAMS and time.monotonic() < deadline:
                 m = wait_msg(g, "PARAM_VALUE", sysid=2, timeout=1.0)
                 if m is not None:
-                    assert m.param_index not in got and m.param_count == 31
+                    assert m.param_index not in got and m.param_count == N_PARAMS
                     got[m.param_index] = (m.param_id, m.param_value, m.param_type)
-            assert sorted(got) == list(range(31))
+            assert sorted(got) == list(range(N_PARAMS))
             assert wait_msg(g, "PARAM_VALUE", sysid=2, timeout=0.5) is None       # each once
             fetched = {name: value for name, value, _ in got.values()}
             assert fetched == sim.world.parameters()[1]
             assert (fetched["WP_RADIUS"], fetched["ROLL_LIMIT_DEG"], fetched["SYSID_THISMAV"]) == (60.0, 35.0, 2.0)
             # paced: at most 10 a step, on consecutive steps
             per_step = np.bincount(np.array(steps) - steps[0])
-            assert list(per_step) == [10, 10, 10, 1]
+            assert list(per_step) == PACING
             # read by name and by index
             g.mav.param_request_read_send(2, 1, b"ROLL_LIMIT_DEG", -1)
             m = wait_msg(g, "PARAM_VALUE", sysid=2)
-            assert (m.param_id, m.param_value, m.param_index) == ("ROLL_LIMIT_DEG", 35.0, 22)
-            g.mav.param_request_read_send(2, 1, b"", 30)
+            assert (m.param_id, m.param_value, m.param_index) == ("ROLL_LIMIT_DEG", 35.0, P.NAMES.index("ROLL_LIMIT_DEG"))
+            g.mav.param_request_read_send(2, 1, b"", P.NAMES.index("WP_RADIUS"))
             m = wait_msg(g, "PARAM_VALUE", sysid=2)
-            assert (m.param_id, m.param_value, m.param_index) == ("WP_RADIUS", 60.0, 30)
+            assert (m.param_id, m.param_value, m.param_index) == ("WP_RADIUS", 60.0, P.NAMES.index("WP_RADIUS"))
             # set: echoed, then read back, and flown
             g.mav.param_set_send(2, 1, b"WP_RADIUS", 75.0, mavlink.MAV_PARAM_TYPE_INT16)
             m = wait_msg(g, "PARAM_VALUE", sysid=2)

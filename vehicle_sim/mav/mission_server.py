@@ -10,11 +10,14 @@ Upload (vehicle driven)
     up to :data:`MAX_RETRIES` (20) times for one item, i.e. 5 s without progress, then the
     upload is abandoned with ``MISSION_ACK(OPERATION_CANCELLED)`` and the old list kept.
 Errors (ACK codes)
-    ``NO_SPACE`` (count over capacity), ``INVALID_SEQUENCE`` (an item other than the one
+    ``NO_SPACE`` (count over the list's capacity; the FENCE list may have a smaller one, as a
+    real autopilot's fence store is small), ``INVALID_SEQUENCE`` (an item other than the one
     requested; the transfer goes on and the right one is re-requested), ``DENIED``
     (another system/component uploads while a transfer is in progress; that transfer is
     not disturbed), ``UNSUPPORTED_FRAME`` and ``UNSUPPORTED`` (command or mission type;
-    the upload is abandoned), ``ERROR`` (an item when nothing is being uploaded).
+    the upload is abandoned), ``ERROR`` (an item when nothing is being uploaded), or what the
+    ``validate`` callback answers for a complete list (e.g. ``INVALID_PARAM1`` for a fence
+    polygon whose vertices disagree on their count; the old list is kept).
 Download
     ``MISSION_REQUEST_LIST`` -> ``MISSION_COUNT``; ``MISSION_REQUEST_INT`` ->
     ``MISSION_ITEM_INT``, legacy ``MISSION_REQUEST`` -> ``MISSION_ITEM``; stateless, so
@@ -140,15 +143,25 @@ class MissionServer:
         Maximum items per mission type (``NO_SPACE`` beyond).
     clock : callable() -> float
         Wall clock (s) for the upload timeouts.
+    fence_capacity : int, optional
+        Maximum FENCE items (default: ``capacity``).
+    validate : callable(mission_type, items) -> int, optional
+        Checks a complete upload before it replaces the list: ``MAV_MISSION_ACCEPTED`` or
+        the ``MAV_MISSION_RESULT`` to refuse it with.
     """
 
     def __init__(self, mav, send: Callable, *, home: Callable[[], StoredItem],
-                 on_change: Callable[[int], None], capacity: int = 724, clock: Callable[[], float]) -> None:
+                 on_change: Callable[[int], None], capacity: int = 724, clock: Callable[[], float],
+                 fence_capacity: int | None = None,
+                 validate: Callable[[int, list[StoredItem]], int] | None = None) -> None:
         self.mav = mav
         self._send = send
         self._home = home
         self._on_change = on_change
         self.capacity = int(capacity)
+        self.capacities = {MISSION: self.capacity, RALLY: self.capacity,
+                           FENCE: self.capacity if fence_capacity is None else int(fence_capacity)}
+        self._validate = validate
         self._clock = clock
         self.lists: dict[int, list[StoredItem]] = {t: [] for t in TYPES}
         self.upload: _Upload | None = None
@@ -210,7 +223,7 @@ class MissionServer:
             self.counters["denied"] += 1
             self._ack(partner, mavlink.MAV_MISSION_DENIED, mtype)
             return
-        if msg.count > self.capacity:
+        if msg.count > self.capacities[mtype]:
             self.upload = None
             self._ack(partner, mavlink.MAV_MISSION_NO_SPACE, mtype)
             return
@@ -262,6 +275,11 @@ class MissionServer:
             self._request(up)
             return
         self.upload = None
+        verdict = mavlink.MAV_MISSION_ACCEPTED if self._validate is None else self._validate(mtype, up.items)
+        if verdict != mavlink.MAV_MISSION_ACCEPTED:
+            self.counters["rejected"] += 1
+            self._ack(partner, verdict, mtype)
+            return
         self.lists[mtype] = up.items
         self._last_done = (partner, mtype, up.count)
         self.counters["uploads"] += 1

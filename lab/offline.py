@@ -20,6 +20,7 @@ import numpy as np
 
 from gcs.brain import Brain, BrainConfig, ScanInput, VehicleState
 from gcs.brain.records import PolarPlots
+from gcs.live.ground_start import GroundStartConfig, takeoff_run_m
 from gcs.missions import waypoint_param2
 from gcs.runfolder import RunRecord, mission_event, order_churn, replan_event, track_line
 from gcs.scenario import Scenario, load_scenario
@@ -130,6 +131,14 @@ class _Lockstep:
         self.brain_s: list[float] = []
         self.replans_seen = 0
         self.t_wall0 = time.perf_counter()
+        # Aircraft parked at the start are armed and take off once ready, as the live ground
+        # station does (gcs.live.ground_start), on simulated time: their missions wait.
+        self.ground_cfg = GroundStartConfig()
+        self.on_ground = {int(i) for i in np.flatnonzero(world.ground.on_ground)}
+        self.held: dict[int, object] = {}          # agent on the ground -> its latest order
+        self.given_up: dict[int, str] = {}
+        for i in sorted(self.on_ground):
+            self.brain.set_takeoff(i, takeoff_run_m(float(self.altitudes[i]), self.ground_cfg.takeoff_pitch_deg))
 
     def _oracle(self, t):
         world = self.world
@@ -140,7 +149,9 @@ class _Lockstep:
 
     def apply(self, orders) -> None:
         for o in orders:
-            if self.world.agent_alive[o.agent]:
+            if o.agent in self.on_ground:
+                self.held[o.agent] = o          # flown once it is airborne (start_ground)
+            elif self.world.agent_alive[o.agent]:
                 # Item 0 of a mission is home, not flown: the world takes items 1.. .
                 kw = {} if o.loiter_radius_m is None else {"loiter_radius_m": float(o.loiter_radius_m)}
                 # What the live ground station writes into param2 (gcs/missions/items.py), for
@@ -173,8 +184,34 @@ class _Lockstep:
                 self.run.events.append(replan_event(rec))
             self.replans_seen = len(self.brain.replans)
             self.telemetry(world.t, xy)
+            if self.on_ground:
+                self.start_ground(world.t)
             if self.judge_tick(world.t):
                 return
+
+    def start_ground(self, t: float) -> None:
+        """Aircraft on the ground: armed and started once ready; given their mission once
+        airborne; given up after the ready timeout (simulated seconds here)."""
+        world, g, cfg = self.world, self.world.ground, self.ground_cfg
+        for i in sorted(self.on_ground):
+            if g.parked(i) and not g.armed[i]:
+                if world.arm(i) is None:
+                    world.takeoff(i, alt_m=float(self.altitudes[i]), pitch_deg=cfg.takeoff_pitch_deg, seq=1)
+                elif t > cfg.ready_timeout_s:
+                    why = f"not armed {cfg.ready_timeout_s:.0f} s after the start ({g.prearm_failure(i, t)})"
+                    self.brain.on_control(i, commandable=False, t=t, why=why)
+                    self.given_up[i] = why
+                    self.on_ground.discard(i)
+            elif g.airborne[i]:
+                self.on_ground.discard(i)
+                self.brain.set_takeoff(i, None)      # planned again from where it is
+                o = self.held.pop(i, None)
+                if o is None:
+                    world.loiter(i)                  # no target yet: circle where it is
+                    continue
+                self.apply([o])
+                self.run.orders.pop()                # recorded once, when it was ordered
+                self.run.events.pop()
 
     def on_scan(self, s, snap: dict) -> None:
         brain, run = self.brain, self.run
@@ -254,6 +291,9 @@ class _Lockstep:
             "brain_real_time_factor": round(sim_t / max(float(np.sum(self.brain_s)), 1e-9), 2),
             "lost_agents": sorted(int(i) for i in brain.lost),
             "killed_agents": {str(k): v for k, v in world.killed_at.items()},
+            "fence_breaches": safety.get("fence_breaches", []),
+            "ground_start": [g for g in safety.get("ground", []) if g["on_ground"]],
+            "given_up_agents": {str(k): v for k, v in self.given_up.items()},
             "ospa_series": {"t": st.t, "agents": sa.ospa, "targets": st.ospa,
                             "agents_ospa2": sa.ospa2, "targets_ospa2": st.ospa2,
                             "agents_card": [sa.n_est, sa.n_true], "targets_card": [st.n_est, st.n_true]},

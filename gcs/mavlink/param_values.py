@@ -3,8 +3,9 @@
 ``PARAM_VALUE.param_value`` and ``PARAM_SET.param_value`` are a 32-bit float whatever the
 parameter's type. ArduPilot sends an integer parameter as the float of the integer
 ("C cast"); PX4 puts the integer's four bytes into the float unchanged ("bytewise",
-``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``). Which one a vehicle uses follows from
-its HEARTBEAT autopilot field (:func:`bytewise_for`).
+``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``), as do MAVSDK and the parameter
+protocol's own definition. Which one a vehicle uses follows from its HEARTBEAT autopilot
+field (:func:`bytewise_for`): C cast for ArduPilot, bytewise for every other.
 
 Types that a 32-bit float cannot carry (``INT64``, ``UINT64``, ``REAL64``) and numbers that
 are not a ``MAV_PARAM_TYPE`` are refused with a :class:`ParamValueError` that says which.
@@ -68,8 +69,9 @@ def type_name(param_type: int) -> str:
 
 
 def bytewise_for(autopilot: int) -> bool:
-    """Whether a vehicle of this ``MAV_AUTOPILOT`` encodes integers bytewise (PX4)."""
-    return int(autopilot) == mavlink.MAV_AUTOPILOT_PX4
+    """Whether a vehicle of this ``MAV_AUTOPILOT`` encodes integers bytewise: every one but
+    ArduPilot (PX4; MAVSDK's parameter server, whose HEARTBEAT says ``GENERIC``)."""
+    return int(autopilot) != mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 
 
 def param_name(raw) -> str:

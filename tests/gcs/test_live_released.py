@@ -17,17 +17,19 @@ from lab.ports import free_port_base, free_udp_port
 ROOT = Path(__file__).parents[2]
 ENV = dict(os.environ, MAVLINK20="1")
 
-#: Pilot of agent 0: FBWA at 20 s, AUTO again at 60 s (simulated). Agent 1's battery:
-#: 2250 of 3300 mAh used, low below 1000 mAh left: at 15 A, about 12 s after launch.
+#: Pilot of agent 0: FBWA at 30 s, AUTO again at 65 s (simulated). Agent 1's battery:
+#: 2130 of 3300 mAh used, low below 1000 mAh left: at 15 A, 40.8 s after launch. Both
+#: well after the ground station has started every vehicle (a failsafe before it is
+#: started is overridden by the start's AUTO, as a start after a failsafe would be).
 FAULTS = """[faults]
-events = [ { t = 20.0, kind = "mode_change", agent = 0, mode = "FBWA" },
-           { t = 60.0, kind = "mode_change", agent = 0, mode = "AUTO" } ]
+events = [ { t = 30.0, kind = "mode_change", agent = 0, mode = "FBWA" },
+           { t = 65.0, kind = "mode_change", agent = 0, mode = "AUTO" } ]
 
 """
 BATTERY = """
 [[sim.agents]]
 agent = 1
-battery_used_mah = 2250.0
+battery_used_mah = 2130.0
 
 [[sim.vehicle_params]]
 agent = 1
@@ -50,7 +52,7 @@ def test_released_vehicles_lose_their_targets_to_spares_and_get_nothing(write_sc
     try:
         connect = [a for i in range(4) for a in ("--connect", f"udpin:127.0.0.1:{base + 10 * i}")]
         run = subprocess.run([sys.executable, "-m", "lab.cli", "run", str(path), *connect, "--feed-listen",
-                              f"127.0.0.1:{feed_port}", "--out", str(out), "--discover", "20", "--wall-timeout", "27",
+                              f"127.0.0.1:{feed_port}", "--out", str(out), "--discover", "20", "--wall-timeout", "30",
                               "--keep-going", "--on-exit", "rtl"], capture_output=True, text=True, timeout=120,
                              cwd=ROOT, env=ENV)
         said = run.stdout

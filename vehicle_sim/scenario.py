@@ -28,6 +28,7 @@ from .guidance import GUIDANCE_MODES
 from .modes import MODES
 
 __all__ = [
+    "AUTOPILOTS",
     "AgentSim",
     "FaultConfig",
     "KillEvent",
@@ -270,6 +271,9 @@ BATTERY_MAH_MAX = 1e6
 FENCE_CAPACITY_MAX = 724
 #: Largest ``[sim] battery_current_a`` (A).
 BATTERY_CURRENT_MAX_A = 1000.0
+#: ``[[sim.agents]] autopilot`` values: the firmware a vehicle presents itself as on
+#: MAVLink (:mod:`vehicle_sim.mav.px4`); the aircraft flies the same either way.
+AUTOPILOTS = ("ardupilot", "px4")
 
 
 @dataclass(frozen=True)
@@ -296,6 +300,10 @@ class AgentSim:
     fence_capacity : int, optional
         FENCE items its autopilot can store (``MISSION_COUNT`` over it: ``NO_SPACE``); None
         (the default): ``[sim] fence_capacity``.
+    autopilot : {"ardupilot", "px4"}
+        The firmware its MAVLink vehicle presents itself as: ArduPlane 4.5 (the default) or
+        PX4 (HEARTBEAT, modes, parameter names and encoding, missions without a home item;
+        :mod:`vehicle_sim.mav.px4`).
     """
 
     agent: int
@@ -303,6 +311,7 @@ class AgentSim:
     gps_fix_s: float = 5.0
     battery_used_mah: float = 0.0
     fence_capacity: int | None = None
+    autopilot: str = "ardupilot"
 
     def __post_init__(self) -> None:
         if self.agent < 0:
@@ -313,6 +322,13 @@ class AgentSim:
             raise ValueError(f"fence_capacity must be in [0, {FENCE_CAPACITY_MAX}]")
         if not (self.gps_fix_s == GPS_NEVER or 0.0 <= self.gps_fix_s <= GPS_FIX_MAX_S):
             raise ValueError(f"gps_fix_s must be in [0, {GPS_FIX_MAX_S:g}] or {GPS_NEVER:g} (never)")
+        if self.autopilot not in AUTOPILOTS:
+            raise ValueError(f"autopilot must be one of {AUTOPILOTS}")
+
+    @property
+    def px4(self) -> bool:
+        """Whether the vehicle presents itself as PX4."""
+        return self.autopilot == "px4"
 
     @property
     def fix_at_s(self) -> float:
@@ -567,7 +583,8 @@ def parse_sim(root: Table, *, n_agents: int | None = None) -> SimConfig:
     ``[[sim.agents]]`` tables each take ``agent`` (as above), ``on_ground`` (boolean,
     default false) and ``gps_fix_s`` (s in [0, 3600], or -1 for never; default 5; only with
     ``on_ground = true``), ``battery_used_mah`` (mAh in [0, 10^6], default 0) and
-    ``fence_capacity`` (items in [0, 724], default ``[sim] fence_capacity``); one table per
+    ``fence_capacity`` (items in [0, 724], default ``[sim] fence_capacity``) and
+    ``autopilot`` (``"ardupilot"``, the default, or ``"px4"``); one table per
     agent. ``telemetry`` is ``"streaming"`` (default) or ``"on-request"``;
     ``fence_capacity`` (default 724) and ``battery_current_a`` (A, default 15) apply to every
     vehicle.
@@ -610,9 +627,10 @@ def _parse_agents(t: Table, n_agents: int | None) -> tuple[AgentSim, ...]:
                                     f"must be in [0, {GPS_FIX_MAX_S:g}] or -1 (never), got {fix:g}")
         used = at.number("battery_used_mah", AgentSim.battery_used_mah, min=0.0, max=BATTERY_MAH_MAX)
         capacity = at.integer("fence_capacity", min=0, max=FENCE_CAPACITY_MAX) if at.has("fence_capacity") else None
+        autopilot = at.string("autopilot", AgentSim.autopilot, choices=AUTOPILOTS)
         at.done()
         out.append(AgentSim(agent=agent, on_ground=on_ground, gps_fix_s=fix, battery_used_mah=used,
-                            fence_capacity=capacity))
+                            fence_capacity=capacity, autopilot=autopilot))
     return tuple(out)
 
 

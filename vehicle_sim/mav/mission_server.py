@@ -27,7 +27,8 @@ Clear
     ``MISSION_CLEAR_ALL`` (``mission_type`` 255 clears all three) -> ``MISSION_ACK``.
 
 Item 0 of the MISSION list is home (ArduPilot): a vehicle without an uploaded mission
-reports one item, its home position; after a clear the same.
+reports one item, its home position; after a clear the same. Without a ``home`` (PX4, which
+keeps no home item) item 0 is an item like any other and an empty list is empty.
 
 This class knows nothing of sockets: it receives decoded messages and emits messages
 through the ``send`` callback, so it is tested without a network.
@@ -135,8 +136,9 @@ class MissionServer:
         Used only to *encode* replies (``*_encode``), with the vehicle's ids.
     send : callable(message)
         Emits a reply.
-    home : callable() -> StoredItem
-        The home item (seq 0) reported when no mission was uploaded.
+    home : callable() -> StoredItem, or None
+        The home item (seq 0) reported when no mission was uploaded; None: the MISSION list
+        has no home item (PX4): item 0 is checked and flown as any other.
     on_change : callable(mission_type)
         Called after a completed upload or a clear.
     capacity : int
@@ -150,7 +152,7 @@ class MissionServer:
         the ``MAV_MISSION_RESULT`` to refuse it with.
     """
 
-    def __init__(self, mav, send: Callable, *, home: Callable[[], StoredItem],
+    def __init__(self, mav, send: Callable, *, home: Callable[[], StoredItem] | None,
                  on_change: Callable[[int], None], capacity: int = 724, clock: Callable[[], float],
                  fence_capacity: int | None = None,
                  validate: Callable[[int, list[StoredItem]], int] | None = None) -> None:
@@ -170,9 +172,9 @@ class MissionServer:
 
     # -- queries -------------------------------------------------------------------------
     def items(self, mission_type: int = MISSION) -> list[StoredItem]:
-        """The list as a GCS would download it (MISSION: item 0 is home, always present)."""
+        """The list as a GCS would download it (MISSION with a home: item 0 is home, always present)."""
         items = self.lists[mission_type]
-        if mission_type == MISSION and not items:
+        if mission_type == MISSION and not items and self._home is not None:
             return [self._home()]
         return list(items)
 
@@ -289,7 +291,7 @@ class MissionServer:
     def _check(self, msg, mtype: int) -> int:
         frame, cmd = int(msg.frame), int(msg.command)
         allowed = {MISSION: NAV_COMMANDS | PASSIVE_COMMANDS, FENCE: FENCE_COMMANDS, RALLY: RALLY_COMMANDS}[mtype]
-        if mtype == MISSION and msg.seq == 0:
+        if mtype == MISSION and msg.seq == 0 and self._home is not None:
             # Item 0 is home; ArduPilot takes whatever command the GCS puts there.
             return mavlink.MAV_MISSION_ACCEPTED if frame in NONGLOBAL_OK else mavlink.MAV_MISSION_UNSUPPORTED_FRAME
         if cmd not in allowed:

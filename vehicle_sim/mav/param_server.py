@@ -90,6 +90,12 @@ class ParamServer:
         return self.world.params[self.index]
 
     @property
+    def count(self) -> int:
+        """Parameters served (``param_count``): the store's (a PX4-presented vehicle serves
+        its own list, :class:`vehicle_sim.mav.px4.Px4ParamServer`)."""
+        return self.store.count
+
+    @property
     def pending(self) -> int:
         """``PARAM_VALUE`` of a list still to send."""
         return len(self._queue)
@@ -100,7 +106,7 @@ class ParamServer:
         vehicle); returns whether it did."""
         t = msg.get_type()
         if t == "PARAM_REQUEST_LIST":
-            self._queue = deque(range(self.store.count))
+            self._queue = deque(range(self.count))
         elif t == "PARAM_REQUEST_READ":
             self._read(int(msg.param_index), _name(msg.param_id))
         elif t == "PARAM_SET":

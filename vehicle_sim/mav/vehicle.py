@@ -8,7 +8,9 @@ changes into :class:`~vehicle_sim.navigator.NavPoint` routes.
 
 Identity: ``sysid = index + 1``, ``compid = 1`` (MAV_COMP_ID_AUTOPILOT1), HEARTBEAT type
 ``MAV_TYPE_FIXED_WING`` and autopilot ``MAV_AUTOPILOT_ARDUPILOTMEGA`` with ArduPlane's
-custom mode numbers, so MAVProxy and QGroundControl show mode names.
+custom mode numbers, so MAVProxy and QGroundControl show mode names. With
+``[[sim.agents]] autopilot = "px4"`` it presents itself as PX4 instead (HEARTBEAT, modes,
+parameter names and encoding, missions without a home item: :mod:`vehicle_sim.mav.px4`).
 
 Modes (ArduPlane numbers)
     ``AUTO`` (10) flies the mission from the current item; ``LOITER`` (12) and
@@ -80,6 +82,7 @@ from .. import ground as _ground
 from ..fence import BREACH_NONE, FenceError, parse_fence_items
 from ..modes import AUTO, CIRCLE, LOITER, MANUAL, MODES, RTL  # ArduPlane's custom modes (FBWA flies as MANUAL)
 from ..navigator import NavPoint
+from . import px4 as _px4
 from .mission_server import FENCE, MISSION, MissionServer, StoredItem
 from .param_server import ParamServer
 from .signing import LinkSigner
@@ -168,6 +171,10 @@ class Vehicle:
                  signer: LinkSigner | None = None, fence_capacity: int | None = None) -> None:
         self.index = index
         self.sysid = index + 1
+        #: Presented as PX4 (``[[sim.agents]] autopilot``); the first item flown: 1 after
+        #: ArduPilot's home item, 0 on PX4 (no home item).
+        self.px4 = world.scenario.sim.agent(index).px4
+        self.first_seq = _px4.FIRST_SEQ if self.px4 else 1
         self.compid = mavlink.MAV_COMP_ID_AUTOPILOT1
         self.world = world
         self.frame = frame
@@ -194,7 +201,8 @@ class Vehicle:
         self.home_xy = np.array(home_xy, dtype=float)
         self._fence_capacity = world.fence_capacity[index] if fence_capacity is None else int(fence_capacity)
         self.missions = self._new_mission_server()
-        self.params = ParamServer(index, world, self.mav, self._send_msg)
+        self.params = self._new_param_server()
+        self._sync_fence()
         # This vehicle reports and flies what its autopilot decides by itself (fence, battery, pilot).
         world.attach_autopilot(index, self)
         self._nav_seqs: list[int] = []
@@ -217,9 +225,21 @@ class Vehicle:
         return self.telemetry.next_due
 
     def _new_mission_server(self) -> MissionServer:
-        return MissionServer(self.mav, self._send_msg, home=self._home_item, on_change=self._mission_changed,
+        return MissionServer(self.mav, self._send_msg, home=None if self.px4 else self._home_item,
+                             on_change=self._mission_changed,
                              capacity=self._capacity, clock=self._clock, fence_capacity=self._fence_capacity,
                              validate=self._validate_list)
+
+    def _new_param_server(self) -> ParamServer:
+        if self.px4:
+            return _px4.Px4ParamServer(self.index, self.world, self.mav, self._send_msg,
+                                       on_change=lambda name: self._sync_fence())
+        return ParamServer(self.index, self.world, self.mav, self._send_msg)
+
+    def _sync_fence(self) -> None:
+        """PX4 has no fence switch: on while GF_ACTION != 0 and a fence is on board."""
+        if self.px4:
+            _px4.sync_fence(self.world, self.index, bool(self.missions.items(FENCE)))
 
     def _new_encoder(self):
         mav = mavlink.MAVLink(_Writer(self._write), srcSystem=self.sysid, srcComponent=self.compid)
@@ -236,7 +256,8 @@ class Vehicle:
         self.mav = self._new_encoder()
         self.missions = self._new_mission_server()   # the FENCE list too (the world clears its zones)
         # The values are in the world's store (storage); only a list being sent is lost.
-        self.params = ParamServer(self.index, self.world, self.mav, self._send_msg)
+        self.params = self._new_param_server()
+        self._sync_fence()   # the FENCE list is gone
         self.mode = LOITER
         self.armed = True
         if self.world.ground.parked(self.index):
@@ -279,10 +300,10 @@ class Vehicle:
                            z=float(self.frame.alt0))
 
     def _route(self) -> tuple[NavPoint, ...]:
-        """The MISSION list's navigation items as ENU NavPoints (item 0, home, excluded)."""
+        """The MISSION list's navigation items as ENU NavPoints (ArduPilot's item 0, home, excluded)."""
         pts = []
         acc_default = self.world.acceptance_m
-        for it in self.missions.items(MISSION)[1:]:
+        for it in self.missions.items(MISSION)[self.first_seq:]:
             cmd = it.command
             if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
                 pts.append(self.world.rtl_point(self.index, self.home_xy, seq=it.seq))
@@ -326,8 +347,8 @@ class Vehicle:
             self.world.loiter(self.index, self.home_xy)
             self._maybe_take_off()
             return
-        if self.current == 0:
-            self.current = 1
+        if self.current < self.first_seq:
+            self.current = self.first_seq
         n = self.missions.count(MISSION)
         self.current = min(self.current, n - 1)
         idx = next((k for k, s in enumerate(self._nav_seqs) if s >= self.current), len(route) - 1)
@@ -343,7 +364,7 @@ class Vehicle:
         if self.mode != AUTO or not self.armed or not self.world.ground.parked(i):
             return
         items = self.missions.items(MISSION)
-        seq = self.current if self.current > 0 else 1
+        seq = max(self.current, self.first_seq)
         it = items[seq] if seq < len(items) else None
         if it is None or it.command != mavlink.MAV_CMD_NAV_TAKEOFF:
             self.send_statustext(mavlink.MAV_SEVERITY_WARNING, NO_TAKEOFF_TEXT)
@@ -399,11 +420,12 @@ class Vehicle:
             # Parsed once, here, into the world's ENU (the frame mission items use).
             items = self.missions.items(FENCE)
             self.world.set_fence(self.index, parse_fence_items(items, self.frame.latlon_to_xy) if items else None)
+            self._sync_fence()
             return
         if mission_type != MISSION:
             return
         n = self.missions.count(MISSION)
-        if n <= 1:
+        if n <= self.first_seq:
             self.current = 0
         elif self.current >= n:
             self.current = n - 1
@@ -460,7 +482,7 @@ class Vehicle:
             self._after_ack = []
         elif t == "SET_MODE":
             if msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                self._set_mode(int(msg.custom_mode))
+                self._set_mode(_px4.mode_from_custom(msg.custom_mode) if self.px4 else int(msg.custom_mode))
         elif t == "REQUEST_DATA_STREAM":
             # ArduPilot's legacy stream groups; no reply, as ArduPilot.
             self.telemetry.request_data_stream(int(msg.req_stream_id), float(msg.req_message_rate),
@@ -488,13 +510,15 @@ class Vehicle:
             return no
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
             if int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                return ok if self._set_mode(int(p[1])) else no
+                # PX4: param2 main mode, param3 sub mode; ArduPilot: param2 the custom mode.
+                mode = _px4.mode_from(p[1], p[2]) if self.px4 else int(p[1])
+                return ok if mode is not None and self._set_mode(mode) else no
             return no
         if cmd == mavlink.MAV_CMD_MISSION_START:
             if not self._route():
                 return no
             first = int(p[0])
-            self.current = first if first > 0 else 1
+            self.current = first if first > 0 else self.first_seq
             return ok if self._set_mode(AUTO) else no
         if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
             return ok if self._set_current(int(p[0])) else no
@@ -502,6 +526,8 @@ class Vehicle:
             return ok if self._set_mode(RTL) else no
         if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM:
             return ok if self._set_mode(LOITER) else no
+        if cmd == mavlink.MAV_CMD_DO_FENCE_ENABLE and self.px4:
+            return unsup   # PX4's fence follows GF_ACTION and the uploaded fence (_sync_fence)
         if cmd == mavlink.MAV_CMD_DO_FENCE_ENABLE:
             # ArduPilot's enable() sets FENCE_ENABLE (a PARAM_REQUEST reads it back); 2 turns
             # off only a floor fence, which this autopilot has none of.
@@ -613,8 +639,10 @@ class Vehicle:
             if self.mode in (AUTO, RTL, LOITER, CIRCLE):
                 base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_AUTO_ENABLED
         status = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
-        self._send_msg(self.mav.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                                 base, self.mode, status, 3))
+        autopilot, custom = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, self.mode
+        if self.px4:
+            autopilot, custom = mavlink.MAV_AUTOPILOT_PX4, _px4.custom_mode(self.mode)
+        self._send_msg(self.mav.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING, autopilot, base, custom, status, 3))
 
     def send_position(self, lat: float, lon: float, vel) -> None:
         """GLOBAL_POSITION_INT; ``lat``/``lon`` (deg) and ENU ``vel`` (2,) (m/s) are computed
@@ -772,23 +800,23 @@ class Vehicle:
         then), and the mode it asks for unless already in it (ArduPlane's ``set_mode`` to the
         current mode does nothing, so an RTL under way is not restarted)."""
         for severity, text in ev.texts:
-            self.send_statustext(severity, text)
+            self.send_statustext(severity, _px4.px4_text(text, self.world.params[self.index]) if self.px4 else text)
         if ev.kind == "fence":
             self.send_fence_status()
         if ev.mode is not None and MODES[ev.mode] != self.mode:
             self._set_mode(MODES[ev.mode])
 
     def send_mission_current(self) -> None:
-        """MISSION_CURRENT with MAVLink 2's total (home excluded: on the last item seq == total),
-        mission state and mode."""
+        """MISSION_CURRENT with MAVLink 2's total (ArduPilot: home excluded, on the last item
+        seq == total; PX4: the number of items), mission state and mode."""
         n = self.missions.count(MISSION)
-        if n <= 1:
+        if n <= self.first_seq:
             total, state = 65535, mavlink.MISSION_STATE_NO_MISSION
         else:
-            total = n - 1
-            if self.current == 0:
+            total = n if self.px4 else n - 1
+            if self.current == 0 and not (self.px4 and self.mode == AUTO):
                 state = mavlink.MISSION_STATE_NOT_STARTED
-            elif self.mode == AUTO and self.current == total and self.world.navigator.complete[self.index]:
+            elif self.mode == AUTO and self.current == n - 1 and self.world.navigator.complete[self.index]:
                 state = mavlink.MISSION_STATE_COMPLETE
             else:
                 state = mavlink.MISSION_STATE_ACTIVE
@@ -801,5 +829,7 @@ class Vehicle:
                                                      [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self.t_boot_ms * 1000))
 
     def send_autopilot_version(self) -> None:
-        self._send_msg(self.mav.autopilot_version_encode(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8,
+        caps, version = (CAPABILITIES | _px4.CAPABILITY_BYTEWISE, _px4.FLIGHT_SW_VERSION) if self.px4 \
+            else (CAPABILITIES, FLIGHT_SW_VERSION)
+        self._send_msg(self.mav.autopilot_version_encode(caps, version, 0, 0, 0, [0] * 8, [0] * 8,
                                                          [0] * 8, 0, 0, self.sysid))

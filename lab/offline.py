@@ -24,9 +24,11 @@ from gcs.live.ground_start import GroundStartConfig, takeoff_run_m
 from gcs.missions import waypoint_param2
 from gcs.runfolder import RunRecord, mission_event, order_churn, replan_event, track_line
 from gcs.scenario import Scenario, load_scenario
+from planner.fence import plan_fence
 from planner.mission import agent_altitudes
 from planner.radar import RadarGeometry
 from vehicle_sim.feed import encode_sim_scan
+from vehicle_sim.fence import FenceZones
 from vehicle_sim.scenario import load_sim_scenario
 from vehicle_sim.world import World
 
@@ -139,6 +141,18 @@ class _Lockstep:
         self.given_up: dict[int, str] = {}
         for i in sorted(self.on_ground):
             self.brain.set_takeoff(i, takeoff_run_m(float(self.altitudes[i]), self.ground_cfg.takeoff_pitch_deg))
+        # Each aircraft's fence, as the live ground station sets it up ([run] fence), enabled;
+        # what the aircraft decide by themselves (a breach's RTL, a battery failsafe, the
+        # pilot) releases them from the brain as the live run's ControlWatch does.
+        if sc.run.fence != "none":
+            plan = plan_fence(world.grid, obstacles=sc.run.fence == "area+obstacles", margin_m=sc.run.fence_margin_m)
+            zones = FenceZones(inclusion=(plan.inclusion,), exclusion=tuple(plan.exclusions))
+            for i in range(self.n):
+                world.set_fence(i, zones)
+                world.set_parameter(i, "FENCE_ENABLE", 1)
+        self.events_seen = 0
+        self.released: dict[int, str] = {}
+        self.released_t: dict[int, float] = {}     # agent -> simulated time it was last released
 
     def _oracle(self, t):
         world = self.world
@@ -174,6 +188,7 @@ class _Lockstep:
         world = self.world
         for tick in range(1, int(math.floor(duration / TELEMETRY_PERIOD_S + 1e-9)) + 1):
             world.run_until(tick * TELEMETRY_PERIOD_S)
+            self.watch_autopilots()      # before the tick's scans: a released agent gets nothing
             xy = world.agent_xy
             self.flown += np.hypot(*(xy - self.last_xy).T) * world.agent_alive
             self.last_xy = xy.copy()
@@ -188,6 +203,24 @@ class _Lockstep:
                 self.start_ground(world.t)
             if self.judge_tick(world.t):
                 return
+
+    def watch_autopilots(self) -> None:
+        """The aircraft's own mode changes (fence breach, failsafe, pilot) since the last tick:
+        one that left AUTO is released from the brain, one back in AUTO rejoins."""
+        events = self.world.safety.autopilot_records()
+        for ev in events[self.events_seen:]:
+            i, mode = int(ev["agent"]), ev.get("mode")
+            if mode is None:
+                continue
+            if mode != "AUTO" and i not in self.released:
+                why = f"left its mission for {mode}" + (f' after "{ev["text"]}"' if ev.get("text") else "")
+                self.released[i] = why
+                self.released_t[i] = float(ev["t"])
+                self.brain.on_control(i, commandable=False, t=float(ev["t"]), why=why)
+            elif mode == "AUTO" and i in self.released:
+                del self.released[i]
+                self.brain.on_control(i, commandable=True, t=float(ev["t"]), why="back in AUTO")
+        self.events_seen = len(events)
 
     def start_ground(self, t: float) -> None:
         """Aircraft on the ground: armed and started once ready; given their mission once
@@ -292,6 +325,8 @@ class _Lockstep:
             "lost_agents": sorted(int(i) for i in brain.lost),
             "killed_agents": {str(k): v for k, v in world.killed_at.items()},
             "fence_breaches": safety.get("fence_breaches", []),
+            "released_agents": {str(k): v for k, v in self.released.items()},
+            "released_t_s": {str(k): round(v, 3) for k, v in self.released_t.items() if k in self.released},
             "ground_start": [g for g in safety.get("ground", []) if g["on_ground"]],
             "given_up_agents": {str(k): v for k, v in self.given_up.items()},
             "ospa_series": {"t": st.t, "agents": sa.ospa, "targets": st.ospa,

@@ -196,6 +196,11 @@ class SafetyMonitor:
         if dmin < self.min_separation_m:
             self.time_below_sep_s += self.separation_period_s
 
+    def autopilot_records(self) -> list[dict]:
+        """Every autopilot decision so far (fence breach, battery failsafe, pilot mode switch),
+        oldest first: ``agent, t, kind, mode, text`` (do not modify)."""
+        return self._autopilot
+
     def autopilot_event(self, record: dict, *, breaches: int = 0) -> None:
         """Record one autopilot decision (``record``: ``agent, t, kind, mode, text``), which
         was ``breaches`` new fence breaches (one per fence type)."""

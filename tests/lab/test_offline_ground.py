@@ -41,3 +41,31 @@ def test_a_never_ready_aircraft_is_given_up_and_its_target_goes_to_the_spare(wri
     took = [o for o in run.orders if o.agent == 2 and o.target_id == 1]
     assert took and took[0].t <= 120.0 + 5.0 + 1.0
     assert not [o for o in run.orders if o.agent == 1 and o.t > 0.0]
+
+
+def test_offline_fences_follow_run_fence_and_a_breach_releases_the_agent(tmp_path):
+    """``[run] fence = "area+obstacles"`` on the bundled street grid: aircraft circling targets
+    beside buildings breach, fly RTL and are released (no order after it); with the area
+    alone (the default) nothing breaches and the flight is the same as with no fence."""
+    import re
+    from pathlib import Path
+
+    base = (Path(__file__).parents[2] / "scenarios" / "streets-grid.toml").read_text()
+
+    def with_fence(fence):
+        p = tmp_path / f"{fence.replace('+', '_')}.toml"
+        p.write_text(re.sub(r"(?m)^\[run\]\n", f'[run]\nfence = "{fence}"\n', base, count=1))
+        return p
+
+    fenced = run_offline(with_fence("area+obstacles"), seed=1)
+    m = fenced.metrics
+    assert sum(m["fence_breaches"]) > 0 and m["released_agents"], m["fence_breaches"]
+    for agent, why in m["released_agents"].items():
+        assert "Fence breached" in why and "RTL" in why
+    # Nothing is ordered to a released agent after its release (it flies RTL on its own).
+    for agent, t in m["released_t_s"].items():
+        assert not [o for o in fenced.orders if o.agent == int(agent) and o.t > t], agent
+    area = run_offline(with_fence("area"), seed=1).metrics
+    none = run_offline(with_fence("none"), seed=1).metrics
+    assert sum(area["fence_breaches"]) == 0 and not area["released_agents"]
+    assert (area["t_complete_s"], area["path_flown_m"]) == (none["t_complete_s"], none["path_flown_m"])

@@ -58,7 +58,7 @@ def _parser() -> argparse.ArgumentParser:
                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_plan_parser, _offline_parser, _track_parser, _run_parser, _demo_parser, _bench_parser):
+    for add in (_plan_parser, _offline_parser, _track_parser, _run_parser, _demo_parser, _view_parser, _bench_parser):
         add(sub)
     return p
 
@@ -150,8 +150,21 @@ def _run_parser(sub) -> None:
     run.add_argument("--resume", action="store_true",
                      help="continue the run recorded in --out DIR (after the ground station was killed): rebuild "
                           "the brain from its journal, download every mission before sending anything")
+    run.add_argument("--view", nargs="?", const="127.0.0.1:0", default=None, metavar="HOST:PORT",
+                     help="serve the operator's web view (map, vehicles, tracks, commands) there; without a value "
+                          "127.0.0.1 and a free port; the URL, with its token, is printed at start")
     _signing_options(run)
     _feed_key_option(run)
+
+
+def _view_parser(sub) -> None:
+    view = sub.add_parser("view", help="the operator's web view over a finished (or killed) run folder: replay",
+                          epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    view.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run folder of run, demo or offline")
+    view.add_argument("--view", default="127.0.0.1:0", metavar="HOST:PORT",
+                      help="where to serve (default 127.0.0.1 and a free port)")
+    view.add_argument("--for", dest="serve_s", type=float, default=None, metavar="S",
+                      help="stop serving after S seconds (default: until Ctrl-C)")
 
 
 def _demo_parser(sub) -> None:
@@ -170,6 +183,9 @@ def _demo_parser(sub) -> None:
                       help="the simulator's feed (default: asterix for a radar scenario, else json)")
     demo.add_argument("--feed-multicast", metavar="GROUP",
                       help="send the feed to this multicast group on the loopback interface (e.g. 239.255.48.1)")
+    demo.add_argument("--view", default="127.0.0.1:0", metavar="HOST:PORT",
+                      help="where to serve the operator's web view (default 127.0.0.1 and a free port)")
+    demo.add_argument("--no-view", action="store_true", help="do not serve the web view")
     _signing_options(demo)
     _feed_key_option(demo)
 
@@ -351,12 +367,15 @@ def _cmd_run(args) -> int:
     urls = args.connect or [f"udpin:127.0.0.1:{14550 + 10 * i}" for i in range(n)]
     out = _run_dir(args.out)
     try:
+        from gcs.view.server import parse_address
+
+        view = None if args.view is None else parse_address(args.view)
         opts = LiveOptions(connect=tuple(urls), out=out, duration_s=args.duration, wall_timeout_s=args.wall_timeout,
                            discover_s=args.discover, verify=args.verify, start_vehicles=not args.no_start,
                            brain=BrainConfig(position_source=args.position_source), feed_key=feed_key,
                            resume=args.resume, stop_on_complete=not args.keep_going, feed_format=args.feed_format,
                            asterix=_asterix(args), on_exit=args.on_exit, fence=not args.no_fence,
-                           ground=GroundStartConfig(ready_timeout_s=args.ready_timeout))
+                           ground=GroundStartConfig(ready_timeout_s=args.ready_timeout), view=view)
     except ValueError as exc:
         _error(str(exc))
         return EXIT_USAGE
@@ -430,11 +449,48 @@ def _cmd_demo(args) -> int:
     except ValueError as exc:
         _error(str(exc))
         return EXIT_USAGE
+    from gcs.view.server import parse_address
+
+    try:
+        view = None if args.no_view else parse_address(args.view)
+    except ValueError as exc:
+        _error(str(exc))
+        return EXIT_USAGE
     scenario = args.scenario or BUNDLED / "paper-horizontal.toml"
     return run_demo(scenario, speedup=args.speedup, out=_run_dir(args.out), duration_s=args.duration,
                     verify=args.verify, signing=signing, signing_key_path=args.signing_key,
                     feed_key=feed_key, feed_key_path=args.feed_key, keep_going=args.keep_going,
-                    feed_format=args.feed_format, multicast_group=args.feed_multicast)
+                    feed_format=args.feed_format, multicast_group=args.feed_multicast, view=view)
+
+
+def _cmd_view(args) -> int:
+    import time
+
+    from gcs.view.replay import RunReplay
+    from gcs.view.server import ViewServer, parse_address
+
+    try:
+        host, port = parse_address(args.view)
+        replay = RunReplay.open(args.run_dir)
+    except ValueError as exc:
+        _error(str(exc))
+        return EXIT_USAGE
+    try:
+        server = ViewServer(replay, host=host, port=port).start()
+    except OSError as exc:
+        _error(f"--view {args.view}: {exc}")
+        return EXIT_USAGE
+    t0, t1 = replay.span
+    print(f"view: {server.url}  (replay of {args.run_dir}, feed time {t0:.1f}-{t1:.1f} s; Ctrl-C ends it)", flush=True)
+    end = None if args.serve_s is None else time.monotonic() + args.serve_s
+    try:
+        while end is None or time.monotonic() < end:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+    return EXIT_OK
 
 
 def _cmd_bench(args) -> int:
@@ -451,7 +507,7 @@ def _cmd_bench(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     handlers = {"plan": _cmd_plan, "offline": _cmd_offline, "track": _cmd_track, "run": _cmd_run,
-                "demo": _cmd_demo, "bench": _cmd_bench}
+                "demo": _cmd_demo, "bench": _cmd_bench, "view": _cmd_view}
     try:
         return handlers[args.command](args)
     except ScenarioError as exc:

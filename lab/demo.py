@@ -30,7 +30,8 @@ __all__ = ["run_demo"]
 def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s: float | None = None,
              verify: bool = False, out_stream=sys.stdout, signing=None, signing_key_path: Path | None = None,
              feed_key: bytes | None = None, feed_key_path: Path | None = None, keep_going: bool = False,
-             feed_format: str | None = None, multicast_group: str | None = None) -> int:
+             feed_format: str | None = None, multicast_group: str | None = None,
+             view: tuple[str, int] | None = None) -> int:
     """Run the demo; returns the exit code of ``swarm-gcs run``'s part (0 on success).
 
     ``feed_format`` is the simulator's feed (default: ``asterix`` for a scenario with a
@@ -40,7 +41,8 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
     With ``signing`` (a ``gcs.mavlink.SigningConfig``) the hub signs, and the simulator
     child gets ``--signing-key signing_key_path`` (its state file beside the key). With
     ``feed_key`` the run refuses unauthenticated scans and the child gets
-    ``--feed-key feed_key_path``."""
+    ``--feed-key feed_key_path``. With ``view`` (``(host, port)``; port 0: a free one) the
+    operator's web view is served there, the simulator's truth as one of its layers."""
     scenario_path = Path(scenario_path)
     scenario = load_scenario(scenario_path)
     n = len(scenario.mission.agents)
@@ -82,7 +84,7 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
         opts = LiveOptions(connect=tuple(urls), out=out, duration_s=duration,
                            wall_timeout_s=duration / speedup + 60.0, discover_s=20.0, verify=verify,
                            brain=BrainConfig(), feed_key=feed_key, stop_on_complete=not keep_going,
-                           feed_format=fmt)
+                           feed_format=fmt, view=view, view_truth=out / "sim" / "truth.jsonl")
         run = run_live(scenario, scenario_path, feed, hub, opts, out_stream=out_stream)
         rc = 0 if run.completed else 1
         print(f"demo: {'mission complete' if run.completed else 'mission NOT complete'} "

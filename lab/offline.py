@@ -256,7 +256,7 @@ class _Lockstep:
         truth_targets = {g["id"]: np.array([g["x"], g["y"]]) for g in snap["targets"] if g["alive"]}
         self.score_agents.update(s.t, {e.label: e.position for e in brain.agent_estimates}, truth_agents)
         self.score_targets.update(s.t, {e.label: e.position for e in brain.target_estimates}, truth_targets)
-        line = track_line(s.t, brain.agent_estimates, brain.target_estimates)
+        line = track_line(s.t, brain.agent_estimates, brain.target_estimates, target_ids=brain.target_ids_by_label())
         run.events.append({"kind": "estimates", **line})
         if self.keep_history:
             run.feed_lines.append(encode_sim_scan(s, sensor=self.sim_sc.sensor.name)[0].decode())

@@ -361,6 +361,10 @@ class Brain:
             return tuple(ids), np.asarray(xy, float).reshape(-1, 2), np.asarray(v, float).reshape(-1, 2)
         return self.targets.live(t)
 
+    def target_ids_by_label(self) -> dict[tuple, int]:
+        """The mission target id each target track's label stands for (the registry's binding)."""
+        return {} if self.targets is None else self.targets.ids_by_label()
+
     def alive_agents(self) -> list[int]:
         if self.truth_oracle is not None:
             alive = self.truth_oracle(self.t)[5]

@@ -168,6 +168,10 @@ class TargetRegistry:
     def label_of(self, target_id: int) -> tuple | None:
         return self._targets[target_id].label if 0 <= target_id < len(self._targets) else None
 
+    def ids_by_label(self) -> dict[tuple, int]:
+        """The target id each bound track label stands for (targets not gone)."""
+        return {tuple(g.label): g.id for g in self._targets if g.label is not None and not g.gone}
+
 
 @dataclass
 class _Agent:

@@ -77,6 +77,13 @@ class ControlWatch:
         if severity <= WARNING:
             self._texts.setdefault(sysid, deque(maxlen=4)).append((now, int(severity), str(text)))
 
+    def operator_release(self, sysid: int, now: float) -> None:
+        """The operator took ``sysid`` off its mission (hold, RTL): released without a
+        change of its own to report; it comes back, as any released vehicle, once heard
+        flying its mission after ``now``."""
+        self._flying.pop(sysid, None)
+        self._released[sysid] = now
+
     def forget(self, sysid: int) -> None:
         """Start over for ``sysid`` (it rebooted and is to be started again)."""
         self._flying.pop(sysid, None)

@@ -70,6 +70,10 @@ class LiveOptions:
     ground : GroundStartConfig
         How vehicles found on the ground are started (:mod:`gcs.live.ground_start`;
         ``--ready-timeout``).
+    view : (str, int), optional
+        Serve the operator view there (``--view HOST:PORT``; port 0: a free one).
+    view_truth : Path, optional
+        The simulator's ``truth.jsonl`` (a demo): the view shows it as a layer.
     """
 
     connect: tuple[str, ...]
@@ -90,6 +94,8 @@ class LiveOptions:
     on_exit: str = "leave"
     fence: bool = True
     ground: GroundStartConfig = GroundStartConfig()
+    view: tuple[str, int] | None = None
+    view_truth: Path | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "connect", tuple(self.connect))
@@ -104,5 +110,10 @@ class LiveOptions:
                 raise ValueError(f"{name} must be >= 0 s, got {v!r}")
         if self.feed_format not in FEED_FORMATS:
             raise ValueError(f"feed_format must be one of {FEED_FORMATS}, got {self.feed_format!r}")
+        if self.view is not None:
+            host, port = self.view
+            if not (isinstance(host, str) and host and isinstance(port, int) and 0 <= port <= 65535):
+                raise ValueError(f"view must be (host, port 0-65535), got {self.view!r}")
+            object.__setattr__(self, "view", (host, port))
         if self.on_exit not in ON_EXIT:
             raise ValueError(f"on_exit must be one of {ON_EXIT}, got {self.on_exit!r}")

@@ -54,6 +54,7 @@ from .status import process_health, status_line
 from .telemetry_watch import TelemetryWatch
 from .uploads import UploadOutcome, UploadScheduler
 from .vehicle_params import ParameterFetches, describe_fetch
+from .view_link import StationView
 
 __all__ = ["LiveRun", "record_failed_start", "run_live"]
 
@@ -223,6 +224,8 @@ class _Station:
         self.heard_ever: set[int] = set()
         self.heard_at_start: set[int] | None = None   # None while discovering
         self.replans_written = len(self.brain.replans)   # a resumed brain's are in the events already
+        self.view: StationView | None = None
+        self._scenario_name = scenario_path.stem
 
     # -- small helpers --------------------------------------------------------------------
     def say(self, text: str) -> None:
@@ -282,9 +285,22 @@ class _Station:
         self.replans_written = len(self.brain.replans)
 
     # -- phases ---------------------------------------------------------------------------
+    def start_view(self) -> None:
+        """Serve the operator view (``--view``): its URL, with the token, is said to the
+        operator only; the run folder records where it was served, never the token."""
+        if self.options.view is None:
+            return
+        self.view = StationView(self, self.options.view, name=self._scenario_name, truth_path=self.options.view_truth)
+        if self.replay is not None:
+            for agent, order in self.replay.last_orders.items():
+                self.view.on_uploaded(agent + 1, order, len(self.items_of(order)))
+        self.rec.event("view", host=self.view.server.host, port=self.view.server.port)
+        self.say(f"view: {self.view.url}  (operator commands need this URL's token; keep it private)")
+
     def discover(self) -> bool:
         """Wait until every scenario vehicle answered, ``discover_s`` passed, or the wall
         timeout; False when the wall timeout ended the run already."""
+        self.start_view()
         # Said first, so an operator knows before anything flies what an early stop will do.
         done = "vehicles left circling their targets" if self.scenario.run.on_complete == "loiter" else \
             END_WORDS[self.scenario.run.on_complete]
@@ -294,6 +310,8 @@ class _Station:
         while self.clock() < deadline and len(self._heard()) < self.n and not self.stopped():
             for e in self.hub.events():
                 self.on_hub_event(e)
+            if self.view is not None:
+                self.view.tick(self.clock())
             time.sleep(0.1)
         heard = self._heard()
         self.say(f"vehicles heard: {sorted(heard)} of {list(range(1, self.n + 1))}")
@@ -375,8 +393,12 @@ class _Station:
                 self.watch_ground()
                 self.reconcile()
             self.reap()
+            if self.view is not None:
+                self.view.tick(now)
             if self.options.status_period_s and now >= next_status:
                 next_status = now + self.options.status_period_s
+                if self.brain.t is not None:   # feed time against wall time, for replays of this run
+                    self.rec.event("clock", t=round(self.fclock.now(now), 3), rate=round(self.fclock.rate, 3))
                 self.say(status_line(self.brain, self.hub.vehicles(), self.adapter.status(), rate=self.fclock.rate,
                                      n=self.n, uploads=len(self.run.uploads), in_flight=self.uploads.in_flight(),
                                      notes={s: self.ground.status(s) for s in self.ground.vehicles}))
@@ -429,10 +451,13 @@ class _Station:
     def step_scan(self, scan, record: bytes) -> None:
         self.rec.scan(record)
         orders = self.brain.on_scan(scan)
+        if self.view is not None:
+            self.view.on_scan(scan)
         self.journal.scan()
         # The history stays on disk (feed.jsonl, tracks.jsonl), not in memory: a long run's
         # memory stays flat. The report reads it back at the end.
-        self.rec.track(track_line(scan.t, self.brain.agent_estimates, self.brain.target_estimates))
+        self.rec.track(track_line(scan.t, self.brain.agent_estimates, self.brain.target_estimates,
+                                  target_ids=self.brain.target_ids_by_label()))
         for o in orders:
             self.uploads.submit(o)
         self.record_replans()
@@ -662,7 +687,10 @@ class _Station:
                 # Nothing newer is waiting: the brain plans this vehicle again at its next check.
                 self.brain.on_upload_failed(sysid - 1, str(info.get("result")))
                 self.journal.upload_failed(sysid - 1, str(info.get("result")))
-        elif self.ground.on_ground(sysid):
+            return
+        if self.view is not None:
+            self.view.on_uploaded(sysid, outcome.order, len(outcome.items))
+        if self.ground.on_ground(sysid):
             self.ground.uploaded(sysid)     # armed and started once it is ready (watch_ground)
         elif self.options.start_vehicles and sysid not in self.started:
             self.started.add(sysid)
@@ -694,6 +722,9 @@ class _Station:
         for w in self.run.metrics["warnings"]:
             self.say(f"warning: {w}")
         self.say(f"run ended ({self.run.ended_by}); report: {self.out / 'report.md'}")
+        if self.view is not None:
+            self.view.publish()     # the last state, then the page is told the server is gone
+            self.view.close()
 
     def end_action(self) -> None:
         """Switch every vehicle heard to the mode the run's end asks for: ``[run]

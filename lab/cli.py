@@ -190,7 +190,7 @@ def _demo_parser(sub) -> None:
     _feed_key_option(demo)
 
 
-BENCHMARKS = ("planner", "tracker", "sim", "mission", "soak", "radar", "safety")
+BENCHMARKS = ("planner", "tracker", "sim", "mission", "soak", "radar", "safety", "view")
 
 
 def _bench_parser(sub) -> None:

@@ -83,6 +83,7 @@ class LiveView:
         self._inbox: queue.Queue = queue.Queue()
         self._trails: dict[int, deque] = {}
         self._trail_t: dict[int, float] = {}
+        self._wps: dict[int, tuple] = {}              # sysid -> (order, its waypoints as rows)
         self.commands: deque = deque(maxlen=RECENT)   # the protocol's command records
         self.truth = TruthTail(truth_path) if truth_path is not None else None
         self.seq = 0
@@ -120,11 +121,11 @@ class LiveView:
         trail = self._trails.setdefault(sysid, deque())
         t = 0.0 if t is None else t
         if not trail or t - self._trail_t.get(sysid, -math.inf) >= TRAIL_STEP_S:
-            trail.append((t, round(x, 1), round(y, 1)))
+            trail.append((t, [int(round(x)), int(round(y))]))    # whole metres: integers serialise fast
             self._trail_t[sysid] = t
         while trail and t - trail[0][0] > TRAIL_S:
             trail.popleft()
-        return [[px, py] for _, px, py in trail]
+        return [p for _, p in trail]
 
     def frame(self, *, t: float | None, rate: float | None, wall: float, now: float, vehicles: dict, to_xy=None,
               missions: dict, states: dict, brain, detections, scan_t: float | None) -> dict:
@@ -167,7 +168,7 @@ class LiveView:
                                           brain))
         targets = target_track_rows(brain.target_estimates, brain.target_ids_by_label())
         agent_tracks = agent_track_rows(brain.agent_estimates)
-        dets = [[round(float(x), 1), round(float(y), 1)] for x, y in detections]
+        dets = np.round(np.asarray(detections, dtype=float).reshape(-1, 2), 1).tolist()
         replans = [{"t": round(r.t, 2), "plan": r.plan_index, "reasons": list(r.reasons),
                     "compute_ms": round(r.compute_s * 1e3, 1), "assignments": [[a, tid] for a, tid in r.assignments]}
                    for r in brain.replans[-RECENT:]]
@@ -198,12 +199,20 @@ class LiveView:
                 row["trail"] = self._trail(sysid, t, xy[0], xy[1])
         if mission is not None:
             order, items = mission
-            wps = [[round(float(x), 1), round(float(y), 1)] for x, y in order.waypoints]
+            wps = self._waypoints(sysid, order)
             row["mission"] = {"waypoints": wps, "current": mission_current(getattr(v, "mission_seq", None), items,
                                                                            len(wps)),
                               "loiter_radius_m": _r(order.loiter_radius_m), "plan": order.plan_index,
                               "target": order.target_id}
         return row
+
+    def _waypoints(self, sysid: int, order) -> list:
+        """The order's waypoints in whole metres, made once per order (not per frame)."""
+        cached = self._wps.get(sysid)
+        if cached is None or cached[0] is not order:
+            cached = (order, np.rint(np.asarray(order.waypoints, dtype=float)).astype(int).tolist())
+            self._wps[sysid] = cached
+        return cached[1]
 
     def record_command(self, record: dict) -> None:
         """A command's record (the protocol's ``commands`` rows), updated in place as it ends."""

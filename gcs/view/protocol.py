@@ -42,7 +42,8 @@ Server to page
      "counts": {"vehicles": 4, "targets": 5, "agent_tracks": 4, "detections": 31},
      "replay": null | {"t": 33.0, "playing": true, "speed": 1.0}}
 
-``t`` is feed time (s, the mission clock), ``null`` before the first scan; ``rate`` is feed
+Trails and waypoints are in whole metres (integers: a frame carries thousands of them,
+and integers serialise at half the cost of floats). ``t`` is feed time (s, the mission clock), ``null`` before the first scan; ``rate`` is feed
 seconds per wall second (the speedup), ``null`` when unknown. ``x``/``y`` are the
 mission's ENU metres; ``heading_deg`` is clockwise from north. ``state`` is one of
 :data:`VEHICLE_STATES` and ``why`` says why when it is not ``flying``. ``current`` is the

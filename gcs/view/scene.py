@@ -45,30 +45,31 @@ def static_message(scenario, grid, *, mode: str, name: str = "", commands: bool 
             "commands": bool(commands), "replay": replay}
 
 
-def _cov_row(cov) -> list[float] | None:
-    """``[pxx, pxy, pyy]`` of a ``[x, vx, y, vy]`` covariance (m^2)."""
-    if cov is None:
-        return None
-    c = np.asarray(cov, dtype=float)
-    return [round(float(c[0, 0]), 2), round(float(c[0, 2]), 2), round(float(c[2, 2]), 2)]
-
-
-def _track_row(e) -> dict:
-    m = e.mean
-    return {"label": [int(e.label[0]), int(e.label[1])], "x": round(float(m[0]), 2), "y": round(float(m[2]), 2),
-            "vx": round(float(m[1]), 2), "vy": round(float(m[3]), 2), "r": round(float(e.existence), 3),
-            "cov": _cov_row(e.cov)}
+def _track_rows(estimates) -> list[dict]:
+    """Rows of ``tracker.TrackEstimate``: rounded in arrays, not value by value (a frame
+    has a hundred of them, five times a second)."""
+    if not estimates:
+        return []
+    mean = np.round(np.array([e.mean for e in estimates], dtype=float), 2).tolist()
+    cov = np.array([e.cov for e in estimates], dtype=float)
+    pos = np.round(np.stack([cov[:, 0, 0], cov[:, 0, 2], cov[:, 2, 2]], axis=1), 2).tolist()
+    r = np.round(np.array([e.existence for e in estimates], dtype=float), 3).tolist()
+    return [{"label": [int(e.label[0]), int(e.label[1])], "x": m[0], "y": m[2], "vx": m[1], "vy": m[3], "r": rk,
+             "cov": c} for e, m, c, rk in zip(estimates, mean, pos, r)]
 
 
 def target_track_rows(estimates, ids_by_label: dict | None = None) -> list[dict]:
     """Target tracks (``tracker.TrackEstimate``) with their mission target id (or None)."""
     ids = ids_by_label or {}
-    return [dict(_track_row(e), id=ids.get(tuple(e.label))) for e in estimates]
+    rows = _track_rows(estimates)
+    for row, e in zip(rows, estimates):
+        row["id"] = ids.get(tuple(e.label))
+    return rows
 
 
 def agent_track_rows(estimates) -> list[dict]:
     """Agent tracks (``tracker.TrackEstimate``)."""
-    return [_track_row(e) for e in estimates]
+    return _track_rows(estimates)
 
 
 def truth_rows(line: dict | None) -> dict | None:

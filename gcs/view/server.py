@@ -199,6 +199,13 @@ class ViewServer:
         finally:
             await runner.cleanup()
 
+    def cpu_s(self, *, timeout_s: float = 5.0) -> float:
+        """CPU seconds the server's thread has used so far (its whole work: serialising,
+        handshakes, every send), for the benchmark."""
+        async def read() -> float:
+            return time.thread_time()
+        return asyncio.run_coroutine_threadsafe(read(), self._loop).result(timeout_s)
+
     # -- live frames ---------------------------------------------------------------------
     def publish(self, frame: dict) -> None:
         """Hand a new live frame to every page; returns at once (never blocks the caller)."""

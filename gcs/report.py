@@ -10,12 +10,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import numpy as np
 
-from .runfolder import RunRecord
+from .runfolder import RunRecord, run_truth
 
 __all__ = ["vehicle_colour", "write_failed_report", "write_live_report", "write_report"]
 
@@ -226,18 +227,41 @@ def write_report(run: RunRecord, out_dir: Path, *, seeds_summary: dict | None = 
 
 
 def write_live_report(run: RunRecord, out_dir: Path) -> Path:
-    """Report of a live run: what the ground station saw and did (there is no truth).
+    """Report of a live run: what the ground station saw and did, and, when the run folder
+    holds the simulator's truth, how well it tracked.
 
     Writes ``estimates.png`` (all detections as grey triangles: a live feed does not say
     which are clutter), ``plans.png``, ``metrics.json`` and ``report.md``.
+
+    When ``out_dir`` holds the simulator's truth (``sim/truth.jsonl``, as a demo's does, or
+    ``truth.jsonl``; :mod:`gcs.runfolder.truth`), each track line is scored against the
+    truth line nearest at or before its scan time (less than one truth step before it), exactly
+    as an offline run is (OSPA with c = 100 m, p = 1; OSPA(2) over 10 scans; cardinality), and
+    the report adds ``truth.png`` (with the transit obstacle entries of the simulator's
+    ``safety.json`` when it is there), ``ospa.png``, the offline report's two tracker rows
+    (OSPA / OSPA(2) / cardinality error) with the truth file and the scans scored, and
+    ``live.agents``, ``live.targets`` (``ospa_mean_m``, ``ospa2_mean_m``,
+    ``cardinality_error_mean``) and ``live.truth`` in ``metrics.json``. Without truth the
+    report is what it always was.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    truth = run_truth(out_dir, run.estimates)
+    scored = truth is not None and truth.scans_scored > 0
     view = run
+    if scored:
+        view = dataclasses.replace(run, truth=truth.truth, obstacle_entries=truth.obstacle_entries,
+                                   metrics={**run.metrics, "ospa_series": truth.ospa_series})
     figures = []
+    if scored:
+        _truth_figure(view, out_dir / "truth.png")
+        figures.append("truth")
     if run.scans:
         _estimates_figure(view, out_dir / "estimates.png")
         figures.append("estimates")
+    if scored:
+        _ospa_figure(view, out_dir / "ospa.png")
+        figures.append("ospa")
     if run.orders:
         _plans_figure(view, out_dir / "plans.png")
         figures.append("plans")
@@ -264,6 +288,8 @@ def write_live_report(run: RunRecord, out_dir: Path) -> Path:
         lines.append(f"| fences (sysid: result) | {m['fences']} |")
     if m.get("released"):
         lines.append(f"| left their mission (sysid: why) | {m['released']} |")
+    if truth is not None:
+        lines += _tracking_rows(truth)
     lines.append("")
     ground = m.get("ground_start") or {}
     if ground:
@@ -277,8 +303,22 @@ def write_live_report(run: RunRecord, out_dir: Path) -> Path:
         lines += [f"![{name}]({name}.png)", ""]
     report = out_dir / "report.md"
     report.write_text("\n".join(lines))
-    (out_dir / "metrics.json").write_text(json.dumps({"live": m}, indent=1))
+    live = m if truth is None else {**m, **truth.metrics()}
+    (out_dir / "metrics.json").write_text(json.dumps({"live": live}, indent=1))
     return report
+
+
+def _tracking_rows(truth) -> list[str]:
+    """The offline report's tracking rows, scored against the simulator's truth."""
+    rows = [f"| scored against the simulator's truth | {truth.name}: {truth.scans_scored} of {truth.scans} scans "
+            f"(truth every {_fmt(truth.step_s, ' s')}) |"]
+    if not truth.scans_scored:
+        return rows
+    for key in ("agents", "targets"):
+        s = getattr(truth, key)
+        rows.append(f"| {key} tracker: OSPA / OSPA(2) / card. error | {_fmt(s['ospa_mean_m'])} m / "
+                    f"{_fmt(s['ospa2_mean_m'])} m / {_fmt(s['cardinality_error_mean'])} |")
+    return rows
 
 
 def write_failed_report(out_dir: Path, *, ended_by: str, error: str) -> Path:

@@ -2,9 +2,10 @@
 
 :class:`MissionJudge` watches a run from the simulator's truth: which true target each
 agent's assigned target id stands for, when the agent comes within the acceptance radius
-of it (a capture), and when the mission is complete. :class:`TrackingScore` accumulates
-OSPA per scan and OSPA(2) over a sliding window for one tracker. :func:`summarise` turns
-per-run metrics into mean, median and 90 % interval over seeds.
+of it (a capture), and when the mission is complete. :class:`TrackingScore`
+(:mod:`tracker.metrics`, where the live report uses it too) accumulates OSPA per scan and
+OSPA(2) over a sliding window for one tracker. :func:`summarise` turns per-run metrics into
+mean, median and 90 % interval over seeds.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import math
 
 import numpy as np
 
-from tracker.metrics import ospa2, ospa_components
+from tracker.metrics import TrackingScore
 
 __all__ = ["MissionJudge", "TrackingScore", "summarise"]
 
@@ -99,60 +100,6 @@ def _max_matching(edges: dict[int, list[int]]) -> int:
         return False
 
     return sum(1 for i in edges if augment(i, set()))
-
-
-class TrackingScore:
-    """OSPA (per scan) and OSPA(2) (sliding window) of one tracker against truth.
-
-    Parameters
-    ----------
-    c, p : float
-        Cut-off (m) and order (the paper's evaluation: c = 100 m, p = 1).
-    window : int
-        Scans per OSPA(2) window.
-    """
-
-    def __init__(self, *, c: float = 100.0, p: float = 1.0, window: int = 10) -> None:
-        self.c, self.p, self.window = c, p, window
-        self.t: list[float] = []
-        self.ospa: list[float] = []
-        self.ospa2: list[float] = []
-        self.n_est: list[int] = []
-        self.n_true: list[int] = []
-        self._est_hist: list[dict] = []
-        self._true_hist: list[dict] = []
-
-    def update(self, t: float, est: dict, truth: dict) -> None:
-        """``est`` and ``truth`` map a track label / true id to its position (2,)."""
-        X = np.array(list(truth.values())).reshape(-1, 2)
-        Y = np.array(list(est.values())).reshape(-1, 2)
-        self.t.append(t)
-        self.ospa.append(ospa_components(X, Y, c=self.c, p=self.p).distance)
-        self.n_est.append(len(est))
-        self.n_true.append(len(truth))
-        self._est_hist.append(est)
-        self._true_hist.append(truth)
-        self._est_hist = self._est_hist[-self.window:]
-        self._true_hist = self._true_hist[-self.window:]
-        self.ospa2.append(ospa2(self._tracks(self._true_hist), self._tracks(self._est_hist), c=self.c, p=self.p).distance)
-
-    @staticmethod
-    def _tracks(hist: list[dict]) -> np.ndarray:
-        keys = sorted({k for h in hist for k in h})
-        out = np.full((len(keys), len(hist), 2), np.nan)
-        for j, h in enumerate(hist):
-            for i, k in enumerate(keys):
-                if k in h:
-                    out[i, j] = h[k]
-        return out
-
-    def summary(self) -> dict:
-        card = np.abs(np.array(self.n_est) - np.array(self.n_true)) if self.t else np.zeros(0)
-        return {
-            "ospa_mean_m": float(np.mean(self.ospa)) if self.ospa else None,
-            "ospa2_mean_m": float(np.mean(self.ospa2)) if self.ospa2 else None,
-            "cardinality_error_mean": float(np.mean(card)) if len(card) else None,
-        }
 
 
 def summarise(values) -> dict:

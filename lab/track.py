@@ -71,8 +71,8 @@ def _track_journal(scenario, data: bytes, journal: Path, out: Path | None) -> in
         print(f"swarm-gcs: journal: {exc}", file=sys.stderr)
         return 2
     with _output(out) as f:
-        for t, agents, targets in rep.estimates:
-            f.write(json.dumps(track_line(t, agents, targets)) + "\n")
+        for t, agents, targets, ids in rep.estimates:
+            f.write(json.dumps(track_line(t, agents, targets, target_ids=ids)) + "\n")
     print(f"{rep.scans} scans replayed from the journal", file=sys.stderr)
     return 0
 

@@ -16,6 +16,10 @@ between two tracks ``x, y`` over a window being the time average, over the scans
 least one of them exists, of the OSPA distance (cut-off ``c``) between the singleton or
 empty sets ``{x(t)}`` and ``{y(t)}``: ``min(c, |x(t) - y(t)|)`` when both exist, ``c``
 when only one does. Tracks are arrays over a common scan grid, NaN where absent.
+
+:class:`TrackingScore` scores one tracker over a run, scan by scan: OSPA per scan, OSPA(2)
+over a sliding window of scans, and both cardinalities (the offline runner's and the live
+report's figures against a simulator's truth).
 """
 
 from __future__ import annotations
@@ -25,7 +29,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-__all__ = ["OSPAComponents", "ospa", "ospa_components", "track_distance_matrix", "ospa2", "tracks_from_estimates"]
+__all__ = [
+    "OSPAComponents",
+    "TrackingScore",
+    "ospa",
+    "ospa_components",
+    "track_distance_matrix",
+    "ospa2",
+    "tracks_from_estimates",
+]
 
 
 @dataclass(frozen=True)
@@ -204,3 +216,57 @@ def tracks_from_estimates(estimates_per_scan, *, dims: tuple[int, ...] = (0, 2))
         for e in scan:
             out[index[e.label], k] = e.mean[list(dims)]
     return labels, out
+
+
+class TrackingScore:
+    """OSPA (per scan) and OSPA(2) (sliding window) of one tracker against truth.
+
+    Parameters
+    ----------
+    c, p : float
+        Cut-off (m) and order (the paper's evaluation: c = 100 m, p = 1).
+    window : int
+        Scans per OSPA(2) window.
+    """
+
+    def __init__(self, *, c: float = 100.0, p: float = 1.0, window: int = 10) -> None:
+        self.c, self.p, self.window = c, p, window
+        self.t: list[float] = []
+        self.ospa: list[float] = []
+        self.ospa2: list[float] = []
+        self.n_est: list[int] = []
+        self.n_true: list[int] = []
+        self._est_hist: list[dict] = []
+        self._true_hist: list[dict] = []
+
+    def update(self, t: float, est: dict, truth: dict) -> None:
+        """``est`` and ``truth`` map a track label / true id to its position (2,)."""
+        X = np.array(list(truth.values())).reshape(-1, 2)
+        Y = np.array(list(est.values())).reshape(-1, 2)
+        self.t.append(t)
+        self.ospa.append(ospa_components(X, Y, c=self.c, p=self.p).distance)
+        self.n_est.append(len(est))
+        self.n_true.append(len(truth))
+        self._est_hist.append(est)
+        self._true_hist.append(truth)
+        self._est_hist = self._est_hist[-self.window:]
+        self._true_hist = self._true_hist[-self.window:]
+        self.ospa2.append(ospa2(self._tracks(self._true_hist), self._tracks(self._est_hist), c=self.c, p=self.p).distance)
+
+    @staticmethod
+    def _tracks(hist: list[dict]) -> np.ndarray:
+        keys = sorted({k for h in hist for k in h})
+        out = np.full((len(keys), len(hist), 2), np.nan)
+        for j, h in enumerate(hist):
+            for i, k in enumerate(keys):
+                if k in h:
+                    out[i, j] = h[k]
+        return out
+
+    def summary(self) -> dict:
+        card = np.abs(np.array(self.n_est) - np.array(self.n_true)) if self.t else np.zeros(0)
+        return {
+            "ospa_mean_m": float(np.mean(self.ospa)) if self.ospa else None,
+            "ospa2_mean_m": float(np.mean(self.ospa2)) if self.ospa2 else None,
+            "cardinality_error_mean": float(np.mean(card)) if len(card) else None,
+        }

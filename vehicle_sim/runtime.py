@@ -355,9 +355,15 @@ class SimRuntime:
             self.feed.write(s)
             if self.asterix is not None:
                 self.asterix.write(s)
+        wrote = False
         for rec in w.drain_truth():
             if self._truth is not None:
                 self._truth.write(json.dumps(rec, separators=(",", ":")) + "\n")
+                wrote = True
+        if wrote:
+            # Whole lines on disk as they happen: a ground station's view and report read
+            # the truth while the simulator runs (one truth line per scan: a flush a second).
+            self._truth.flush()
 
     # -- main loop -----------------------------------------------------------------------
     def stop(self) -> None:

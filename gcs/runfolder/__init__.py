@@ -22,6 +22,7 @@ from .jsonl import read_jsonl, trim_partial_line
 from .record import RunRecord
 from .recorder import RunRecorder
 from .tracks import track_line
+from .truth import RunTruth, find_truth, read_truth, run_truth
 
 __all__ = [
     "JOURNAL_NAME",
@@ -30,12 +31,16 @@ __all__ = [
     "Replay",
     "RunRecord",
     "RunRecorder",
+    "RunTruth",
+    "find_truth",
     "mission_event",
     "order_churn",
     "read_history",
     "read_jsonl",
+    "read_truth",
     "replan_event",
     "replay_journal",
+    "run_truth",
     "track_line",
     "trim_partial_line",
 ]

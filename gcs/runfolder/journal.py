@@ -132,9 +132,9 @@ class Replay:
         Scans stepped.
     last_orders : dict of int to MissionOrder
         The newest order per agent (what the ground station last meant each vehicle to fly).
-    estimates : list of (float, list, list)
-        ``(t, agent estimates, target estimates)`` after each scan (with
-        ``keep_estimates``; empty otherwise).
+    estimates : list of (float, list, list, dict)
+        ``(t, agent estimates, target estimates, target id by track label)`` after each
+        scan (with ``keep_estimates``; empty otherwise).
     feed_lines : int
         Complete lines in the feed (the next one recorded gets this index).
     """
@@ -225,7 +225,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
             for o in brain.on_scan(scan):
                 last[o.agent] = o
             if keep_estimates:
-                estimates.append((scan.t, list(brain.agent_estimates), list(brain.target_estimates)))
+                estimates.append((scan.t, list(brain.agent_estimates), list(brain.target_estimates),
+                                  brain.target_ids_by_label()))
             n += 1
         elif k == "tel":
             brain.on_vehicle_state(VehicleState(int(rec["a"]), float(rec["t"]), float(rec["x"]), float(rec["y"]),

@@ -72,15 +72,31 @@ def agent_track_rows(estimates) -> list[dict]:
     return _track_rows(estimates)
 
 
+def _finite(v) -> float | None:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
 def truth_rows(line: dict | None) -> dict | None:
-    """A simulator truth line (``truth.jsonl``) as the frame's ``truth``."""
+    """A simulator truth line (``truth.jsonl``) as the frame's ``truth``; an agent without
+    ``sysid`` is agent ``id`` (sysid ``id + 1``), values that are not numbers are None."""
     if not line:
         return None
-    agents = [{"sysid": int(a.get("sysid", int(a.get("id", i)) + 1)), "x": a.get("x"), "y": a.get("y"),
-               "alive": bool(a.get("alive", True))} for i, a in enumerate(line.get("agents") or ())]
-    targets = [{"id": int(g.get("id", j)), "x": g.get("x"), "y": g.get("y"), "alive": bool(g.get("alive", True))}
+    agents = []
+    for i, a in enumerate(line.get("agents") or ()):
+        sysid = a.get("sysid")
+        if not isinstance(sysid, int):
+            aid = a.get("id")
+            sysid = (aid if isinstance(aid, int) else i) + 1
+        agents.append({"sysid": sysid, "x": _finite(a.get("x")), "y": _finite(a.get("y")),
+                       "alive": bool(a.get("alive", True))})
+    targets = [{"id": g.get("id") if isinstance(g.get("id"), int) else j, "x": _finite(g.get("x")),
+                "y": _finite(g.get("y")), "alive": bool(g.get("alive", True))}
                for j, g in enumerate(line.get("targets") or ())]
-    return {"t": line.get("t"), "agents": agents, "targets": targets}
+    return {"t": _finite(line.get("t")), "agents": agents, "targets": targets}
 
 
 def mission_current(seq: int | None, items: int | None, n_waypoints: int) -> int | None:

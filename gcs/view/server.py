@@ -166,6 +166,17 @@ class ViewServer:
         if self._thread is not None:
             self._thread.join(timeout_s)
 
+    def disconnect_all(self, *, timeout_s: float = 5.0) -> int:
+        """Close every page's websocket now (the pages reconnect by themselves); returns
+        how many were closed. For tests of the page's reconnect, and for an operator who
+        wants every open page to say hello (and show its token) again."""
+        async def close_all() -> int:
+            clients = list(self._clients)
+            for c in clients:
+                await c.ws.close()
+            return len(clients)
+        return asyncio.run_coroutine_threadsafe(close_all(), self._loop).result(timeout_s)
+
     def _run(self) -> None:
         loop = asyncio.new_event_loop()
         self._loop = loop

@@ -19,7 +19,6 @@ in the page, a page load under 1 s on loopback.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import statistics
 import sys
 import threading

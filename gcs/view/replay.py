@@ -362,8 +362,11 @@ class RunReplay:
     ----------
     span : tuple of float
         Feed time (s) ``(t0, t1)`` the folder covers.
+    mode : str
+        ``"replay"`` (what :class:`gcs.view.server.ViewServer` asks a source).
     """
 
+    mode = "replay"
     span: tuple[float, float]
 
     @classmethod

@@ -153,15 +153,23 @@ def measure_server(run: HeavyRun, *, frames: int = 150, pages: int = 1, hz: floa
         server.close()
 
 
-def measure_page(run: HeavyRun, *, seconds: float = 8.0, hz: float = 5.0, screenshot: Path | None = None) -> dict:
+def measure_page(run: HeavyRun, *, seconds: float = 8.0, hz: float = 5.0, screenshot: Path | None = None,
+                 browser=None) -> dict:
     """The page in headless Chromium under frames at ``hz``: rAF callbacks and frames shown
     per second (median of the last seconds), and milliseconds from navigation to the first
-    frame drawn."""
-    from playwright.sync_api import sync_playwright
+    frame drawn. ``browser``: a Playwright browser already launched (else one is)."""
+    if browser is None:
+        from playwright.sync_api import sync_playwright
 
+        from ..browser import launch_chromium
+
+        with sync_playwright() as p:
+            b = launch_chromium(p)
+            try:
+                return measure_page(run, seconds=seconds, hz=hz, screenshot=screenshot, browser=b)
+            finally:
+                b.close()
     from gcs.view.server import ViewServer
-
-    from ..browser import launch_chromium
 
     server = ViewServer(run.view).start()
     stop = threading.Event()
@@ -176,27 +184,25 @@ def measure_page(run: HeavyRun, *, seconds: float = 8.0, hz: float = 5.0, screen
     pub = threading.Thread(target=publish, daemon=True)
     pub.start()
     try:
-        with sync_playwright() as p:
-            browser = launch_chromium(p)
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            t0 = time.perf_counter()
-            page.goto(server.url)
-            page.wait_for_function("Number(document.body.dataset.frames || 0) >= 1", timeout=15000)
-            load_ms = (time.perf_counter() - t0) * 1e3
-            fps, shown = [], []
-            f_last = int(page.evaluate("document.body.dataset.frames"))
-            end = time.monotonic() + seconds
-            while time.monotonic() < end:
-                time.sleep(1.0)
-                fps.append(float(page.evaluate("document.body.dataset.fps || 0")))
-                f_now = int(page.evaluate("document.body.dataset.frames"))
-                shown.append(f_now - f_last)
-                f_last = f_now
-            counts = page.evaluate("({v: document.body.dataset.vehicles, t: document.body.dataset.targets,"
-                                   " d: document.body.dataset.detections})")
-            if screenshot is not None:
-                page.screenshot(path=str(screenshot))
-            browser.close()
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        t0 = time.perf_counter()
+        page.goto(server.url)
+        page.wait_for_function("Number(document.body.dataset.frames || 0) >= 1", timeout=15000)
+        load_ms = (time.perf_counter() - t0) * 1e3
+        fps, shown = [], []
+        f_last = int(page.evaluate("document.body.dataset.frames"))
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            time.sleep(1.0)
+            fps.append(float(page.evaluate("document.body.dataset.fps || 0")))
+            f_now = int(page.evaluate("document.body.dataset.frames"))
+            shown.append(f_now - f_last)
+            f_last = f_now
+        counts = page.evaluate("({v: document.body.dataset.vehicles, t: document.body.dataset.targets,"
+                               " d: document.body.dataset.detections})")
+        if screenshot is not None:
+            page.screenshot(path=str(screenshot))
+        page.close()
     finally:
         stop.set()
         pub.join(5.0)

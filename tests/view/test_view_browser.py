@@ -94,7 +94,7 @@ def demo_run(tmp_path_factory, browser):
     out, said = tmp / "run", _Said()
     result = {}
     th = threading.Thread(target=lambda: result.setdefault("rc", run_demo(
-        ROOT / "scenarios" / "paper-horizontal.toml", speedup=8.0, out=out, duration_s=70.0, out_stream=said,
+        ROOT / "scenarios" / "paper-horizontal.toml", speedup=8.0, out=out, duration_s=120.0, out_stream=said,
         view=("127.0.0.1", 0), keep_going=True)), daemon=True)
     th.start()
     deadline = time.monotonic() + 60.0
@@ -108,7 +108,7 @@ def demo_run(tmp_path_factory, browser):
 
 
 def test_live_page_shows_the_run_and_takes_commands(demo_run, browser):
-    url, out = demo_run["url"], demo_run["out"]
+    url = demo_run["url"]
     base = url.split("/#")[0]
     page = browser.new_page(viewport={"width": 1280, "height": 800})
     requests = []
@@ -130,17 +130,7 @@ def test_live_page_shows_the_run_and_takes_commands(demo_run, browser):
     assert state["mode"] == "live" and state["last_frame"]["seq"] >= f["seq"]
     rows = page.eval_on_selector_all("#vehicles tr[data-sysid]", "rs => rs.map(r => r.dataset.sysid)")
     assert sorted(int(s) for s in rows) == [1, 2, 3, 4]
-    from gcs.scenario import load_scenario
-
-    origin = load_scenario(ROOT / "scenarios" / "paper-horizontal.toml").mission.area.origin
-    for v in f["vehicles"]:
-        # The position shown is one the vehicle sent within a second of the frame (the
-        # hub's snapshot when the frame was built), to the decimetre the frame rounds to.
-        pts = [p for p in _tlog_positions(out / f"vehicle_{v['sysid']:03d}.tlog") if abs(p[0] - f["wall"]) < 1.0]
-        assert pts, v["sysid"]
-        xy = origin.latlon_to_xy(np.array([p[1:] for p in pts]))
-        gap = np.min(np.hypot(xy[:, 0] - v["x"], xy[:, 1] - v["y"]))
-        assert gap < 0.2, (v, gap)
+    demo_run["frame"] = f        # checked against the tlogs once the run has closed them
     # The table shows each vehicle's mode and state as the frame has them.
     for v in f["vehicles"]:
         text = page.inner_text(f"#vehicles tr[data-sysid='{v['sysid']}']")
@@ -246,6 +236,24 @@ def test_another_origin_is_refused(demo_run, browser):
     finally:
         box["loop"].call_soon_threadsafe(box["loop"].stop)
         th.join(5.0)
+
+
+def test_the_page_shows_the_vehicles_where_their_tlogs_put_them(demo_run):
+    from gcs.scenario import load_scenario
+
+    demo_run["thread"].join(90.0)        # the hub flushes its tlogs now and then, and at the end
+    assert not demo_run["thread"].is_alive()
+    f = demo_run["frame"]
+    origin = load_scenario(ROOT / "scenarios" / "paper-horizontal.toml").mission.area.origin
+    for v in f["vehicles"]:
+        # The position shown is one the vehicle sent within a second of the frame (the
+        # hub's snapshot when the frame was built), to the decimetre the frame rounds to.
+        pts = [p for p in _tlog_positions(demo_run["out"] / f"vehicle_{v['sysid']:03d}.tlog")
+               if abs(p[0] - f["wall"]) < 1.0]
+        assert pts, v["sysid"]
+        xy = origin.latlon_to_xy(np.array([p[1:] for p in pts]))
+        gap = np.min(np.hypot(xy[:, 0] - v["x"], xy[:, 1] - v["y"]))
+        assert gap < 0.2, (v, gap)
 
 
 def test_replay_of_the_demo_gives_the_same_frames_twice(demo_run, browser):

@@ -89,6 +89,8 @@ def run_demo(scenario_path: Path, *, speedup: float = 5.0, out: Path, duration_s
         rc = 0 if run.completed else 1
         print(f"demo: {'mission complete' if run.completed else 'mission NOT complete'} "
               f"({run.ended_by}); report {out / 'report.md'}", file=out_stream, flush=True)
+        if view is not None:
+            print(f"demo: watch it again: swarm-gcs view {out}", file=out_stream, flush=True)
         return rc
     finally:
         hub.close()

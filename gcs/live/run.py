@@ -290,7 +290,14 @@ class _Station:
         operator only; the run folder records where it was served, never the token."""
         if self.options.view is None:
             return
-        self.view = StationView(self, self.options.view, name=self._scenario_name, truth_path=self.options.view_truth)
+        try:
+            self.view = StationView(self, self.options.view, name=self._scenario_name,
+                                    truth_path=self.options.view_truth)
+        except (OSError, TimeoutError) as exc:     # the port is taken, the address not ours: fly on without it
+            host, port = self.options.view
+            self.rec.event("view", host=host, port=port, error=f"{type(exc).__name__}: {exc}")
+            self.say(f"warning: view: cannot serve on {host}:{port} ({exc}); the run goes on without the view")
+            return
         if self.replay is not None:
             for agent, order in self.replay.last_orders.items():
                 self.view.on_uploaded(agent + 1, order, len(self.items_of(order)))

@@ -189,3 +189,8 @@ def test_a_page_that_stops_reading_is_dropped_and_the_others_go_on(server) -> No
         assert seen > 1
     finally:
         stuck.close()
+
+
+def test_a_taken_port_is_a_clear_error(server) -> None:
+    with pytest.raises(OSError):
+        ViewServer(FakeLive(), port=server.port).start()

@@ -17,7 +17,7 @@ import numpy as np
 from .frames import GridGeometry
 from .mission import Mission
 
-__all__ = ["OccupancyGrid", "build_occupancy", "random_obstacles"]
+__all__ = ["OccupancyGrid", "build_occupancy", "random_obstacles", "rect_cells", "with_blocked_rect"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,6 +90,24 @@ def _rect_cells(geom: GridGeometry, rect) -> tuple[slice, slice]:
     c0, c1 = max(c0, 0), min(c1, geom.n_cols)
     r0, r1 = max(r0, 0), min(r1, geom.n_rows)
     return slice(r0, max(r0, r1)), slice(c0, max(c0, c1))
+
+
+def rect_cells(geom: GridGeometry, rect) -> tuple[slice, slice]:
+    """Row and column slices of the cells a rectangle ``(xmin, ymin, xmax, ymax)`` (ENU m)
+    overlaps with positive area, clipped to the grid (empty slices when it misses it)."""
+    return _rect_cells(geom, rect)
+
+
+def with_blocked_rect(grid: OccupancyGrid, rect) -> tuple[OccupancyGrid, np.ndarray]:
+    """``grid`` with every cell ``rect`` (ENU m) overlaps blocked: a new grid, and the
+    ``(row, col)`` of the cells that were free and are blocked now, shape (K, 2)."""
+    rows, cols = _rect_cells(grid.geometry, rect)
+    blocked = np.array(grid.blocked, copy=True)
+    region = np.zeros_like(blocked)
+    region[rows, cols] = True
+    new = region & ~blocked
+    blocked |= region
+    return OccupancyGrid(grid.geometry, blocked), np.argwhere(new)
 
 
 def build_occupancy(mission: Mission, *, rng: np.random.Generator | None = None) -> OccupancyGrid:

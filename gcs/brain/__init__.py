@@ -3,6 +3,6 @@ replan trigger and the STAT planner, stepped on feed time (see :class:`Brain`)."
 
 from .brain import Brain
 from .config import BrainConfig
-from .records import MissionOrder, ReplanRecord, ScanInput, VehicleState
+from .records import MissionOrder, ObstacleReport, ReplanRecord, ScanInput, VehicleState
 
-__all__ = ["Brain", "BrainConfig", "MissionOrder", "ReplanRecord", "ScanInput", "VehicleState"]
+__all__ = ["Brain", "BrainConfig", "MissionOrder", "ObstacleReport", "ReplanRecord", "ScanInput", "VehicleState"]

@@ -31,7 +31,7 @@ import numpy as np
 from planner.assignment import InfeasibleAssignmentError, assign_targets
 from planner.flight_model import L1Model
 from planner.frames import heading_vector
-from planner.grid import OccupancyGrid, build_occupancy
+from planner.grid import OccupancyGrid, build_occupancy, with_blocked_rect
 from planner.loiter import plan_loiter
 from planner.mission import agent_altitudes, turn_radius_m
 from planner.replan import PlanBasis, replan_decision
@@ -42,7 +42,7 @@ from ..scenario import Scenario
 from .config import BrainConfig
 from .identity import AgentRegistry, TargetRegistry
 from .intercept import intercept_points
-from .records import MissionOrder, ReplanRecord, ScanInput, VehicleState
+from .records import MissionOrder, ObstacleReport, ReplanRecord, ScanInput, VehicleState
 from .stability import keep_or_switch, path_change, repair_kept, switch_cost_s, turn_time_s
 from .trackers import TrackerPair
 
@@ -78,6 +78,7 @@ class Brain:
         self.bounds = mission.area.bounds_m
         self.grid = grid if grid is not None else build_occupancy(mission)
         self.planner = StatPlanner(self.grid, scenario.planner)
+        self.obstacles: list[ObstacleReport] = []    # reported during the mission (add_obstacle)
         self.trackers = TrackerPair(scenario.tracker_agents, scenario.tracker_targets, bounds=self.bounds, rng=rng,
                                     drop_agent_detections=self.config.drop_agent_detections)
         self.truth_oracle = truth_oracle
@@ -271,6 +272,51 @@ class Brain:
             return
         if self.released.pop(agent, None) is not None:
             self._redo[agent] = "back on its mission" + (f" ({why})" if why else "")
+
+    def add_obstacle(self, report: ObstacleReport) -> dict:
+        """An obstacle appeared (the feed's or the operator's report): its cells are blocked
+        from now on, and every agent whose mission crosses them is planned again at the
+        next check (within one replan period); the others keep what they fly.
+
+        Parameters
+        ----------
+        report : ObstacleReport
+
+        Returns
+        -------
+        dict
+            ``cells`` (newly blocked, count), ``touched`` (agents whose mission crosses
+            them, replanned), ``inside`` (agents whose last known position is in them:
+            reported, they fly on until replanned).
+        """
+        grid, new = with_blocked_rect(self.grid, report.rect_m)
+        out = {"cells": int(len(new)), "touched": [], "inside": []}
+        self.obstacles.append(report)
+        if not len(new):
+            return out
+        mask = np.zeros(grid.shape, dtype=bool)
+        mask[new[:, 0], new[:, 1]] = True
+        only_new = OccupancyGrid(grid.geometry, mask)
+        self.grid = grid
+        self.planner = StatPlanner(self.grid, self.scenario.planner)
+        label = report.name or f"[{', '.join(f'{v:.0f}' for v in report.rect_m)}]"
+        current = {}
+        for o in self.orders:
+            current[o.agent] = o
+        for agent, order in sorted(current.items()):
+            wps = np.asarray(order.waypoints, dtype=float)
+            legs = any(not segment_clear(only_new, wps[k], wps[k + 1]) for k in range(len(wps) - 1))
+            if legs or only_new.is_blocked(only_new.geometry.world_to_cell(wps[-1])):
+                out["touched"].append(agent)
+                if agent not in self.released:
+                    self._redo[agent] = f"its path crosses a new obstacle ({report.source} {label})"
+        for agent in range(self._n):
+            if agent in self.lost:
+                continue
+            xy = self.agent_state(agent)[0]
+            if only_new.geometry.contains(xy) and only_new.is_blocked(only_new.geometry.world_to_cell(xy)):
+                out["inside"].append(agent)
+        return out
 
     def set_takeoff(self, agent: int, distance_m: float | None) -> None:
         """``agent`` is on the ground and will take off straight ahead, covering

@@ -70,6 +70,41 @@ class PolarPlots:
 
 
 @dataclass(frozen=True, eq=False)
+class ObstacleReport:
+    """An obstacle that appeared during the mission (issue: pop-up obstacles), in the
+    mission's ENU frame: a no-fly rectangle from the feed or the operator.
+
+    Parameters
+    ----------
+    t : float
+        When it was reported (s, feed time).
+    rect_m : ndarray of shape (4,)
+        ``[x0, y0, x1, y1]`` ENU metres, ``x0 < x1`` and ``y0 < y1``; every grid cell it
+        overlaps becomes blocked.
+    source : str
+        ``"feed"`` or ``"operator"``.
+    name : str
+        The reporter's id for it (``id`` of a feed message, the operator command's id).
+    """
+
+    t: float
+    rect_m: np.ndarray
+    source: str = "feed"
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        r = np.array(self.rect_m, dtype=float).reshape(-1)
+        if r.shape != (4,) or not np.all(np.isfinite(r)) or not (r[0] < r[2] and r[1] < r[3]):
+            raise ValueError(f"rect_m must be [x0, y0, x1, y1] with x0 < x1 and y0 < y1, got {self.rect_m!r}")
+        if not math.isfinite(self.t):
+            raise ValueError("t must be finite")
+        if self.source not in ("feed", "operator"):
+            raise ValueError(f"source must be 'feed' or 'operator', got {self.source!r}")
+        r.setflags(write=False)
+        object.__setattr__(self, "rect_m", r)
+
+
+@dataclass(frozen=True, eq=False)
 class ScanInput:
     """One accepted sensor scan, already in the mission's ENU frame.
 

@@ -8,7 +8,7 @@ reason); :class:`JsonFeedAdapter` reads feed v1 JSON (and recorded ``polar-scan`
 :class:`AsterixFeedAdapter` a radar's ASTERIX CAT034/CAT048 stream (``docs/asterix.md``).
 """
 
-from .base import FeedAdapter, FeedScan
+from .base import FeedAdapter, FeedObstacle, FeedScan
 from .factory import FEED_FORMATS, make_adapter, recorded_chunks, recording_kind
 from .json_feed import JsonFeedAdapter
 from .polar_record import decode_polar_record, encode_polar_record
@@ -26,6 +26,7 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
+    "FeedObstacle",
            "FEED_FORMATS",
            "AsterixFeedAdapter",
            "AsterixOptions",

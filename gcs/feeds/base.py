@@ -12,9 +12,9 @@ from abc import ABC, abstractmethod
 from collections import Counter
 from dataclasses import dataclass
 
-from ..brain.records import ScanInput
+from ..brain.records import ObstacleReport, ScanInput
 
-__all__ = ["FeedAdapter", "FeedScan"]
+__all__ = ["FeedAdapter", "FeedObstacle", "FeedScan"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,6 +36,30 @@ class FeedScan:
     def __post_init__(self) -> None:
         if not isinstance(self.scan, ScanInput):
             raise TypeError("scan must be a ScanInput")
+        if not isinstance(self.record, bytes) or b"\n" in self.record:
+            raise ValueError("record must be bytes without a newline")
+
+
+@dataclass(frozen=True, eq=False)
+class FeedObstacle:
+    """One accepted obstacle report (feed v1 ``obstacle`` message) and its ``feed.jsonl`` line.
+
+    An adapter's :meth:`FeedAdapter.accept` hands these out among the scans, in arrival
+    order; they do not count as scans (``accepted``).
+
+    Attributes
+    ----------
+    obstacle : ObstacleReport
+    record : bytes
+        The datagram itself, one line without a newline.
+    """
+
+    obstacle: ObstacleReport
+    record: bytes
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.obstacle, ObstacleReport):
+            raise TypeError("obstacle must be an ObstacleReport")
         if not isinstance(self.record, bytes) or b"\n" in self.record:
             raise ValueError("record must be bytes without a newline")
 

@@ -26,7 +26,7 @@ import numpy as np
 from planner.mission import agent_altitudes
 
 from ..brain import Brain, MissionOrder, VehicleState
-from ..feeds import FeedValidator, make_adapter
+from ..feeds import FeedObstacle, FeedValidator, make_adapter
 from ..mavlink import mavlink
 from ..mavlink.events import LinkLost, LinkRestored, StatusText, VehicleDiscovered
 from ..missions import Reconciler, build_mission, waypoint_param2
@@ -219,6 +219,7 @@ class _Station:
         self.fences: dict[int, FenceOutcome] = {}
         self._aircraft_before_start: dict = {}   # agent -> FlightParams applied before the first plan
         self._takeoff_before_start: dict = {}    # agent -> takeoff run (m) of those on the ground then
+        self._obstacles_before_start: list = []  # the operator's obstacles before the first plan
         self.wp_radius_known: set[int] = set()   # agents whose vehicle reported its waypoint radius
         self.started: set[int] = set()
         self.heard_ever: set[int] = set()
@@ -355,7 +356,8 @@ class _Station:
         heard = self.heard_at_start
         if self.replay is None:
             self.journal.start(0.0, self.options.brain, aircraft=self._aircraft_before_start,
-                               takeoff={a: m for a, m in self._takeoff_before_start.items()})
+                               takeoff={a: m for a, m in self._takeoff_before_start.items()},
+                               obstacles=self._obstacles_before_start)
             initial = self.brain.start(0.0)
         else:
             # Resumed: nothing is sent before each vehicle's mission has been downloaded and
@@ -448,12 +450,38 @@ class _Station:
                 self.rec.event("feed-rejected", reason=self.adapter.last_error, count=n_bad)
                 self.say(f"feed: refused a datagram ({self.adapter.last_error}); {n_bad} refused so far")
             for fs in got:
+                if isinstance(fs, FeedObstacle):
+                    self.on_obstacle(fs.obstacle, record=fs.record)
+                    continue
                 self.fclock.on_scan(fs.scan.t, self.clock())
                 self.step_scan(fs.scan, fs.record)
         if not datagrams and getattr(self.feed, "finished", False):
             # A recording ended: the scan being assembled (ASTERIX time windows) is complete.
             for fs in self.adapter.flush():
                 self.step_scan(fs.scan, fs.record)
+
+    def on_obstacle(self, report, *, record: bytes | None = None) -> dict:
+        """An obstacle appeared (the feed's ``obstacle`` message, or the operator's): the
+        brain blocks its cells and replans who crosses it; recorded, said, and shown.
+        Returns the brain's answer with sysids (``cells``, ``touched``, ``inside``)."""
+        if record is not None:
+            self.rec.scan(record)           # in feed.jsonl where it arrived; the journal skips the line
+            self.journal.skip_line()
+        out = self.brain.add_obstacle(report)
+        if self.journal_started:
+            self.journal.obstacle(report)
+        else:                               # before the first plan: journalled after its start
+            self._obstacles_before_start.append(report)
+        out = {"cells": out["cells"], "touched": [a + 1 for a in out["touched"]],
+               "inside": [a + 1 for a in out["inside"]]}
+        self.rec.event("obstacle", source=report.source, name=report.name, rect=[float(v) for v in report.rect_m],
+                       feed_t=report.t, **out)
+        self.say(f"obstacle ({report.source}{' ' + report.name if report.name else ''}): {out['cells']} cells blocked"
+                 + (f"; replanning {', '.join(f'v{s}' for s in out['touched'])}" if out["touched"] else "")
+                 + (f"; inside it now: {', '.join(f'v{s}' for s in out['inside'])}" if out["inside"] else ""))
+        if self.view is not None and out["cells"]:
+            self.view.obstacles_changed()
+        return out
 
     def step_scan(self, scan, record: bytes) -> None:
         self.rec.scan(record)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..brain import ObstacleReport
 from ..view.live import LiveView
 from ..view.protocol import FRAME_HZ
 from ..view.server import ViewServer
@@ -39,6 +40,7 @@ class StationView:
 
     def __init__(self, station, address: tuple[str, int], *, name: str = "", truth_path: Path | None = None) -> None:
         self.st = station
+        self.name = name
         self.view = LiveView(station.scenario, station.brain.grid, name=name, truth_path=truth_path)
         self.server = ViewServer(self.view, host=address[0], port=address[1]).start()
         self.desk = OperatorDesk(station.hub)
@@ -101,9 +103,33 @@ class StationView:
         return out
 
     # -- operator commands ---------------------------------------------------------------
+    def obstacles_changed(self) -> None:
+        """The brain's grid changed: every page gets the new obstacles."""
+        self.view.set_grid(self.st.scenario, self.st.brain.grid, name=self.name)
+        self.server.update_static()
+
+    def obstacle(self, command: dict, reply) -> None:
+        """The operator's no-fly rectangle: given to the brain at once, answered with what
+        it blocked and whom it replans."""
+        st = self.st
+        report = ObstacleReport(st.brain.t if st.brain.t is not None else 0.0, command["rect"], source="operator",
+                                name=command["id"])
+        out = st.on_obstacle(report)
+        results = {"cells": out["cells"], "touched": out["touched"], "inside": out["inside"]}
+        record = {"id": command["id"], "action": "obstacle", "sysids": out["touched"], "state": "done",
+                  "results": results, "rect": list(command["rect"]), "wall": round(time.time(), 3)}
+        st.rec.event("operator", **record)
+        self.view.record_command(record)
+        reply({"type": "ack", "id": command["id"], "action": "obstacle", "sysids": out["touched"],
+               "ok": out["cells"] > 0, "results": results,
+               "error": "" if out["cells"] > 0 else "no free cell of the grid is in that rectangle"})
+
     def commands(self) -> None:
         st = self.st
         for command, reply in self.view.take_commands():
+            if command["action"] == "obstacle":
+                self.obstacle(command, reply)
+                continue
             heard = sorted(s for s, v in st.hub.vehicles().items() if 1 <= s <= st.n and v.link_ok)
             cmd = self.desk.send(command, reply, heard=heard, wall=time.time())
             if cmd.action in RELEASING:

@@ -15,7 +15,8 @@ One JSON object per line (``brain.jsonl`` in the run folder), flushed as written
 ``{"k": "start", "t0": 0.0, "config": {...}, "aircraft": {"0": {...}}, "takeoff": {"1": 373.2}}``
     :class:`gcs.brain.BrainConfig` of the run, as a table; the flight parameters each
     vehicle reported before the first plan (``Brain.set_flight_params``, by agent index);
-    the aircraft on the ground then (``Brain.set_takeoff``).
+    the aircraft on the ground then (``Brain.set_takeoff``); ``obstacles`` (when any), the
+    operator's obstacles given before the first plan (as the ``obstacle`` record below).
 ``{"k": "aircraft", "a": 0, "p": {...}}``
     ``Brain.set_flight_params`` later in the run (a vehicle's parameters fetched again,
     e.g. after its link came back).
@@ -32,6 +33,8 @@ One JSON object per line (``brain.jsonl`` in the run folder), flushed as written
     ``Brain.on_control`` (``ok``: commandable).
 ``{"k": "takeoff", "a": 0, "m": 373.2}``
     ``Brain.set_takeoff`` (``m`` null: airborne).
+``{"k": "obstacle", "t": 30.0, "rect": [900.0, 500.0, 1000.0, 700.0], "src": "feed", "name": "o1"}``
+    ``Brain.add_obstacle`` (an obstacle that appeared: the feed's or the operator's).
 
 Floats are written with ``repr`` precision (``json`` does), so they read back bit for bit.
 A run killed mid-write leaves at most one partial last line, which readers skip.
@@ -45,7 +48,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..brain import Brain, BrainConfig, MissionOrder, ScanInput, VehicleState
+from ..brain import Brain, BrainConfig, MissionOrder, ObstacleReport, ScanInput, VehicleState
 from ..mavlink.flight_params import FlightParams
 from .jsonl import trim_partial_line
 
@@ -78,12 +81,16 @@ class JournalWriter:
         self._f.flush()
 
     def start(self, t0: float, config: BrainConfig, aircraft: dict | None = None,
-              takeoff: dict | None = None) -> None:
+              takeoff: dict | None = None, obstacles=()) -> None:
         """``aircraft``: agent -> FlightParams applied before the first plan; ``takeoff``:
-        agent -> takeoff run (m) of the aircraft on the ground at the first plan."""
-        self._write({"k": "start", "t0": float(t0), "config": dataclasses.asdict(config),
-                     "aircraft": {str(a): p.to_dict() for a, p in sorted((aircraft or {}).items())},
-                     "takeoff": {str(a): float(m) for a, m in sorted((takeoff or {}).items())}})
+        agent -> takeoff run (m) of the aircraft on the ground at the first plan;
+        ``obstacles``: the ObstacleReports given to the brain before it (the operator's)."""
+        rec = {"k": "start", "t0": float(t0), "config": dataclasses.asdict(config),
+               "aircraft": {str(a): p.to_dict() for a, p in sorted((aircraft or {}).items())},
+               "takeoff": {str(a): float(m) for a, m in sorted((takeoff or {}).items())}}
+        if obstacles:
+            rec["obstacles"] = [_obstacle_record(o) for o in obstacles]
+        self._write(rec)
 
     def aircraft(self, agent: int, params) -> None:
         self._write({"k": "aircraft", "a": int(agent), "p": params.to_dict()})
@@ -115,8 +122,22 @@ class JournalWriter:
         self._write({"k": "control", "a": int(agent), "ok": bool(commandable), "t": None if t is None else float(t),
                      "why": str(why)})
 
+    def obstacle(self, report) -> None:
+        """``Brain.add_obstacle(report)`` (a :class:`gcs.brain.ObstacleReport`)."""
+        self._write({"k": "obstacle", **_obstacle_record(report)})
+
     def close(self) -> None:
         self._f.close()
+
+
+def _obstacle_record(report) -> dict:
+    return {"t": float(report.t), "rect": [float(v) for v in report.rect_m], "src": report.source,
+            "name": report.name}
+
+
+def _obstacle(rec: dict) -> ObstacleReport:
+    return ObstacleReport(float(rec["t"]), rec["rect"], source=str(rec.get("src", "feed")),
+                          name=str(rec.get("name", "")))
 
 
 @dataclass
@@ -205,6 +226,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
                 brain.set_flight_params(int(a), _aircraft(table))
             for a, m in (rec.get("takeoff") or {}).items():
                 brain.set_takeoff(int(a), float(m))
+            for o in rec.get("obstacles") or ():
+                brain.add_obstacle(_obstacle(o))
             for o in brain.start(float(rec.get("t0", 0.0))):
                 last[o.agent] = o
             continue
@@ -241,6 +264,8 @@ def replay_journal(scenario, journal: Iterable[dict], feed_lines: list[bytes], *
             brain.on_control(int(rec["a"]), commandable=bool(rec["ok"]), t=rec.get("t"), why=str(rec.get("why", "")))
         elif k == "aircraft":
             brain.set_flight_params(int(rec["a"]), _aircraft(rec.get("p") or {}))
+        elif k == "obstacle":
+            brain.add_obstacle(_obstacle(rec))
     if brain is None:
         raise JournalError("journal has no start record")
     for j in range(decoded_upto + 1, len(feed_lines)):

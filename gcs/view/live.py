@@ -88,6 +88,10 @@ class LiveView:
         self.truth = TruthTail(truth_path) if truth_path is not None else None
         self.seq = 0
 
+    def set_grid(self, scenario, grid, *, name: str = "") -> None:
+        """The brain's grid changed (an obstacle appeared): the ``static`` message anew."""
+        self._static = static_message(scenario, grid, mode="live", name=name)
+
     # -- the server's thread -------------------------------------------------------------
     def static(self, *, commands: bool) -> dict:
         return dict(self._static, commands=bool(commands))

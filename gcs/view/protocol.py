@@ -64,9 +64,14 @@ when the token is the run's) and then frames.
 
 ``command``: ``{"type": "command", "id": "c1", "action": "hold" | "resume" | "rtl",
 "sysids": [2] | "all", "token": "..."}``. ``hold`` loiters where the vehicle is,
-``resume`` puts it back in its mission (AUTO), ``rtl`` returns it to launch. Refused
-(an ``ack`` with ``ok`` false and the reason, and counted) without the run's token, in a
-replay, for an unknown action or vehicle.
+``resume`` puts it back in its mission (AUTO), ``rtl`` returns it to launch.
+``{"type": "command", "id": "c2", "action": "obstacle", "rect": [x0, y0, x1, y1],
+"token": "..."}`` reports a no-fly rectangle (ENU m) that appeared: the brain blocks its
+cells and replans the agents whose paths cross it; the ``ack``'s ``results`` say
+``cells`` (newly blocked), ``touched`` and ``inside`` (sysids), and every page gets a new
+``static`` with the obstacles. Refused (an ``ack`` with ``ok`` false and the reason, and
+counted) without the run's token, in a replay, for an unknown action, vehicle or a bad
+rectangle.
 
 ``replay`` (replay only): ``{"type": "replay", "op": "play" | "pause" | "seek" | "speed",
 "t": 40.0, "speed": 4.0}``.

@@ -28,6 +28,7 @@ from __future__ import annotations
 import asyncio
 import hmac
 import json
+import math
 import secrets
 import threading
 import time
@@ -44,6 +45,14 @@ STATIC_DIR = Path(__file__).parent / "static"
 ASSETS = {"view.js": "text/javascript", "view.css": "text/css"}
 #: Largest message a page may send (commands are a few hundred bytes).
 MAX_MESSAGE_BYTES = 16 * 1024
+
+
+def _rect_ok(rect) -> bool:
+    if not (isinstance(rect, list) and len(rect) == 4):
+        return False
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in rect):
+        return False
+    return rect[0] < rect[2] and rect[1] < rect[3]
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -82,6 +91,7 @@ class _Client:
     ws: object
     playback: ClientPlayback | None
     ready: bool = False            # said hello: frames may go
+    commands: bool = False         # said hello with the run's token
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     lock: asyncio.Lock = field(default_factory=asyncio.Lock)
     seq: int = 0
@@ -314,8 +324,8 @@ class ViewServer:
             self.counters["bad_messages"] += 1
             return
         if kind == "hello":
-            authorised = self._token_ok(msg.get("token"))
-            await self._send(client, self.source.static(commands=authorised and self.source.mode == "live"))
+            client.commands = self._token_ok(msg.get("token")) and self.source.mode == "live"
+            await self._send(client, self.source.static(commands=client.commands))
             client.ready = True
             client.wake.set()
         elif kind == "command":
@@ -337,10 +347,13 @@ class ViewServer:
             error = "refused: no valid token (open the URL the ground station printed at start)"
         elif self.source.mode != "live":
             error = "refused: this is a replay; there is nothing to command"
-        elif action not in ACTIONS:
-            error = f"refused: unknown action {action!r} (one of {', '.join(ACTIONS)})"
-        elif not (sysids == "all" or (isinstance(sysids, list) and sysids
-                                      and all(isinstance(s, int) and not isinstance(s, bool) for s in sysids))):
+        elif action not in ACTIONS and action != "obstacle":
+            error = f"refused: unknown action {action!r} (one of {', '.join(ACTIONS)}, obstacle)"
+        elif action == "obstacle" and not _rect_ok(msg.get("rect")):
+            error = "refused: an obstacle needs rect [x0, y0, x1, y1] (ENU m, finite, x0 < x1, y0 < y1)"
+        elif action != "obstacle" and not (sysids == "all" or (
+                isinstance(sysids, list) and sysids
+                and all(isinstance(s, int) and not isinstance(s, bool) for s in sysids))):
             error = "refused: sysids must be \"all\" or a list of vehicle ids"
         if error:
             self.counters["refused_commands"] += 1
@@ -349,12 +362,31 @@ class ViewServer:
             return
         self.counters["commands"] += 1
         command = {"id": cid, "action": action, "sysids": sysids}
+        if action == "obstacle":
+            command = {"id": cid, "action": action, "sysids": "all", "rect": [float(v) for v in msg["rect"]]}
         try:
             self.source.submit_command(command, self._reply_to(client))
         except ValueError as exc:          # e.g. a vehicle the run does not know
             self.counters["refused_commands"] += 1
             await self._send(client, {"type": "ack", "id": cid, "action": action, "sysids": sysids, "ok": False,
                                       "results": {}, "error": f"refused: {exc}"})
+
+    def update_static(self) -> None:
+        """Send every page the source's ``static`` message again (the obstacles changed);
+        returns at once."""
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            return
+
+        async def resend() -> None:
+            for c in list(self._clients):
+                if c.ready:
+                    await self._send(c, self.source.static(commands=c.commands))
+
+        try:
+            loop.call_soon_threadsafe(lambda: asyncio.ensure_future(resend()))
+        except RuntimeError:
+            pass
 
     def _on_replay(self, pb: ClientPlayback, msg: dict) -> None:
         t0, t1 = self.source.span

@@ -1,8 +1,10 @@
 """Operator commands from the view in a live run (the simulator as a child process, the
 ground station in this process, a websocket client as the page; all on loopback): a held
 vehicle circles where it was, a resumed one goes on with its mission, one sent home flies
-home, as the simulator's truth shows; the brain sends a held vehicle nothing; commands
-without the token are refused; the token is in no file of the run folder."""
+home, as the simulator's truth shows; the brain sends a held vehicle nothing; a no-fly box
+drawn by the operator replans the one vehicle whose path crosses it, around it, and every
+page gets the new obstacles; commands without the token are refused; the token is in no
+file of the run folder."""
 
 from __future__ import annotations
 
@@ -46,7 +48,7 @@ async def _drive(said: _Said, plan: list[tuple[float, str, list[int]]], *, wall_
         await asyncio.sleep(0.1)
     url = next(w for w in said.text().split() if w.startswith("http://"))
     base, token = url.split("/#token=")
-    seen = {"acks": [], "states": [], "frames": 0, "refused": None}
+    seen = {"acks": [], "states": [], "frames": 0, "refused": None, "statics": []}
     async with aiohttp.ClientSession() as sess:
         async with sess.ws_connect(base + "/ws") as ws:
             await ws.send_json({"type": "hello", "token": token})
@@ -66,6 +68,9 @@ async def _drive(said: _Said, plan: list[tuple[float, str, list[int]]], *, wall_
                     else:
                         seen["acks"].append(d)
                     continue
+                if d["type"] == "static":
+                    seen["statics"].append(d)
+                    continue
                 if d["type"] != "frame" or d["t"] is None:
                     continue
                 seen["frames"] += 1
@@ -75,11 +80,16 @@ async def _drive(said: _Said, plan: list[tuple[float, str, list[int]]], *, wall_
                                         "token": token[:-1]})
                     sent_bad = True
                 while todo and d["t"] >= todo[0][0]:
-                    t, action, sysids = todo.pop(0)
+                    t, action, what = todo.pop(0)
+                    extra = {"rect": what} if action == "obstacle" else {"sysids": what}
                     await ws.send_json({"type": "command", "id": f"{action}-{t:g}", "action": action,
-                                        "sysids": sysids, "token": token})
+                                        "token": token, **extra})
     seen["token"] = token
     return seen
+
+
+def missions_of(events, sysid):
+    return [e for e in events if e["kind"] == "mission" and e["sysid"] == sysid]
 
 
 @pytest.mark.slow
@@ -92,7 +102,9 @@ def test_hold_resume_and_rtl_from_the_view_are_flown(write_scenario, tmp_path):
     demo = threading.Thread(target=lambda: result.setdefault("rc", run_demo(
         path, speedup=8.0, out=out, duration_s=80.0, out_stream=said, view=("127.0.0.1", 0))), daemon=True)
     demo.start()
-    plan = [(15.0, "hold", [1]), (20.0, "rtl", [2]), (40.0, "resume", [1])]
+    # A no-fly box across vehicle 3's line (y = 900) well ahead of it, at 25 s.
+    box = [1300.0, 800.0, 1450.0, 1000.0]
+    plan = [(15.0, "hold", [1]), (20.0, "rtl", [2]), (25.0, "obstacle", box), (40.0, "resume", [1])]
     seen = asyncio.run(_drive(said, plan, wall_s=90.0))
     demo.join(60.0)
     assert not demo.is_alive(), said.text()[-2000:]
@@ -100,8 +112,14 @@ def test_hold_resume_and_rtl_from_the_view_are_flown(write_scenario, tmp_path):
 
     # Every command accepted by its vehicle; the one without the token refused.
     acks = {a["action"]: a for a in seen["acks"]}
-    assert set(acks) == {"hold", "rtl", "resume"}, (seen["acks"], text[-2000:])
-    assert all(a["ok"] and a["results"] == {str(a["sysids"][0]): "ok"} for a in acks.values()), acks
+    assert set(acks) == {"hold", "rtl", "resume", "obstacle"}, (seen["acks"], text[-2000:])
+    assert all(a["ok"] and a["results"] == {str(a["sysids"][0]): "ok"} for k, a in acks.items() if k != "obstacle"), \
+        acks
+    # The obstacle: 3 x 4 cells of 50 m blocked, vehicle 3 replanned, every page told.
+    ob = acks["obstacle"]
+    assert ob["ok"] and ob["results"]["cells"] == 12 and ob["results"]["touched"] == [3], ob
+    assert len(seen["statics"]) >= 2
+    assert len(seen["statics"][-1]["obstacles"]) > len(seen["statics"][0]["obstacles"])
     assert seen["refused"] is not None and seen["refused"]["ok"] is False and "token" in seen["refused"]["error"]
 
     # The page saw the states: held, then flying again after the resume; returning.
@@ -112,8 +130,22 @@ def test_hold_resume_and_rtl_from_the_view_are_flown(write_scenario, tmp_path):
 
     events = read_jsonl(out / "events.jsonl")
     ops = [e for e in events if e["kind"] == "operator"]
-    assert [(e["action"], e["sysids"], e["results"]) for e in ops] == [
-        ("hold", [1], {"1": "ok"}), ("rtl", [2], {"2": "ok"}), ("resume", [1], {"1": "ok"})]
+    assert [(e["action"], e["sysids"]) for e in ops] == [("hold", [1]), ("rtl", [2]), ("obstacle", [3]),
+                                                        ("resume", [1])]
+    assert [e["results"] for e in ops if e["action"] != "obstacle"] == [{"1": "ok"}, {"2": "ok"}, {"1": "ok"}]
+    obst = [e for e in events if e["kind"] == "obstacle"]
+    assert len(obst) == 1 and obst[0]["source"] == "operator" and obst[0]["touched"] == [3]
+    t_box = obst[0]["feed_t"]
+    after = [e for e in missions_of(events, 3) if e["t"] >= t_box]
+    assert after and after[0]["t"] <= t_box + 5.0 + 1.0, "vehicle 3 not replanned within one replan period"
+    from planner.grid import OccupancyGrid
+    from planner.waypoints import segment_clear
+
+    blocked = np.zeros((24, 40), bool)
+    blocked[16:20, 26:29] = True
+    only = OccupancyGrid.from_array(blocked, cell_m=50.0)
+    wps = np.array(after[0]["waypoints"])
+    assert all(segment_clear(only, wps[k], wps[k + 1]) for k in range(len(wps) - 1)), wps
     control = [e for e in events if e["kind"] == "control"]
     t_hold = next(e["feed_t"] for e in control if e["sysid"] == 1 and not e["commandable"])
     t_back = next(e["feed_t"] for e in control if e["sysid"] == 1 and e["commandable"])

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.brain.trackers import TrackerPair
-from gcs.feeds import FeedValidator, JsonFeedAdapter, make_adapter, recorded_chunks
+from gcs.feeds import FeedScan, FeedValidator, JsonFeedAdapter, make_adapter, recorded_chunks
 from gcs.runfolder import JournalError, read_jsonl, replay_journal, track_line
 from gcs.scenario import load_scenario
 
@@ -46,6 +46,8 @@ def track_recording(scenario_path: Path, data: bytes, *, feed_name: str, feed_fo
     with _output(out) as f:
         for chunk in chunks + [None]:
             for fs in (adapter.accept(chunk) if chunk is not None else adapter.flush()):
+                if not isinstance(fs, FeedScan):
+                    continue        # an obstacle report: tracking needs the scans only
                 scan = fs.scan
                 agents, targets = pair.step(scan.t, scan.detections, polar=scan.polar)
                 f.write(json.dumps(track_line(scan.t, agents, targets)) + "\n")
@@ -60,8 +62,9 @@ def _track_journal(scenario, data: bytes, journal: Path, out: Path | None) -> in
     reader = JsonFeedAdapter(FeedValidator(frame=scenario.mission.area.origin))
 
     def decode(line):
+        # An obstacle line goes through the validator (its order state) but is no scan.
         got = reader.accept(line)
-        return got[0].scan if got else None
+        return got[0].scan if got and isinstance(got[0], FeedScan) else None
 
     try:
         # Bytes, split as the live run wrote them (str.splitlines would also split on U+2028).

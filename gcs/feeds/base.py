@@ -86,7 +86,7 @@ class FeedAdapter(ABC):
         """Refusals by reason."""
 
     @abstractmethod
-    def accept(self, data: bytes | str) -> list[FeedScan]:
+    def accept(self, data: bytes | str) -> list[FeedScan | FeedObstacle]:
         """The scans ``data`` completes (often none or one); never raises on bad input."""
 
     def flush(self) -> list[FeedScan]:

@@ -77,12 +77,19 @@ class ControlWatch:
         if severity <= WARNING:
             self._texts.setdefault(sysid, deque(maxlen=4)).append((now, int(severity), str(text)))
 
-    def operator_release(self, sysid: int, now: float) -> None:
-        """The operator took ``sysid`` off its mission (hold, RTL): released without a
-        change of its own to report; it comes back, as any released vehicle, once heard
-        flying its mission after ``now``."""
+    def operator_release(self, sysid: int) -> None:
+        """The operator is taking ``sysid`` off its mission (hold, RTL): released without a
+        change of its own to report. Until the command is answered (:meth:`operator_answered`)
+        its heartbeats still say AUTO and must not bring it back."""
         self._flying.pop(sysid, None)
-        self._released[sysid] = now
+        self._released[sysid] = float("inf")
+
+    def operator_answered(self, sysid: int, now: float) -> None:
+        """The operator's command to ``sysid`` was answered (accepted or not): from now on
+        it comes back, as any released vehicle, once heard flying its mission (a refused
+        hold leaves it in AUTO, so it comes back at once)."""
+        if self._released.get(sysid) == float("inf"):
+            self._released[sysid] = now
 
     def forget(self, sysid: int) -> None:
         """Start over for ``sysid`` (it rebooted and is to be started again)."""

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..feeds import FeedAdapter, FeedValidator, JsonFeedAdapter
+from ..feeds import FeedAdapter, FeedScan, FeedValidator, JsonFeedAdapter
 from ..runfolder import JOURNAL_NAME, JournalError, Replay, read_jsonl, replay_journal, trim_partial_line
 
 __all__ = ["rebuild_brain"]
@@ -46,7 +46,9 @@ def rebuild_brain(scenario, out: Path, adapter: FeedAdapter) -> Replay:
 
     def first_scan(line: bytes):
         got = reader.accept(line)
-        return got[0].scan if got else None
+        # An obstacle line went through the validator (its seq counts) but is not a scan:
+        # the journal's own obstacle record gives it to the brain.
+        return next((fs.scan for fs in got if isinstance(fs, FeedScan)), None)
 
     rebuilt = replay_journal(scenario, read_jsonl(path), lines, decode=first_scan,
                              rng_factory=lambda: np.random.default_rng(seed))

@@ -138,6 +138,9 @@ class StationView:
             self.view.record_command(cmd.record("pending"))
             st.say(f"operator: {cmd.action} {', '.join(f'v{s}' for s in cmd.sysids) or '(no vehicle heard)'}")
         for cmd in self.desk.done():
+            if cmd.action in RELEASING:
+                for sysid in cmd.sysids:
+                    st.control.operator_answered(sysid, time.monotonic())
             record = cmd.record("done")
             st.rec.event("operator", **record)
             self.view.record_command(record)
@@ -156,7 +159,7 @@ class StationView:
         self.by_operator[sysid] = action
         if sysid in st.released and st.released[sysid] == why:
             return
-        st.control.operator_release(sysid, time.monotonic())
+        st.control.operator_release(sysid)
         st.brain.on_control(agent, commandable=False, why=why)
         if st.journal_started:
             st.journal.control(agent, commandable=False, t=st.brain.t, why=why)

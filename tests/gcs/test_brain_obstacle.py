@@ -125,3 +125,42 @@ def _last(orders):
     for o in orders:
         out[o.agent] = o
     return list(out.values())
+
+
+def test_resume_rebuilds_a_run_whose_feed_carried_an_obstacle(write_scenario, tmp_path):
+    """feed.jsonl holds an obstacle line among the scans; the live run skipped it in the
+    journal and journalled the obstacle: --resume rebuilds the same grid and orders."""
+    import feedwire
+    from gcs.feeds import FeedValidator, JsonFeedAdapter
+    from gcs.live.resume import rebuild_brain
+
+    brain = make_brain(write_scenario)
+    out = tmp_path / "run"
+    out.mkdir()
+    journal = JournalWriter(out / "brain.jsonl")
+    journal.start(0.0, brain.config)
+    brain.start(0.0)
+    lines, seq = [], 0
+    for k in range(1, 10):
+        t = float(k)
+        if k == 4:
+            line = feedwire.encode_obstacle(sensor="s", seq=seq, t=3.5, rect=RECT.tolist(), id="o1")
+            seq += 1
+            lines.append(line)
+            journal.skip_line()
+            rep = ObstacleReport(3.5, RECT, source="feed", name="o1")
+            brain.add_obstacle(rep)
+            journal.obstacle(rep)
+        xy = np.vstack([agents_at(t), TARGETS])
+        lines.append(feedwire.encode_scan(sensor="s", seq=seq, t=t, detections=xy)[0])
+        seq += 1
+        step(brain, t, journal)
+    journal.close()
+    (out / "feed.jsonl").write_bytes(b"\n".join(lines) + b"\n")
+    adapter = JsonFeedAdapter(FeedValidator(frame=brain.scenario.mission.area.origin))
+    rebuilt = rebuild_brain(brain.scenario, out, adapter)
+    assert rebuilt.scans == 9
+    assert np.array_equal(rebuilt.brain.grid.blocked, brain.grid.blocked)
+    assert [o.name for o in rebuilt.brain.obstacles] == ["o1"]
+    assert {a: o.waypoints.tolist() for a, o in rebuilt.last_orders.items()} == \
+        {o.agent: o.waypoints.tolist() for o in _last(brain.orders)}

@@ -60,3 +60,26 @@ def test_stale_heartbeats_links_down_and_skipped_vehicles_change_nothing():
     assert w.update({1: V("LOITER", last_heartbeat=9.0)}, 9.0) == []
     [c] = w.update({1: V("AUTO", last_heartbeat=10.0)}, 10.0) or [None]
     assert c is None, "a vehicle seen on its mission for the first time is no change"
+
+
+def test_an_operator_hold_is_not_undone_by_heartbeats_sent_before_it_took_effect():
+    w = ControlWatch()
+    w.update({3: V("AUTO", last_heartbeat=1.0)}, 1.0)
+    w.operator_release(3)
+    assert w.released(3)
+    # Still AUTO while the command is on its way (a loaded link: seconds): nothing changes.
+    assert w.update({3: V("AUTO", last_heartbeat=2.0)}, 2.0) == []
+    assert w.update({3: V("AUTO", last_heartbeat=3.0)}, 3.0) == []
+    w.operator_answered(3, 3.5)
+    assert w.update({3: V("LOITER", last_heartbeat=4.0)}, 4.0) == []     # the hold, not a change of its own
+    [back] = w.update({3: V("AUTO", last_heartbeat=6.0)}, 6.0)          # resumed
+    assert back.commandable and back.why == "back in AUTO"
+
+
+def test_a_refused_operator_hold_comes_back_at_once():
+    w = ControlWatch()
+    w.update({3: V("AUTO", last_heartbeat=1.0)}, 1.0)
+    w.operator_release(3)
+    w.operator_answered(3, 2.0)
+    [back] = w.update({3: V("AUTO", last_heartbeat=2.5)}, 2.5)
+    assert back.commandable

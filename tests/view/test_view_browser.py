@@ -3,8 +3,9 @@
 With a demo flying (the simulator as a child process, the ground station in this process):
 the page shows as many vehicles and tracks as the server's frames hold, its vehicles where
 the tlogs put them at that frame's instant, no request leaves 127.0.0.1, it reconnects
-after a reload and after its websocket is dropped, a command from the page is answered,
-and one without the token and one from another origin are refused. Over the demo's run
+after a reload and after its websocket is dropped, a command from the page (hold, resume,
+a no-fly box drawn on the map) is answered, and one without the token and one from
+another origin are refused. Over the demo's run
 folder, the replay gives the same frames twice. Under the issue's load (50 vehicles, 100
 tracks, 60 detections) the page keeps 20 frames per second.
 
@@ -119,8 +120,8 @@ def test_live_page_shows_the_run_and_takes_commands(demo_run, browser):
     assert _data(page)["mode"] == "live" and _data(page)["commands"] == "1"
 
     # The counts shown are the frame's; the vehicles are where their tlogs put them then.
-    f = _last_frame(page)
-    d = _data(page)
+    both = page.evaluate("({f: window.swarmView.lastFrame, d: Object.assign({}, document.body.dataset)})")
+    f, d = both["f"], both["d"]     # read together: a frame may arrive between two reads
     assert int(d["vehicles"]) == len([v for v in f["vehicles"] if v["x"] is not None]) == 4
     assert int(d["targets"]) == len(f["targets"]) >= 1
     assert int(d["agent-tracks"] if "agent-tracks" in d else d["agentTracks"]) == len(f["agent_tracks"])
@@ -147,6 +148,22 @@ def test_live_page_shows_the_run_and_takes_commands(demo_run, browser):
     _wait(page, "(document.body.dataset.lastAck || '').includes('\"resume\"')", 20)
     assert json.loads(_data(page)["lastAck"])["ok"] is True
     _wait(page, "window.swarmView.lastFrame.vehicles[1].state === 'flying'", 20)
+
+    # A no-fly box drawn on the map: sent, answered with the cells it blocked, and the
+    # page's obstacles grow with the new static.
+    n_obstacles = page.evaluate("window.swarmView.staticMsg.obstacles.length")
+    page.click("#nofly")
+    box = page.locator("#map").bounding_box()
+    cx, cy = box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.5
+    page.mouse.move(cx - 30, cy - 30)
+    page.mouse.down()
+    page.mouse.move(cx + 30, cy + 30, steps=5)
+    page.mouse.up()
+    page.click("#nofly-send")
+    _wait(page, "(document.body.dataset.lastAck || '').includes('\"obstacle\"')", 20)
+    ack = json.loads(_data(page)["lastAck"])
+    assert ack["ok"] is True and ack["results"]["cells"] > 0, ack
+    _wait(page, f"window.swarmView.staticMsg.obstacles.length > {n_obstacles}", 10)
 
     # Reload: the page connects again and frames go on.
     seq = _last_frame(page)["seq"]

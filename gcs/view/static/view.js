@@ -26,6 +26,10 @@
   const COLOUR_LOST = "#d32f2f";
   const COLOUR_TARGET = "#111111";
   const COLOUR_AGENT_TRACK = "#7b3fa0";
+  const COLOUR_NOFLY = "#d32f2f";
+  // A no-fly box smaller than this either way is a click, not a box: the brain's cells
+  // are tens of metres, so nothing smaller would block anything on purpose.
+  const NOFLY_MIN_M = 5;
   const FALLBACK_COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
                             "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
   const LAYERS = ["truth", "detections", "targets", "agent-tracks", "missions", "trails"];
@@ -112,6 +116,10 @@
     logKey: "",
     replansKey: "",
     cmdUiKey: "",
+    // the no-fly tool: mode "" (off), "draw" (a drag draws a box) or "confirm" (a box drawn,
+    // waiting for Send); start is the drag's first world point while the button is down
+    nofly: { mode: "", start: null, rect: null, hint: "" },
+    noflySent: null,             // {id, rect, acked, staticSeen}: the last box sent, outlined faintly
     // table
     rows: new Map(),             // sysid -> row record
     rowOrderKey: "",
@@ -181,6 +189,7 @@
       S.ws = null;
       S.connected = false;
       abandonPendingCommands();
+      S.noflySent = null;          // the static after the reconnect shows whether it got there
       onConnectionChange();
       scheduleReconnect();
     };
@@ -245,6 +254,7 @@
       if (o && num(o.sysid) !== null) S.colours.set(o.sysid, safeColour(o.colour, o.sysid));
     }
     S.obstaclePath = buildObstaclePath(arr(msg.obstacles));
+    noflyStaticSeen();
     const a = areaOf();
     S.ellipseCapM = a ? Math.max(150, 0.12 * Math.hypot(a.xmax - a.xmin, a.ymax - a.ymin)) : 500;
     // A new area (another mission) re-fits unless the operator has moved the view.
@@ -287,6 +297,7 @@
     e.acked = Date.now() / 1000;
     if (msg.sysids !== undefined && msg.sysids !== null) e.ackSysids = msg.sysids;
     markRows(e);
+    noflyAcked(e);
     S.domDirty = true;
   }
 
@@ -377,6 +388,11 @@
     return [(sx - v.ox) / v.scale, (v.oy - sy) / v.scale];
   }
 
+  function toScreen(x, y) {
+    const v = S.view;
+    return [v.ox + x * v.scale, v.oy - y * v.scale];
+  }
+
   function zoomAt(sx, sy, factor) {
     const v = S.view;
     const scale = Math.max(MIN_SCALE, Math.min(MAX_SCALE, v.scale * factor));
@@ -408,19 +424,31 @@
     S.dirty = true;
   }
 
+  // The world point (m) under a pointer event.
+  function eventWorld(ev) {
+    const r = canvas.getBoundingClientRect();
+    return toWorld(ev.clientX - r.left, ev.clientY - r.top);
+  }
+
   function setupMapInput() {
-    let drag = null;
+    let drag = null;               // {id, x, y, box}: box is true when it draws a no-fly box
     canvas.addEventListener("pointerdown", (ev) => {
       if (ev.button !== 0) return;
-      drag = { id: ev.pointerId, x: ev.clientX, y: ev.clientY };
+      // In the no-fly tool a drag draws the box; otherwise it pans.
+      const box = S.nofly.mode !== "";
+      drag = { id: ev.pointerId, x: ev.clientX, y: ev.clientY, box };
       canvas.setPointerCapture(ev.pointerId);
-      canvas.classList.add("dragging");
+      if (box) noflyDragStart(eventWorld(ev));
+      else canvas.classList.add("dragging");
     });
     canvas.addEventListener("pointermove", (ev) => {
-      const r = canvas.getBoundingClientRect();
-      const [wx, wy] = toWorld(ev.clientX - r.left, ev.clientY - r.top);
+      const [wx, wy] = eventWorld(ev);
       $("cursor").textContent = "E " + wx.toFixed(0) + " m   N " + wy.toFixed(0) + " m";
       if (!drag || drag.id !== ev.pointerId) return;
+      if (drag.box) {
+        noflyDragMove([wx, wy]);
+        return;
+      }
       S.view.ox += ev.clientX - drag.x;
       S.view.oy += ev.clientY - drag.y;
       drag.x = ev.clientX; drag.y = ev.clientY;
@@ -428,7 +456,11 @@
       S.dirty = true;
     });
     const endDrag = (ev) => {
-      if (drag && drag.id === ev.pointerId) drag = null;
+      if (drag && drag.id === ev.pointerId) {
+        // A cancelled pointer (the browser took it) drew nothing the operator meant.
+        if (drag.box) noflyDragEnd(ev.type === "pointerup" ? eventWorld(ev) : null);
+        drag = null;
+      }
       canvas.classList.remove("dragging");
     };
     canvas.addEventListener("pointerup", endDrag);
@@ -470,6 +502,7 @@
       if (L.truth && obj(f.truth)) drawTruth(f.truth);
       drawVehicles(f);
     }
+    drawNofly();                     // above everything on the map: it is what the operator is doing
     drawScaleBar();
     drawNorthArrow();
     if (!S.staticMsg && !f) drawCentreText("waiting for the ground station\u2026");
@@ -830,6 +863,48 @@
     ctx.strokeText(text, x, y);
     ctx.fillStyle = colour;
     ctx.fillText(text, x, y);
+  }
+
+  // A world rectangle [x0, y0, x1, y1] as a screen path (x0 < x1, y0 < y1).
+  function traceBox(r) {
+    const [sx0, sy0] = toScreen(r[0], r[3]);        // north-west corner: the screen's top left
+    const [sx1, sy1] = toScreen(r[2], r[1]);
+    ctx.rect(sx0, sy0, sx1 - sx0, sy1 - sy0);
+  }
+
+  // The box being drawn or confirmed (dashed red on a translucent fill, with its size),
+  // and the last one sent, faint, until the static that carries it as obstacles arrives.
+  function drawNofly() {
+    const sent = S.noflySent ? S.noflySent.rect : null;
+    ctx.strokeStyle = COLOUR_NOFLY;
+    if (sent) {
+      ctx.globalAlpha = 0.5;
+      ctx.lineWidth = 1.5;
+      ctx.setLineDash([3, 4]);
+      ctx.beginPath();
+      traceBox(sent);
+      ctx.stroke();
+    }
+    const r = S.nofly.mode ? S.nofly.rect : null;
+    if (r) {
+      ctx.beginPath();
+      traceBox(r);
+      ctx.globalAlpha = 0.14;
+      ctx.fillStyle = COLOUR_NOFLY;
+      ctx.fill();
+      ctx.globalAlpha = 1;
+      ctx.lineWidth = 2;
+      ctx.setLineDash([6, 4]);
+      ctx.stroke();
+      const [sx, sy] = toScreen(r[0], r[3]);
+      ctx.font = "600 11px " + FONT;
+      ctx.textAlign = "left";
+      ctx.textBaseline = "bottom";
+      haloText(sizeText(r), sx + 2, sy - 3, COLOUR_NOFLY);
+    }
+    ctx.globalAlpha = 1;
+    ctx.setLineDash([]);
+    ctx.lineWidth = 1;
   }
 
   // The largest 1, 2 or 5 times a power of ten not longer than maxM.
@@ -1216,6 +1291,7 @@
       b.title = reason || "all vehicles: " + titles[b.dataset.action];
     }
     for (const row of S.rows.values()) applyCommandUi(row);
+    updateNoflyUi();
     const note = $("cmd-note");
     // Say why once in the panel too: a disabled button's tooltip is easy to miss.
     const showNote = reason !== "" && !!S.staticMsg;
@@ -1229,12 +1305,19 @@
   }
 
   function sendCommand(action, sysids) {
+    return issueCommand(action, { sysids });
+  }
+
+  // Send one command (fields: what the action needs, sysids or rect) and log it as
+  // pending; returns its id, or null when commands are off.
+  function issueCommand(action, fields) {
     if (commandBlockReason() !== "") return null;
     S.cmdSeq += 1;
     const id = "c" + S.cmdSeq;
-    const e = { id, action, sysids, state: "pending", sent: Date.now() / 1000, results: null, error: "" };
+    const e = { id, action, sysids: fields.sysids === undefined ? null : fields.sysids,
+                rect: fields.rect || null, state: "pending", sent: Date.now() / 1000, results: null, error: "" };
     rememberCommand(e);
-    if (!send({ type: "command", id, action, sysids, token: S.token })) {
+    if (!send(Object.assign({ type: "command", id, action }, fields, { token: S.token }))) {
       e.state = "error";
       e.error = "not connected";
     }
@@ -1255,6 +1338,9 @@
 
   // One command's state on each of its rows: pending, ok, or the error.
   function markRows(e) {
+    // A no-fly box is no vehicle's command: its row state would hide their last real one
+    // (the log says whom it replans).
+    if (e.action === "obstacle") return;
     for (const sid of commandSysids(e)) {
       let text, cls, title;
       if (e.state === "pending") {
@@ -1308,6 +1394,9 @@
       const a = e.sysids.slice().sort().join(","), b = r.sysids.slice().sort().join(",");
       if (a !== b) return false;
     }
+    // An obstacle's sysids are whom it replanned, known only after: its box must agree.
+    const rr = noflyRect(r.rect);
+    if (e.rect && rr && rr.join(",") !== e.rect.join(",")) return false;
     return true;
   }
 
@@ -1327,6 +1416,35 @@
     return !r || Object.values(r).every((x) => x === "ok");
   }
 
+  // An obstacle's results are counts and sysids, not one answer per vehicle: it did
+  // something when it blocked a cell (the server says ok on the same rule).
+  function resultsOk(action, results) {
+    if (action !== "obstacle") return allResultsOk(results);
+    const r = obj(results);
+    return !!r && num(r.cells) !== null && r.cells > 0;
+  }
+
+  // "12 cells, replanning v3" (and who is inside it already), or "" without results.
+  function obstacleResultsText(results) {
+    const r = obj(results);
+    if (!r || num(r.cells) === null) return "";
+    const ids = (a) => arr(a).map((x) => "v" + str(x)).join(",");
+    const touched = arr(r.touched), inside = arr(r.inside);
+    return r.cells + (r.cells === 1 ? " cell" : " cells") +
+      (touched.length ? ", replanning " + ids(touched) : ", no replan") +
+      (inside.length ? ", inside it: " + ids(inside) : "");
+  }
+
+  function resultsTextOf(action, results) {
+    return action === "obstacle" ? obstacleResultsText(results) : resultsText(results);
+  }
+
+  // A log entry's "what": the action and its vehicles, or the box it reported.
+  function commandWhat(action, sysids, rect) {
+    if (action === "obstacle") return "no-fly " + (rect ? boxText(rect) : "box");
+    return action + " " + sysidsText(sysids);
+  }
+
   // A command whose ack was lost (the socket dropped) is settled by the server's record.
   function settleFromRecords(f) {
     const recs = arr(f && f.commands).filter(obj);
@@ -1334,7 +1452,7 @@
       const e = S.cmds.get(id), r = recs[i];
       if ((e.state === "pending" || e.state === "unknown") && r.state === "done") {
         e.results = obj(r.results);
-        e.state = allResultsOk(e.results) ? "ok" : "error";
+        e.state = resultsOk(e.action, e.results) ? "ok" : "error";
         e.error = e.state === "ok" ? "" : "failed (from the server's record)";
         markRows(e);
       }
@@ -1350,10 +1468,11 @@
     recs.forEach((r, i) => {
       if (claimedIdx.has(i)) return;          // shown as our own entry below
       const res = obj(r.results);
+      const action = str(r.action);
       items.push({
-        when: num(r.wall), what: str(r.action) + " " + sysidsText(r.sysids),
-        state: r.state === "done" ? (allResultsOk(res) ? "ok" : "error") : r.state === "pending" ? "pending" : "error",
-        text: r.state === "done" ? (resultsText(res) || "done") : str(r.state || "?"),
+        when: num(r.wall), what: commandWhat(action, r.sysids, noflyRect(r.rect)),
+        state: r.state === "done" ? (resultsOk(action, res) ? "ok" : "error") : r.state === "pending" ? "pending" : "error",
+        text: r.state === "done" ? (resultsTextOf(action, res) || "done") : str(r.state || "?"),
         src: "server record",
       });
     });
@@ -1367,13 +1486,13 @@
     if (e.state === "pending") {
       text = "pending";
     } else if (e.state === "ok") {
-      text = resultsText(e.results) || "ok";
+      text = resultsTextOf(e.action, e.results) || "ok";
     } else {
-      const rt = resultsText(e.results);
+      const rt = resultsTextOf(e.action, e.results);
       text = (e.error || "failed") + (rt ? " (" + rt + ")" : "");
     }
     return {
-      when: e.sent, what: e.action + " " + sysidsText(e.sysids),
+      when: e.sent, what: commandWhat(e.action, e.sysids, e.rect),
       state: e.state, text, src: e.id,
     };
   }
@@ -1396,6 +1515,161 @@
         span("st-" + it.state, it.text), span("src", it.src));
       ol.appendChild(li);
     }
+  }
+
+  // ---------------------------------------------------------------- no-fly box
+
+  // [x0, y0, x1, y1] ordered (x0 < x1, y0 < y1) and rounded to 0.1 m, or null. The
+  // brain's cells are tens of metres: more digits would claim more than a drag can mean.
+  function noflyRect(r) {
+    if (!Array.isArray(r) || r.length !== 4) return null;
+    const v = r.map(num);
+    if (v.some((x) => x === null)) return null;
+    const round = (x) => Math.round(x * 10) / 10 + 0;   // + 0: no -0 in the message
+    const out = [round(Math.min(v[0], v[2])), round(Math.min(v[1], v[3])),
+                 round(Math.max(v[0], v[2])), round(Math.max(v[1], v[3]))];
+    return out[0] < out[2] && out[1] < out[3] ? out : null;
+  }
+
+  function sizeText(r) {
+    return (r[2] - r[0]).toFixed(0) + " x " + (r[3] - r[1]).toFixed(0) + " m";
+  }
+
+  // "150 x 200 m at (1375, 900)": the size, and where its centre is.
+  function boxText(r) {
+    return sizeText(r) + " at (" + ((r[0] + r[2]) / 2).toFixed(0) + ", " + ((r[1] + r[3]) / 2).toFixed(0) + ")";
+  }
+
+  function emptyNofly(hint) {
+    return { mode: "", start: null, rect: null, hint: hint || "" };
+  }
+
+  function enterNofly() {
+    if (commandBlockReason() !== "") return;
+    S.nofly = emptyNofly();
+    S.nofly.mode = "draw";
+    updateNoflyUi();
+    S.dirty = true;
+  }
+
+  function cancelNofly() {
+    S.nofly = emptyNofly();
+    updateNoflyUi();
+    S.dirty = true;
+  }
+
+  // A new drag starts a new box, also over one waiting for Send: "not quite, again".
+  function noflyDragStart(w) {
+    S.nofly.mode = "draw";
+    S.nofly.start = w;
+    S.nofly.rect = null;
+    S.nofly.hint = "";
+    updateNoflyUi();
+    S.dirty = true;
+  }
+
+  function noflyDragMove(w) {
+    const a = S.nofly.start;
+    if (!a) return;                   // cancelled (Esc) while the button was still down
+    S.nofly.rect = [Math.min(a[0], w[0]), Math.min(a[1], w[1]), Math.max(a[0], w[0]), Math.max(a[1], w[1])];
+    S.dirty = true;
+  }
+
+  // w: where the button came up, or null when the drag was cancelled.
+  function noflyDragEnd(w) {
+    if (!S.nofly.start) return;
+    if (w) noflyDragMove(w);
+    S.nofly.start = null;
+    const r = w ? noflyRect(S.nofly.rect) : null;
+    if (r && r[2] - r[0] >= NOFLY_MIN_M && r[3] - r[1] >= NOFLY_MIN_M) {
+      S.nofly.rect = r;
+      S.nofly.mode = "confirm";
+    } else {
+      // A click or a sliver: stay in draw mode and say what is wanted.
+      S.nofly.rect = null;
+      S.nofly.hint = w ? "Too small: drag a box at least " + NOFLY_MIN_M + " m each way (Esc cancels)" : "";
+    }
+    updateNoflyUi();
+    S.dirty = true;
+  }
+
+  function sendNofly() {
+    if (S.nofly.mode !== "confirm" || !S.nofly.rect) return;
+    if (reportObstacle(S.nofly.rect) === null) return;   // commands off: Send's tooltip says why
+    cancelNofly();
+  }
+
+  // The obstacle command for a box [x0, y0, x1, y1] (ENU m), through the same path as every
+  // other command; returns its id, or null (commands off, or not a box).
+  function reportObstacle(rect) {
+    const r = noflyRect(rect);
+    if (!r) return null;
+    const id = issueCommand("obstacle", { rect: r });
+    const e = id === null ? null : S.cmds.get(id);
+    if (e && e.state === "pending") {
+      S.noflySent = { id, rect: r, acked: false, staticSeen: false };
+      S.dirty = true;
+    }
+    return id;
+  }
+
+  // The faint outline of the box sent goes when both its ack (ok) and a new static are in:
+  // the server may send them in either order, and only the static has the new obstacles.
+  function noflyAcked(e) {
+    const sent = S.noflySent;
+    if (!sent || sent.id !== e.id) return;
+    sent.acked = true;
+    // Refused, or nothing blocked: no static will come for it.
+    if (e.state !== "ok" || sent.staticSeen) S.noflySent = null;
+    S.dirty = true;
+  }
+
+  function noflyStaticSeen() {
+    const sent = S.noflySent;
+    if (!sent) return;
+    sent.staticSeen = true;
+    if (sent.acked) S.noflySent = null;
+  }
+
+  function updateNoflyUi() {
+    const reason = commandBlockReason();
+    // Commands gone (disconnected, no token, a replay) while only drawing: nothing is lost
+    // by leaving. A box waiting for Send stays, with Send off until they are back.
+    if (reason !== "" && S.nofly.mode === "draw") { S.nofly = emptyNofly(); S.dirty = true; }
+    const mode = S.nofly.mode;
+    const btn = $("nofly");
+    btn.disabled = reason !== "";
+    btn.classList.toggle("active", mode !== "");
+    btn.setAttribute("aria-pressed", mode ? "true" : "false");
+    btn.title = reason ? "No-fly box: " + reason
+      : mode ? "drawing a no-fly box: press again or Esc to cancel"
+      : "report a no-fly box (an obstacle that appeared): drag it on the map, then confirm";
+    canvas.classList.toggle("nofly-draw", mode !== "");
+    $("nofly-bar").hidden = mode === "";
+    const r = mode === "confirm" ? S.nofly.rect : null;
+    const text = $("nofly-text");
+    text.textContent = r ? "Report no-fly box " + boxText(r) + "?"
+      : S.nofly.hint || "Drag a box on the map to report it as no-fly (Esc cancels)";
+    text.title = r ? "E " + r[0] + " to " + r[2] + " m, N " + r[1] + " to " + r[3] + " m" : "";
+    const sendBtn = $("nofly-send");
+    sendBtn.hidden = !r;
+    sendBtn.disabled = reason !== "";
+    sendBtn.title = reason || "send it: the brain blocks its cells and replans whoever crosses them";
+    document.body.dataset.nofly = mode;
+  }
+
+  function setupNofly() {
+    $("nofly").addEventListener("click", () => {
+      if (S.nofly.mode) cancelNofly();
+      else enterNofly();
+    });
+    $("nofly-send").addEventListener("click", sendNofly);
+    $("nofly-cancel").addEventListener("click", cancelNofly);
+    document.addEventListener("keydown", (ev) => {
+      if (ev.key !== "Escape" || !S.nofly.mode) return;
+      ev.preventDefault();
+      cancelNofly();
+    });
   }
 
   // ---------------------------------------------------------------- replans
@@ -1494,6 +1768,7 @@
     setupMapInput();
     setupTableInput();
     setupReplayControls();
+    setupNofly();
     updateCommandUi();
     updateConn();
     window.addEventListener("hashchange", () => {
@@ -1506,6 +1781,7 @@
       get staticMsg() { return S.staticMsg; },
       send,
       sendCommand,
+      reportObstacle,
       fit: fitView,
       redraw: draw,                  // a synchronous redraw, for timing from the console
       state: S,

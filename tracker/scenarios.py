@@ -2,7 +2,8 @@
 
 :func:`vo_benchmark_truth` is the linear-Gaussian scenario of B.-N. Vo's reference code
 and most GLMB papers (12 targets over 100 one-second scans, up to 10 at a time, born at
-four sites, two dying at scan 70). :func:`many_targets_truth` is a scale case.
+four sites, two last present at scan 70), exactly as that code generates it, and the
+variant this project used before. :func:`many_targets_truth` is a scale case.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from .config import BirthComponent, GLMBConfig
 __all__ = [
     "Truth",
     "vo_benchmark_truth",
+    "VO_TRUTHS",
     "vo_benchmark_config",
     "VO_BOUNDS",
     "many_targets_truth",
@@ -67,52 +69,88 @@ class Truth:
         return s[:, [0, 2]]
 
 
-def _propagate(starts: np.ndarray, births: np.ndarray, deaths: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Noiseless constant-velocity trajectories; present for birth <= k < death (scan indices)."""
+def _propagate(
+    starts: np.ndarray, births: np.ndarray, deaths: np.ndarray, times: np.ndarray, *, lead_s: float = 0.0
+) -> np.ndarray:
+    """Noiseless constant-velocity trajectories; present for birth <= k < death (scan indices).
+
+    ``lead_s`` seconds of motion are applied to a start state before it is recorded at its
+    birth scan (0: the start state itself is the first recorded state).
+    """
     k_count = times.shape[0]
     out = np.full((k_count, starts.shape[0], 4), np.nan)
+
+    def step(s: np.ndarray, dt: float) -> np.ndarray:
+        return np.array([s[0] + dt * s[1], s[1], s[2] + dt * s[3], s[3]])
+
     for n in range(starts.shape[0]):
-        s = starts[n].copy()
+        s = step(starts[n], lead_s) if lead_s else starts[n].copy()
         for k in range(births[n], min(deaths[n], k_count)):
             if k > births[n]:
-                dt = times[k] - times[k - 1]
-                s = np.array([s[0] + dt * s[1], s[1], s[2] + dt * s[3], s[3]])
+                s = step(s, times[k] - times[k - 1])
             out[k, n] = s
     return out
 
 
-def vo_benchmark_truth() -> Truth:
+#: The two truths of :func:`vo_benchmark_truth`: ``"reference"`` is the one Vo's reference
+#: code (``gen_truth.m``) generates; ``"recorded-at-birth"`` is this project's earlier one.
+VO_TRUTHS = ("reference", "recorded-at-birth")
+
+#: Start states ``[x, vx, y, vy]`` and 1-based birth and death scans of ``gen_truth.m``.
+_VO_STARTS = np.array(
+    [
+        [0.0, 0.0, 0.0, -10.0],
+        [400.0, -10.0, -600.0, 5.0],
+        [-800.0, 20.0, -200.0, -5.0],
+        [400.0, -7.0, -600.0, -4.0],
+        [400.0, -2.5, -600.0, 10.0],
+        [0.0, 7.5, 0.0, -5.0],
+        [-800.0, 12.0, -200.0, 7.0],
+        [-200.0, 15.0, 800.0, -10.0],
+        [-800.0, 3.0, -200.0, 15.0],
+        [-200.0, -3.0, 800.0, -15.0],
+        [0.0, -20.0, 0.0, -15.0],
+        [-200.0, 15.0, 800.0, -5.0],
+    ]
+)
+_VO_TBIRTH = np.array([1, 1, 1, 20, 20, 20, 40, 40, 60, 60, 80, 80])
+_VO_TDEATH = np.array([70, 101, 70, 101, 101, 101, 101, 101, 101, 101, 101, 101])  # K + 1: alive to the end
+_VO_K = 100
+_VO_T = 1.0
+
+
+def vo_benchmark_truth(truth: str = "reference") -> Truth:
     """The 12-target truth of Vo's linear-Gaussian benchmark (100 scans, T = 1 s).
 
-    Scan ``k`` (0-based) is at ``t = k + 1`` seconds. Births at scans 0, 19, 39, 59, 79
-    from the four sites (0, 0), (400, -600), (-800, -200), (-200, 800); two targets die at
-    scan 69. Motion is noiseless constant velocity.
+    Scan ``k`` (0-based) is at ``t = k + 1`` seconds. Targets are born at scans 1, 20, 40,
+    60, 80 (1-based) from the four sites (0, 0), (400, -600), (-800, -200), (-200, 800);
+    two have death scan 70. Motion is noiseless constant velocity.
+
+    Parameters
+    ----------
+    truth : {"reference", "recorded-at-birth"}
+        ``"reference"`` (default) is the truth of Vo's reference code (``gen_truth.m``): a
+        target's start state is propagated once before it is recorded at its birth scan
+        ``tbirth`` (so it is first seen one step, ``T`` times its velocity, from its birth
+        site), and it is present up to and including ``min(tdeath, K)``: 729 target-scans.
+        ``"recorded-at-birth"`` records the start state itself at the birth scan and ends a
+        target one scan before ``tdeath`` (the two dying targets leave after scan 69, the
+        others are unaffected): 727 target-scans.
 
     Returns
     -------
     Truth
     """
-    starts = np.array(
-        [
-            [0.0, 0.0, 0.0, -10.0],
-            [400.0, -10.0, -600.0, 5.0],
-            [-800.0, 20.0, -200.0, -5.0],
-            [400.0, -7.0, -600.0, -4.0],
-            [400.0, -2.5, -600.0, 10.0],
-            [0.0, 7.5, 0.0, -5.0],
-            [-800.0, 12.0, -200.0, 7.0],
-            [-200.0, 15.0, 800.0, -10.0],
-            [-800.0, 3.0, -200.0, 15.0],
-            [-200.0, -3.0, 800.0, -15.0],
-            [0.0, -20.0, 0.0, -15.0],
-            [-200.0, 15.0, 800.0, -5.0],
-        ]
-    )
-    # 1-based birth/death scans of the reference code, converted to 0-based.
-    births = np.array([1, 1, 1, 20, 20, 20, 40, 40, 60, 60, 80, 80]) - 1
-    deaths = np.array([70, 101, 70, 101, 101, 101, 101, 101, 101, 101, 101, 101]) - 1
-    times = np.arange(1.0, 101.0)
-    return Truth(times, _propagate(starts, births, deaths, times))
+    times = _VO_T * np.arange(1.0, _VO_K + 1.0)
+    births = _VO_TBIRTH - 1  # 0-based scan index of the first recorded state
+    if truth == "reference":
+        # Last recorded scan min(tdeath, K) (1-based) is 0-based index tdeath - 1: exclusive bound tdeath.
+        states = _propagate(_VO_STARTS, births, _VO_TDEATH, times, lead_s=_VO_T)
+    elif truth == "recorded-at-birth":
+        states = _propagate(_VO_STARTS, births, _VO_TDEATH - 1, times)
+    else:
+        raise ValueError(f"truth must be one of {VO_TRUTHS}, not {truth!r}")
+    return Truth(times, states)
 
 
 def vo_benchmark_config(**overrides) -> GLMBConfig:

@@ -5,9 +5,11 @@ import re
 from lab.bench import tracker as bench
 
 # Upper bounds of each row's mean OSPA (m) and mean |cardinality error| for one seed of the
-# quick run. Measured per seed with --quick (seeds 0-9 of vo-benchmark, 0-5 of 50-targets):
-#   vo-benchmark, ours:      OSPA 10.2-11.7 (mean 10.9, sd 0.4), |card err| 0.07-0.18
-#   vo-benchmark, adaptive:  OSPA 10.3-11.9 (mean 11.2, sd 0.5), |card err| 0.09-0.20
+# quick run. Measured per seed with --quick (seeds 0-9 of the Vo cases, 0-5 of 50-targets):
+#   vo/reference, ours:      OSPA 10.7-12.3 (mean 11.6, sd 0.5), |card err| 0.09-0.22
+#   vo/reference, adaptive:  OSPA 10.9-12.1 (mean 11.7, sd 0.4), |card err| 0.11-0.20
+#   vo/recorded-at-birth, ours:      OSPA 10.2-11.7 (mean 10.9, sd 0.4), |card err| 0.07-0.18
+#   vo/recorded-at-birth, adaptive:  OSPA 10.3-11.9 (mean 11.2, sd 0.5), |card err| 0.09-0.20
 #   50-targets, ours:        OSPA 10.5-13.8, |card err| 0.33-2.1 (a clutter-sustained false
 #                            track or a lost one lasts tens of scans of the 30 scored; seed 0
 #                            is the worst)
@@ -15,8 +17,12 @@ from lab.bench import tracker as bench
 # The bounds sit about 2-3 m and a few spreads above the worst seed: the run is seeded, so
 # they leave room for changes of the filter's random stream, not for a filter that tracks worse.
 BOUNDS = {
-    ("vo-benchmark", "GLMB (ours)"): (13.0, 0.35),
-    ("vo-benchmark", "GLMB + adaptive birth"): (13.5, 0.4),
+    # Vo's reference truth (gen_truth.m) is harder than the earlier one: every target is
+    # first seen one step from its birth site (tests/tracker/test_vo_truth.py, docs/tracker.md).
+    ("vo/reference", "GLMB (ours)"): (14.0, 0.4),
+    ("vo/reference", "GLMB + adaptive birth"): (14.0, 0.4),
+    ("vo/recorded-at-birth", "GLMB (ours)"): (13.0, 0.35),
+    ("vo/recorded-at-birth", "GLMB + adaptive birth"): (13.5, 0.4),
     ("50-targets", "GLMB (ours)"): (16.0, 3.0),
     ("50-targets", "GLMB + adaptive birth"): (13.5, 1.2),
 }
@@ -25,8 +31,8 @@ BOUNDS = {
 def test_bench_quick_without_peer_prints_table(capsys):
     assert bench.main(["--quick", "--no-peer", "--seeds", "1"]) == 0
     out = capsys.readouterr().out
-    rows = [line for line in out.splitlines() if line.startswith(("vo-benchmark", "50-targets"))]
-    assert len(rows) == 4  # two cases x (configured births, adaptive birth)
+    rows = [line for line in out.splitlines() if line.startswith(("vo/", "50-targets"))]
+    assert len(rows) == 6  # three cases (two Vo truths, 50 targets) x (configured births, adaptive birth)
     seen = set()
     for line in rows:
         case = line.split()[0]

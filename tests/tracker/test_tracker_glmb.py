@@ -433,8 +433,11 @@ def test_vo_benchmark_first_40_scans():
         x = np.array([e.position for e in est]).reshape(-1, 2)
         d.append(ospa(x, truth.positions(k), c=100.0, p=1))
         card.append(abs(len(est) - truth.cardinality[k]))
-    assert np.mean(d) < 13.0
-    assert np.mean(card) < 0.25
+    # Vo's reference truth (the default): 12.84 m and 0.15 here; over measurement seeds 0-9,
+    # 10.9-14.3 m and 0.10-0.225 (the earlier recorded-at-birth truth: 12.42 m, 0.125 here,
+    # 10.0-13.2 m and 0.05-0.175 over those seeds, when the bounds were 13.0 and 0.25).
+    assert np.mean(d) < 15.0
+    assert np.mean(card) < 0.3
     assert f.num_hypotheses <= 1000
 
 
@@ -569,5 +572,9 @@ def test_hypothesis_cap_and_pruning_threshold():
         assert pruned.weights.min() >= 0.01 and pruned.weights.sum() == pytest.approx(1.0)
         x = np.array([e.position for e in est]).reshape(-1, 2)
         d.append(ospa(x, truth.positions(k), c=100.0, p=1))
-    # Even five hypotheses track the benchmark's first 30 scans.
-    assert np.mean(d) < 16.0
+    # Even five hypotheses track the benchmark's first 30 scans. On Vo's reference truth
+    # (targets first seen one step from their birth sites, so births are confirmed later)
+    # this mean was 16.7 for these scans, 10.7-18.9 (mean 13.5, sd 1.8) over measurement
+    # seeds 0-19; 14.6 and 8.9-15.4 on the earlier recorded-at-birth truth, when the bound
+    # was 16. No tracks at all would score about 100.
+    assert np.mean(d) < 20.0

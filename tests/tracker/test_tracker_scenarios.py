@@ -6,7 +6,9 @@ from tracker.scenarios import VO_BOUNDS, many_targets_truth, simulate_scans, vo_
 
 
 def test_vo_benchmark_truth():
-    truth = vo_benchmark_truth()
+    # The "recorded-at-birth" variant (start state recorded at the birth scan, gone at the
+    # death scan); the default, Vo's reference truth, is pinned in test_vo_truth.py.
+    truth = vo_benchmark_truth("recorded-at-birth")
     assert truth.states.shape == (100, 12, 4)
     np.testing.assert_array_equal(truth.times, np.arange(1.0, 101.0))
     card = truth.cardinality

@@ -58,7 +58,8 @@ def _parser() -> argparse.ArgumentParser:
                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_plan_parser, _offline_parser, _track_parser, _run_parser, _demo_parser, _view_parser, _bench_parser):
+    for add in (_plan_parser, _offline_parser, _sweep_parser, _track_parser, _run_parser, _demo_parser, _view_parser,
+                _bench_parser):
         add(sub)
     return p
 
@@ -88,6 +89,32 @@ def _offline_parser(sub) -> None:
     off.add_argument("--no-intercept", action="store_true", help="plan to targets' current positions (the paper)")
     _position_source(off)
     off.add_argument("--duration", type=float, default=None, help="override [run] duration_s")
+    _parallel_options(off)
+
+
+def _sweep_parser(sub) -> None:
+    sweep = sub.add_parser("sweep", help="offline runs over the cross product of scenario values, seeds in each; "
+                                         "tables, figures and a report (docs/evaluation.md)")
+    _scenario_arg(sweep)
+    sweep.add_argument("--set", dest="sets", action="append", required=True, metavar="KEY=V1,V2,...",
+                       help="a scenario key by its dotted name and the values to try (repeatable; the cells are "
+                            "the cross product), e.g. sensor.clutter_rate=5,10,20 planner.replan_period_s=2,5")
+    sweep.add_argument("--seeds", type=int, default=10, metavar="N", help="seeds per cell (default 10)")
+    sweep.add_argument("--seed", type=int, default=None, help="first seed (default: the scenario's [run] seed)")
+    sweep.add_argument("--duration", type=float, default=None, help="override [run] duration_s")
+    sweep.add_argument("--out", type=Path, metavar="DIR", help="output folder (default runs/<UTC time>)")
+    _parallel_options(sweep)
+
+
+def _parallel_options(p: argparse.ArgumentParser) -> None:
+    """Where the seeds run, and resuming a killed job (docs/evaluation.md)."""
+    p.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="seeds in K local processes (default: one per core; 1: one after another in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="seeds on a Dask cluster: its scheduler's address (tcp://HOST:PORT), or local for a "
+                        "LocalCluster of 2 processes here (needs the cluster extra: pip install '.[cluster]')")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the per-seed results already in --out DIR (OUT/seeds/) and run only the others")
 
 
 def _track_parser(sub) -> None:
@@ -190,7 +217,7 @@ def _demo_parser(sub) -> None:
     _feed_key_option(demo)
 
 
-BENCHMARKS = ("planner", "tracker", "sim", "mission", "soak", "radar", "safety", "view")
+BENCHMARKS = ("planner", "tracker", "sim", "mission", "soak", "radar", "safety", "view", "cluster")
 
 
 def _bench_parser(sub) -> None:
@@ -304,9 +331,49 @@ def _cmd_offline(args) -> int:
     if args.seeds < 1:
         _error("--seeds must be >= 1")
         return EXIT_USAGE
+    usage = _parallel_usage(args)
+    if usage:
+        _error(usage)
+        return EXIT_USAGE
     cfg = BrainConfig(intercept=not args.no_intercept, position_source=args.position_source)
-    return run_offline_command(args.scenario, seeds=args.seeds, first_seed=args.seed, brain_config=cfg,
-                               duration_s=args.duration, truth_planning=args.truth_planning, out=_run_dir(args.out))
+    try:
+        return run_offline_command(args.scenario, seeds=args.seeds, first_seed=args.seed, brain_config=cfg,
+                                   duration_s=args.duration, truth_planning=args.truth_planning,
+                                   out=_run_dir(args.out), workers=args.workers, scheduler=args.scheduler,
+                                   resume=args.resume)
+    except RuntimeError as exc:   # the cluster extra missing, a scheduler not reached
+        _error(str(exc))
+        return EXIT_USAGE
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import run_sweep
+
+    if args.seeds < 1:
+        _error("--seeds must be >= 1")
+        return EXIT_USAGE
+    usage = _parallel_usage(args)
+    if usage:
+        _error(usage)
+        return EXIT_USAGE
+    try:
+        return run_sweep(args.scenario, sets=args.sets, seeds=args.seeds, first_seed=args.seed,
+                         duration_s=args.duration, out=_run_dir(args.out), workers=args.workers,
+                         scheduler=args.scheduler, resume=args.resume)
+    except RuntimeError as exc:   # the cluster extra missing, a scheduler not reached
+        _error(str(exc))
+        return EXIT_USAGE
+
+
+def _parallel_usage(args) -> str | None:
+    """What is wrong with --workers / --scheduler / --resume, or None."""
+    if args.workers is not None and args.workers < 1:
+        return "--workers must be >= 1"
+    if args.workers is not None and args.scheduler:
+        return "--workers and --scheduler exclude each other"
+    if args.resume and args.out is None:
+        return "--resume needs --out DIR (the folder of the job to continue)"
+    return None
 
 
 def _cmd_track(args) -> int:
@@ -506,7 +573,7 @@ def _cmd_bench(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handlers = {"plan": _cmd_plan, "offline": _cmd_offline, "track": _cmd_track, "run": _cmd_run,
+    handlers = {"plan": _cmd_plan, "offline": _cmd_offline, "sweep": _cmd_sweep, "track": _cmd_track, "run": _cmd_run,
                 "demo": _cmd_demo, "bench": _cmd_bench, "view": _cmd_view}
     try:
         return handlers[args.command](args)

@@ -1,0 +1,119 @@
+"""Seeds in parallel (lab/pool.py): a pool of two local processes and a Dask LocalCluster of
+two give every seed the metrics of one process (less the wall-clock fields); a worker that
+dies under a seed has it retried once, and a seed whose worker dies twice is recorded as
+failed while the others finish."""
+
+import os
+import sys
+
+import pytest
+
+from lab.pool import TIMING_FIELDS, DaskBackend, LocalPool, SeedTask, SerialBackend, comparable
+
+SEEDS = (11, 12, 13, 14)
+DURATION_S = 20.0   # about a second of CPU per seed
+
+
+@pytest.fixture(scope="module")
+def scenario_text():
+    from conftest import small_scenario
+
+    return small_scenario(agents=((100.0, 300.0), (100.0, 900.0)),
+                          targets=((1800.0, 400.0, -3.0, 0.0), (1750.0, 850.0, 0.0, -2.0)))
+
+
+def _tasks(text, seeds=SEEDS):
+    return [SeedTask(key=f"seed-{s:04d}", scenario_text=text, seed=s, duration_s=DURATION_S) for s in seeds]
+
+
+def _run(backend, tasks):
+    out = {}
+    with backend:
+        backend.run(tasks, lambda rec: out.__setitem__(rec["seed"], rec))
+    return out
+
+
+@pytest.fixture(scope="module")
+def one_process(scenario_text):
+    return _run(SerialBackend(), _tasks(scenario_text))
+
+
+def _assert_same(runs, reference):
+    assert sorted(runs) == sorted(reference)
+    for seed, rec in runs.items():
+        assert rec["status"] == "ok", rec
+        a, b = rec["metrics"], reference[seed]["metrics"]
+        assert a["seed"] == seed
+        # Only the wall-clock fields may differ, and every other one is equal.
+        assert {k for k in a if a[k] != b[k]} <= set(TIMING_FIELDS), seed
+        assert comparable(a) == comparable(b)
+
+
+def test_two_local_processes_give_the_metrics_of_one(scenario_text, one_process):
+    assert all(r["pid"] == os.getpid() for r in one_process.values())
+    runs = _run(LocalPool(2), _tasks(scenario_text))
+    _assert_same(runs, one_process)
+    pids = {r["pid"] for r in runs.values()}
+    assert os.getpid() not in pids and len(pids) == 2
+    assert all(r["attempts"] == 1 for r in runs.values())
+    # The workers ran with one numba thread and one BLAS thread each; this process's
+    # environment is as it was.
+    assert all(r["worker"]["numba_threads"] == 1 and r["worker"]["omp_threads"] == "1" for r in runs.values())
+    assert os.environ.get("OMP_NUM_THREADS") == _OMP_BEFORE
+
+
+_OMP_BEFORE = os.environ.get("OMP_NUM_THREADS")
+
+
+def _crash(monkeypatch, tmp_path, spec):
+    """The test hook of lab/pool.py: seed -> the attempts on which its worker dies."""
+    folder = tmp_path / "crashes"
+    folder.mkdir()
+    monkeypatch.setenv("SWARM_GCS_TEST_CRASH", ",".join(f"{s}:{n}" for s, n in spec.items()) + f":{folder}")
+    return lambda seed: len(list(folder.glob(f"crash-{seed}-*")))
+
+
+def _check_crashes(runs, one_process, deaths):
+    # Seed 12's worker died once: retried and done; seed 13's died twice: failed, with why;
+    # every other seed (one was in flight beside a dying one) as in one process.
+    assert deaths(12) == 1 and deaths(13) == 2
+    assert runs[13]["status"] == "failed" and "worker process died" in runs[13]["error"], runs[13]
+    _assert_same({s: r for s, r in runs.items() if s != 13}, {s: r for s, r in one_process.items() if s != 13})
+
+
+@pytest.mark.slow
+def test_a_dying_local_worker_has_its_seed_retried_once_then_recorded_failed(scenario_text, one_process,
+                                                                             tmp_path, monkeypatch):
+    deaths = _crash(monkeypatch, tmp_path, {12: 1, 13: 2})
+    runs = _run(LocalPool(2), _tasks(scenario_text, SEEDS[:3]))
+    assert runs[12]["attempts"] == 2 and runs[13]["attempts"] == 2
+    _check_crashes(runs, {s: one_process[s] for s in SEEDS[:3]}, deaths)
+
+
+@pytest.mark.slow
+def test_a_dask_local_cluster_gives_the_metrics_of_one_process_and_retries_a_dead_worker_once(
+        scenario_text, one_process, tmp_path, monkeypatch):
+    deaths = _crash(monkeypatch, tmp_path, {12: 1, 13: 2})
+    backend = DaskBackend("local", local_workers=2)
+    runs = {}
+    with backend:
+        assert backend.cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        assert len({w["pid"] for w in backend.workers_info.values()}) == 2 != os.getpid()
+        assert all(w["numba_threads"] == 1 and w["omp_threads"] == "1" for w in backend.workers_info.values())
+        assert backend.allowed_failures == 1
+        backend.run(_tasks(scenario_text), lambda rec: runs.__setitem__(rec["seed"], rec))
+    assert backend.client.status == "closed" and backend.cluster.status.name == "closed"
+    _check_crashes(runs, one_process, deaths)
+
+
+def test_without_the_cluster_extra_the_error_names_it(scenario_text, tmp_path, monkeypatch, capsys, write_scenario):
+    from lab.cli import main
+
+    monkeypatch.setitem(sys.modules, "distributed", None)     # import distributed -> ImportError
+    with pytest.raises(RuntimeError, match=r"pip install 'swarm-gcs\[cluster\]'"):
+        DaskBackend("local")
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_text)
+    rc = main(["offline", str(path), "--seeds", "3", "--scheduler", "local", "--duration", "5",
+               "--out", str(tmp_path / "run")])
+    assert rc == 2 and "the cluster extra is not installed" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""Feed v1 writer: scans as JSON, to a UDP peer and/or a ``.jsonl`` file.
+"""Feed v1 writer: scans and obstacle reports as JSON, to a UDP peer and/or a ``.jsonl`` file.
 
 The wire format (limits, encoding, the optional ``mac`` member) is :mod:`feedwire`'s, the
 one module the ground station reads it with too; ``docs/feed.md`` describes it. A scan
@@ -13,15 +13,20 @@ from pathlib import Path
 
 import feedwire
 
-from .sensor import Scan
+from .sensor import ObstacleMessage, Scan
 
-__all__ = ["FeedWriter", "UdpSender", "encode_sim_scan"]
+__all__ = ["FeedWriter", "UdpSender", "encode_sim_obstacle", "encode_sim_scan"]
 
 
 def encode_sim_scan(s: Scan, *, sensor: str, key: bytes | None = None) -> tuple[bytes, int]:
     """Feed v1 datagram of a simulated scan, and the detections it carries
     (:func:`feedwire.encode_scan`)."""
     return feedwire.encode_scan(sensor=sensor, seq=s.seq, t=s.t, detections=s.detections, key=key)
+
+
+def encode_sim_obstacle(m: ObstacleMessage, *, sensor: str, key: bytes | None = None) -> bytes:
+    """Feed v1 ``obstacle`` datagram of a pop-up obstacle's report (:func:`feedwire.encode_obstacle`)."""
+    return feedwire.encode_obstacle(sensor=sensor, seq=m.seq, t=m.t, rect=m.rect, id=m.id, key=key)
 
 
 class UdpSender:
@@ -67,7 +72,8 @@ def is_multicast(host: str) -> bool:
 
 
 class FeedWriter:
-    """Sends scans to ``udp=(host, port)`` and appends them to ``jsonl`` (either optional).
+    """Sends scans (and obstacle reports) to ``udp=(host, port)`` and appends them to
+    ``jsonl`` (either optional).
 
     Parameters
     ----------
@@ -78,7 +84,7 @@ class FeedWriter:
     jsonl : path, optional
         File to append one JSON object per line to.
     key : bytes, optional
-        Shared feed key: every scan carries a ``mac`` member.
+        Shared feed key: every scan and obstacle report carries a ``mac`` member.
     """
 
     def __init__(self, *, sensor: str, udp: tuple[str, int] | None = None, jsonl: str | Path | None = None,
@@ -86,6 +92,7 @@ class FeedWriter:
         self.sensor = sensor
         self._key = key
         self.truncated = 0
+        self.obstacles = 0
         self._udp = UdpSender(udp) if udp is not None else None
         self._file = open(jsonl, "a", encoding="utf-8") if jsonl is not None else None
 
@@ -94,12 +101,22 @@ class FeedWriter:
         data, kept = encode_sim_scan(s, sensor=self.sensor, key=self._key)
         if kept < len(s.detections):
             self.truncated += 1
+        self._out(data)
+        return data
+
+    def write_obstacle(self, m: ObstacleMessage) -> bytes:
+        """Emit one obstacle report; returns the encoded datagram."""
+        data = encode_sim_obstacle(m, sensor=self.sensor, key=self._key)
+        self.obstacles += 1
+        self._out(data)
+        return data
+
+    def _out(self, data: bytes) -> None:
         if self._udp is not None:
             self._udp.send(data)
         if self._file is not None:
             self._file.write(data.decode("utf-8") + "\n")
             self._file.flush()
-        return data
 
     @property
     def sent(self) -> int:

@@ -7,7 +7,7 @@ than freezing the links), sends the telemetry that is due (rates in *simulated* 
 HEARTBEAT also at least once per wall second) and the next values of any parameter list
 being sent (at most :data:`vehicle_sim.mav.param_server.PARAMS_PER_STEP` per step, the
 world stepped one step at a time while a list is pending), hands reached items to their
-vehicles, and writes the scans (feed) and truth.
+vehicles, and writes the scans and obstacle reports (feed) and truth.
 
 Telemetry: each vehicle's :class:`~vehicle_sim.mav.telemetry.TelemetrySchedule` says what
 is due (``[sim] telemetry``: every stream from the start, or only HEARTBEAT until a ground
@@ -44,6 +44,7 @@ from .feed import FeedWriter
 from .mav.link import UdpLink
 from .mav.signing import LinkSigner, SigningState
 from .mav.vehicle import Vehicle
+from .sensor import ObstacleMessage
 from .world import BASE_DT, World
 
 __all__ = ["RuntimeOptions", "SimRuntime"]
@@ -351,7 +352,10 @@ class SimRuntime:
         for ev in w.drain_reached():
             if self.vehicles:
                 self.vehicles[ev.agent].on_reached(ev.seq, takeoff=ev.takeoff)
-        for s in w.drain_scans():
+        for s in w.drain_feed():
+            if isinstance(s, ObstacleMessage):
+                self.feed.write_obstacle(s)     # feed v1 only: ASTERIX carries no obstacles
+                continue
             self.feed.write(s)
             if self.asterix is not None:
                 self.asterix.write(s)
@@ -418,7 +422,7 @@ class SimRuntime:
         if self.signing_state is not None:
             summary["signing"] = {"rejected": [v.signing_rejects for v in self.vehicles]}
         summary["feed"] = {"sent": self.feed.sent, "send_errors": self.feed.send_errors,
-                           "truncated": self.feed.truncated}
+                           "truncated": self.feed.truncated, "obstacles": self.feed.obstacles}
         if self.asterix is not None:
             summary["feed"]["asterix"] = {"datagrams": self.asterix.sent, "send_errors": self.asterix.send_errors,
                                           "plots_out_of_range": self.asterix.dropped_plots}

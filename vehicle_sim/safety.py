@@ -7,7 +7,11 @@ how long, how deep, and whether it was made *on station* (within ``station_radiu
 live target, where an aircraft circling a target that sits on an obstacle must cross it) or
 *in transit* (every other entry: the ones a flyable plan must avoid). Between agents, the
 minimum 3D distance and the time any two live agents spent closer than the separation
-minimum. Per agent the autopilot's own decisions (:mod:`vehicle_sim.autopilot`): each
+minimum. A pop-up obstacle (:meth:`SafetyMonitor.pop_up`) adds its cells from the time it
+appears; an aircraft it appears on is not moved and its being inside is no entry: it is
+listed apart (``popup_inside``: agent, time, cell, obstacle, how long and how deep), and
+its next entry into a blocked cell after it has left counts as usual. Per agent the
+autopilot's own decisions (:mod:`vehicle_sim.autopilot`): each
 fence breach, battery failsafe and pilot mode switch, with the number of fence breaches and
 the time of the first.
 
@@ -94,11 +98,12 @@ class SafetyMonitor:
         self.t_min_dist = np.full((n_agents, n_targets), np.nan)
         self.t_arrival = np.full((n_agents, n_targets), np.nan)
         self._alt = np.zeros(n_agents) if agent_alt is None else np.asarray(agent_alt, dtype=float).reshape(n_agents)
-        # Depth of each blocked cell below free space (m), for the entries' depth.
-        edt = distance_transform_edt(grid.blocked)
-        self._depth = np.where(grid.blocked, (edt - 0.5) * grid.geometry.cell_m, 0.0)
+        self._depth = _depths(grid)
         self._records: list[dict] = []
         self._open: dict[int, dict] = {}
+        # Aircraft a pop-up obstacle appeared on: their stay inside, apart from the entries.
+        self._popup: list[dict] = []
+        self._popup_open: dict[int, dict] = {}
         self._in_blocked = grid.is_blocked(grid.geometry.world_to_cell(start_xy)).copy()
         self._t = 0.0
         self._next_sep = 0.0
@@ -164,14 +169,35 @@ class SafetyMonitor:
             self._records.append(rec)
             self._open[int(i)] = rec
         for i in np.flatnonzero(blocked & self._in_blocked):
-            rec = self._open.get(int(i))
+            rec = self._open.get(int(i)) or self._popup_open.get(int(i))
             if rec is not None:
                 rec["depth_m"] = max(rec["depth_m"], float(self._depth[row[i], col[i]]))
         for i in np.flatnonzero(changed & ~blocked):
-            rec = self._open.pop(int(i), None)
-            if rec is not None:
-                rec["t_end"] = float(t)
+            for rec in (self._open.pop(int(i), None), self._popup_open.pop(int(i), None)):
+                if rec is not None:
+                    rec["t_end"] = float(t)
         self._in_blocked = blocked
+
+    def pop_up(self, t: float, grid: OccupancyGrid, name: str, agent_xy: np.ndarray, agent_alive: np.ndarray) -> None:
+        """A pop-up obstacle ``name`` appeared at ``t``: ``grid`` (the same geometry, more
+        cells blocked) is checked from now on. Each live aircraft whose cell (``agent_xy``,
+        (N, 2) ENU m, where it is now) was free and is blocked now is recorded in
+        ``popup_inside``, and its stay there is not an entry."""
+        g = grid.geometry
+        old = self.grid.blocked
+        self.grid = grid
+        self._depth = _depths(grid)
+        col = np.floor((agent_xy[:, 0] - g.xmin) / g.cell_m).astype(np.int64)
+        row = np.floor((agent_xy[:, 1] - g.ymin) / g.cell_m).astype(np.int64)
+        inside = (col >= 0) & (col < g.n_cols) & (row >= 0) & (row < g.n_rows)
+        col, row = np.where(inside, col, 0), np.where(inside, row, 0)
+        caught = grid.blocked[row, col] & ~old[row, col] & inside & agent_alive & ~self._in_blocked
+        for i in np.flatnonzero(caught):
+            rec = {"agent": int(i), "t": float(t), "row": int(row[i]), "col": int(col[i]), "obstacle": str(name),
+                   "t_end": None, "depth_m": float(self._depth[row[i], col[i]])}
+            self._popup.append(rec)
+            self._popup_open[int(i)] = rec
+            self._in_blocked[i] = True
 
     def _separation(self, t, agent_xy, agent_alive) -> None:
         live = np.flatnonzero(agent_alive)
@@ -213,6 +239,19 @@ class SafetyMonitor:
 
     # -- records ----------------------------------------------------------------------
     @property
+    def popup_inside(self) -> list[dict]:
+        """Each aircraft a pop-up obstacle appeared on, in order: ``agent, t, row, col,
+        obstacle`` (its id), ``duration_s`` (until it was over free space again, or until
+        the last step), ``depth_m`` (as an entry's) and ``ended``."""
+        out = []
+        for r in self._popup:
+            end = r["t_end"] if r["t_end"] is not None else self._t
+            out.append({"agent": r["agent"], "t": r["t"], "row": r["row"], "col": r["col"], "obstacle": r["obstacle"],
+                        "duration_s": round(end - r["t"], 3), "depth_m": round(r["depth_m"], 2),
+                        "ended": r["t_end"] is not None})
+        return out
+
+    @property
     def entries(self) -> list[ObstacleEntry]:
         """Every obstacle entry so far, in order of entry."""
         out = []
@@ -241,6 +280,7 @@ class SafetyMonitor:
             "obstacle_entries_station": len(entries) - len(transit),
             "obstacle_time_transit_s": round(sum(e.duration_s for e in transit), 3),
             "obstacle_depth_transit_max_m": max((e.depth_m for e in transit), default=0.0),
+            "popup_inside": self.popup_inside,
             "separation": {
                 "min_separation_m": self.min_separation_m,
                 "min_3d_m": None if not np.isfinite(self.min_sep_m) else round(self.min_sep_m, 3),
@@ -253,3 +293,9 @@ class SafetyMonitor:
             "fence_first_breach_s": [None if np.isnan(v) else round(float(v), 3) for v in self.t_first_breach],
             "autopilot_events": list(self._autopilot),
         }
+
+
+def _depths(grid: OccupancyGrid) -> np.ndarray:
+    """Depth of each blocked cell below free space (m), for the entries' depth."""
+    edt = distance_transform_edt(grid.blocked)
+    return np.where(grid.blocked, (edt - 0.5) * grid.geometry.cell_m, 0.0)

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from planner.mission import Mission, PlannerConfig, RunConfig, parse_mission, parse_run_config
+from planner.mission import Area, Mission, PlannerConfig, RunConfig, parse_mission, parse_run_config
 from planner.radar import RadarConfig, parse_radar
 from planner.schema import SECTIONS, ScenarioError, Table, load_toml
 
@@ -34,6 +34,7 @@ __all__ = [
     "KillEvent",
     "LinkLossWindow",
     "ModeChangeEvent",
+    "ObstacleEvent",
     "RebootEvent",
     "SENSOR_KINDS",
     "SensorConfig",
@@ -180,6 +181,48 @@ class ModeChangeEvent:
             raise ValueError(f"mode must be one of {', '.join(MODES)}")
 
 
+#: Longest ``id`` of an obstacle event (characters): with a ``.k`` suffix, within the feed's 64.
+OBSTACLE_ID_MAX = 56
+
+
+@dataclass(frozen=True)
+class ObstacleEvent:
+    """At simulated time ``t`` an obstacle appears (a pop-up obstacle): the world's blocked
+    grid gains its cells and the sensor reports it on the feed (``docs/vehicle_sim.md``).
+
+    Exactly one of ``rect`` and ``cells`` is given.
+
+    Parameters
+    ----------
+    t : float
+    id : str
+        Its name on the feed (1-56 characters: a ``cells`` event sent as several
+        rectangles names them ``<id>.1``, ``<id>.2``, ..., within the feed's 64).
+    rect : (x0, y0, x1, y1), optional
+        ENU metres, ``x0 < x1``, ``y0 < y1``: every grid cell it overlaps with positive area
+        is blocked (as ``[obstacles] rects_m``).
+    cells : tuple of (row, col), optional
+        The grid cells blocked, at least one.
+    """
+
+    t: float
+    id: str
+    rect: tuple[float, float, float, float] | None = None
+    cells: tuple[tuple[int, int], ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.t >= 0.0:
+            raise ValueError("t must be >= 0")
+        if not 0 < len(self.id) <= OBSTACLE_ID_MAX:
+            raise ValueError(f"id must be 1-{OBSTACLE_ID_MAX} characters")
+        if (self.rect is None) == (self.cells is None):
+            raise ValueError("give exactly one of rect and cells")
+        if self.rect is not None and not (self.rect[0] < self.rect[2] and self.rect[1] < self.rect[3]):
+            raise ValueError("rect must be (x0, y0, x1, y1) with x0 < x1 and y0 < y1")
+        if self.cells is not None and not self.cells:
+            raise ValueError("cells must not be empty")
+
+
 @dataclass(frozen=True)
 class FaultConfig:
     """Section ``[faults]``.
@@ -194,6 +237,8 @@ class FaultConfig:
     reboots : tuple of RebootEvent
     mode_changes : tuple of ModeChangeEvent
         The pilots' mode switches.
+    obstacles : tuple of ObstacleEvent
+        Pop-up obstacles, in the order of the file.
     """
 
     kills: tuple[KillEvent, ...] = ()
@@ -201,6 +246,7 @@ class FaultConfig:
     packet_loss: float = 0.0
     reboots: tuple[RebootEvent, ...] = ()
     mode_changes: tuple[ModeChangeEvent, ...] = ()
+    obstacles: tuple[ObstacleEvent, ...] = ()
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.packet_loss < 1.0:
@@ -485,7 +531,7 @@ class SimScenario:
                 raise ValueError(f"sim.agents names agent {a.agent}, the scenario has {n}")
 
 
-FAULT_KINDS = ("kill", "link_loss", "reboot", "mode_change")
+FAULT_KINDS = ("kill", "link_loss", "reboot", "mode_change", "obstacle")
 
 
 def parse_sensor(root: Table) -> SensorConfig:
@@ -525,7 +571,7 @@ def parse_sensor(root: Table) -> SensorConfig:
     return cfg
 
 
-def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
+def parse_faults(root: Table, *, n_agents: int, area: Area | None = None) -> FaultConfig:
     """Validate ``[faults]``.
 
     ``events`` is an array of tables, each with ``t`` (s) and ``kind``:
@@ -536,7 +582,12 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
     - ``kind = "reboot"``: ``agent`` (required) and optional ``down_s`` (s, in (0, 3600],
       default 10);
     - ``kind = "mode_change"``: ``agent`` (required) and ``mode`` (required, one of
-      :data:`vehicle_sim.modes.MODES`' names): the pilot's mode switch.
+      :data:`vehicle_sim.modes.MODES`' names): the pilot's mode switch;
+    - ``kind = "obstacle"``: exactly one of ``rect`` (``[x0, y0, x1, y1]`` ENU m inside the
+      area's ``bounds_m``, ``x0 < x1``, ``y0 < y1``) and ``cells`` (``[[row, col], ...]``,
+      at least one, inside the grid), and optional ``id`` (1-56 characters, unique; default
+      ``o1``, ``o2``, ... in the order of the obstacle events): a pop-up obstacle. Needs
+      ``area`` (the mission's).
 
     ``packet_loss`` (probability per packet, default 0) applies to every link.
     """
@@ -545,6 +596,8 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
     windows: list[LinkLossWindow] = []
     reboots: list[RebootEvent] = []
     modes: list[ModeChangeEvent] = []
+    obstacles: list[ObstacleEvent] = []
+    ids: dict[str, str] = {}
     for ev in t.tables("events"):
         kind = ev.string("kind", choices=FAULT_KINDS)
         start = ev.number("t", min=0.0)
@@ -558,6 +611,13 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
         elif kind == "mode_change":
             agent = ev.integer("agent", min=0, max=n_agents - 1)
             modes.append(ModeChangeEvent(t=start, agent=agent, mode=ev.string("mode", choices=tuple(MODES))))
+        elif kind == "obstacle":
+            ob = _parse_obstacle_event(ev, start, area, default_id=f"o{len(obstacles) + 1}")
+            if ob.id in ids:
+                raise ScenarioError(ev.key("id"), f"obstacle id {ob.id!r} is already {ids[ob.id]}'s "
+                                                  "(obstacle events without an id are named o1, o2, ...)")
+            ids[ob.id] = ev.path
+            obstacles.append(ob)
         else:
             t_end = ev.number("t_end")
             if not t_end > start:
@@ -567,9 +627,39 @@ def parse_faults(root: Table, *, n_agents: int) -> FaultConfig:
         ev.done()
     cfg = FaultConfig(kills=tuple(kills), link_loss=tuple(windows),
                       packet_loss=t.number("packet_loss", 0.0, min=0.0, lt=1.0), reboots=tuple(reboots),
-                      mode_changes=tuple(modes))
+                      mode_changes=tuple(modes), obstacles=tuple(obstacles))
     t.done()
     return cfg
+
+
+def _parse_obstacle_event(ev: Table, start: float, area: Area | None, *, default_id: str) -> ObstacleEvent:
+    """One ``kind = "obstacle"`` event (``rect`` or ``cells``, ``id``), checked against ``area``."""
+    if area is None:
+        raise ScenarioError(ev.key("kind"), "an obstacle event needs the mission's area to be checked against")
+    if ev.has("rect") == ev.has("cells"):
+        raise ScenarioError(ev.key("rect"), "an obstacle event takes exactly one of rect and cells"
+                                            + (", not both" if ev.has("rect") else ""))
+    name = ev.string("id", default_id)
+    if not 0 < len(name) <= OBSTACLE_ID_MAX:
+        raise ScenarioError(ev.key("id"), f"must be 1-{OBSTACLE_ID_MAX} characters, got {len(name)}")
+    if ev.has("rect"):
+        x0, y0, x1, y1 = ev.number_list("rect", length=4)
+        if not (x0 < x1 and y0 < y1):
+            raise ScenarioError(ev.key("rect"), f"must be [x0, y0, x1, y1] with x0 < x1 and y0 < y1, "
+                                                f"got [{x0:g}, {y0:g}, {x1:g}, {y1:g}]")
+        bx0, by0, bx1, by1 = area.bounds_m
+        if not (bx0 <= x0 and x1 <= bx1 and by0 <= y0 and y1 <= by1):
+            raise ScenarioError(ev.key("rect"), f"[{x0:g}, {y0:g}, {x1:g}, {y1:g}] is not inside the area "
+                                                f"(bounds_m [{bx0:g}, {by0:g}, {bx1:g}, {by1:g}])")
+        return ObstacleEvent(t=start, id=name, rect=(x0, y0, x1, y1))
+    cells = ev.list_of_number_lists("cells", length=2, integer=True)
+    if not cells:
+        raise ScenarioError(ev.key("cells"), "must list at least one [row, col]")
+    rows, cols = area.grid.shape
+    for i, (r, c) in enumerate(cells):
+        if not (0 <= r < rows and 0 <= c < cols):
+            raise ScenarioError(f"{ev.key('cells')}[{i}]", f"cell [{r}, {c}] is outside the {rows}x{cols} grid")
+    return ObstacleEvent(t=start, id=name, cells=tuple(sorted(set(cells))))
 
 
 def parse_sim(root: Table, *, n_agents: int | None = None) -> SimConfig:
@@ -677,7 +767,7 @@ def parse_sim_scenario(data: dict) -> SimScenario:
     mission = parse_mission(root)
     run = parse_run_config(root)
     sensor = parse_sensor(root)
-    faults = parse_faults(root, n_agents=len(mission.agents))
+    faults = parse_faults(root, n_agents=len(mission.agents), area=mission.area)
     sim = parse_sim(root, n_agents=len(mission.agents))
     # [planner] belongs to the ground station, which validates it (and may add keys the
     # simulator knows nothing of); only its acceptance radius, the default of mission

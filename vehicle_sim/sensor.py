@@ -23,7 +23,7 @@ from planner.radar import RadarGeometry
 
 from .scenario import SensorConfig
 
-__all__ = ["Scan", "radar_scan", "scan"]
+__all__ = ["ObstacleMessage", "Scan", "radar_scan", "scan"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,6 +51,32 @@ class Scan:
     detections: np.ndarray
     source: np.ndarray
     plots: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class ObstacleMessage:
+    """One obstacle report the sensor sends (feed v1 ``obstacle``, :func:`feedwire.encode_obstacle`).
+
+    Attributes
+    ----------
+    seq : int
+        The next number of the sensor's sequence, which scans and obstacle reports share.
+    t : float
+        Simulated time it appeared (s).
+    rect : (x0, y0, x1, y1)
+        ENU metres.
+    id : str
+        Its name on the feed.
+    event : str
+        The ``[faults]`` event's id (a ``cells`` event sent as several rectangles has one
+        message per rectangle, ids ``<event>.1``, ``<event>.2``, ...).
+    """
+
+    seq: int
+    t: float
+    rect: tuple[float, float, float, float]
+    id: str
+    event: str
 
 
 def scan(objects_xy: np.ndarray, cfg: SensorConfig, bounds_m, *, rng: np.random.Generator,

@@ -24,6 +24,12 @@ otherwise the world flies the mode itself (:meth:`World.fly_mode`). Each decisio
 safety record. With no fence enabled, no failsafe threshold and no such fault, nothing of
 it touches the flight.
 
+Pop-up obstacles (``[faults]`` events of kind ``obstacle``) replace :attr:`World.grid` at
+their time with a grid that has their cells blocked too (a new object: a grid handed out
+before is never changed), from when the safety record counts them; the sensor reports each
+as an ``obstacle`` feed message in the sequence of its scans (:meth:`World.drain_feed`,
+:meth:`World.drain_obstacles`).
+
 Random streams are spawned from ``numpy.random.SeedSequence(seed)`` in a fixed order:
 ``[targets, sensor, links]``, so e.g. adding packet loss does not change the sensor's
 noise.
@@ -35,7 +41,7 @@ import math
 
 import numpy as np
 
-from planner.grid import build_occupancy
+from planner.grid import OccupancyGrid, build_occupancy, rect_cells
 from planner.mission import agent_altitudes
 from planner.radar import RadarGeometry
 
@@ -49,10 +55,10 @@ from .navigator import HOLD, LOITER, ROUTE, Navigator, NavPoint, Reached
 from .params import ParameterStore, SetResult, effective_airspeed
 from .safety import SafetyMonitor
 from .scenario import SimScenario
-from .sensor import Scan, radar_scan, scan
+from .sensor import ObstacleMessage, Scan, radar_scan, scan
 from .targets import TargetSet
 
-__all__ = ["APPLIED", "AT_RTL", "BASE_DT", "World"]
+__all__ = ["APPLIED", "AT_RTL", "BASE_DT", "World", "cells_to_rects"]
 
 #: The simulation step (s): the paper's 100 Hz.
 BASE_DT = 0.01
@@ -93,6 +99,11 @@ class World:
         arming and takeoff times; idle when every aircraft starts in the air.
     safety : SafetyMonitor
     grid : planner.grid.OccupancyGrid
+        The blocked cells now: replaced (not changed) when a pop-up obstacle appears.
+    popups : list of dict
+        The pop-up obstacles that have appeared: ``id, t, cells`` (cells blocked by it),
+        ``new_cells`` (of those, the ones that were free), ``messages`` (the feed
+        messages' ids).
     rng_links : numpy.random.Generator
         The packet-loss stream, for the MAVLink layer.
     """
@@ -146,7 +157,12 @@ class World:
         self.radar = (RadarGeometry(scenario.sensor.radar, m.area.origin) if scenario.sensor.kind == "radar"
                       else None)
         self._next_scan = 0
+        self._feed_seq = 0          # the sensor's seq: scans and obstacle reports share it
         self._scans: list[Scan] = []
+        self._obstacle_msgs: list[ObstacleMessage] = []
+        # Pop-up obstacles, in time order (the file's order at one instant).
+        self._popups = sorted(scenario.faults.obstacles, key=lambda o: o.t)
+        self.popups: list[dict] = []
         self._truths: list[dict] = []
         self._reached: list[Reached] = []
         self._kills = sorted(scenario.faults.kills, key=lambda k: k.t)
@@ -172,6 +188,7 @@ class World:
         self._auto_index = [0] * len(agents)
         self._lag = self.fleet.loop.ramp_lag_s
         self._apply_kills()
+        self._apply_popups()
         self._maybe_scan()
 
     # -- time ----------------------------------------------------------------------------
@@ -237,6 +254,8 @@ class World:
                 self._apply_reboots()
             if self.autopilot.due(self.n_steps, self.t):
                 self._autopilot_step()
+            if self._popups:
+                self._apply_popups()   # before the scan of the same instant, in the feed too
             self._maybe_scan()
         self._reached.extend(events)
         return events
@@ -264,6 +283,34 @@ class World:
                 self.ground.on_reboot(i)   # parked: it boots disarmed
                 self._booted.append(i)
 
+    def _apply_popups(self) -> None:
+        while self._popups and self._popups[0].t <= self.t + 1e-9:
+            self._pop_up(self._popups.pop(0))
+
+    def _pop_up(self, ev) -> None:
+        """Obstacle event ``ev`` (:class:`vehicle_sim.scenario.ObstacleEvent`) appears now."""
+        geom = self.grid.geometry
+        region = np.zeros(geom.shape, dtype=bool)
+        if ev.rect is not None:
+            rows, cols = rect_cells(geom, ev.rect)
+            region[rows, cols] = True
+            rects = [tuple(float(v) for v in ev.rect)]
+        else:
+            rc = np.array(ev.cells, dtype=np.int64).reshape(-1, 2)
+            region[rc[:, 0], rc[:, 1]] = True
+            rects = cells_to_rects(geom, ev.cells)
+        new = region & ~self.grid.blocked
+        self.grid = OccupancyGrid(geom, self.grid.blocked | region)
+        self.safety.pop_up(self.t, self.grid, ev.id, self.fleet.xy, self.fleet.alive)
+        names = [ev.id] if len(rects) == 1 else [f"{ev.id}.{k + 1}" for k in range(len(rects))]
+        self.popups.append({"id": ev.id, "t": round(self.t, 6), "cells": int(region.sum()),
+                            "new_cells": int(new.sum()), "messages": names if self.sensor_on else []})
+        if self.sensor_on:
+            for name, r in zip(names, rects):
+                self._obstacle_msgs.append(ObstacleMessage(seq=self._feed_seq, t=self.t, rect=r, id=name,
+                                                           event=ev.id))
+                self._feed_seq += 1
+
     def drain_booted(self) -> list[int]:
         """Agents whose autopilot came back from a reboot since the last call, in order."""
         out, self._booted = self._booted, []
@@ -273,8 +320,9 @@ class World:
         if not self.sensor_on:
             return
         while self.n_steps >= self._next_scan * self._scan_period_steps - 1e-6:
-            k = self._next_scan
             self._next_scan += 1
+            k = self._feed_seq        # the scan count, unless obstacle reports took numbers
+            self._feed_seq += 1
             t = self.t
             alive_t = self.targets.alive(t)
             objs = np.concatenate([self.fleet.xy[self.fleet.alive], self.targets.xy[alive_t]])
@@ -298,9 +346,11 @@ class World:
         self.navigator.set_route(i, route, index=index, from_xy=self.fleet.xy[i])
 
     def set_mission(self, i: int, waypoints, *, acceptance_m: float | None = None,
-                    loiter_radius_m: float | None = None, alt_m: float | None = None) -> None:
+                    loiter_radius_m: float | None = None, alt_m: float | None = None,
+                    loiter_direction: int = 1) -> None:
         """Fly through ``waypoints`` (K, 2) (ENU m), then circle the last one (at
-        ``loiter_radius_m``, default the aircraft's ``WP_LOITER_RAD``), at ``alt_m`` (m
+        ``loiter_radius_m``, default the aircraft's ``WP_LOITER_RAD``; ``loiter_direction``
+        +1 clockwise, -1 counter-clockwise, with a radius of its own), at ``alt_m`` (m
         above the origin; default: the altitude commanded before).
 
         Waypoint ``k`` is reported as reached with ``seq = k + 1`` (item 0 is home, as in
@@ -314,7 +364,7 @@ class World:
         route = tuple(NavPoint(float(x), float(y), seq=k + 1,
                                acceptance_m=float(given[k]) if given[k] > 0 else self.acceptance_m,
                                acceptance_given=bool(given[k] > 0), loiter_radius_m=loiter_radius_m,
-                               alt_m=None if alt_m is None else float(alt_m))
+                               direction=int(loiter_direction), alt_m=None if alt_m is None else float(alt_m))
                       for k, (x, y) in enumerate(wps))
         self.set_route(i, route)
 
@@ -490,9 +540,26 @@ class World:
 
     # -- outputs -------------------------------------------------------------------------
     def drain_scans(self) -> list[Scan]:
-        """Scans produced since the last call, oldest first."""
+        """Scans produced since the last call, oldest first (obstacle reports are left to
+        :meth:`drain_obstacles`)."""
         out, self._scans = self._scans, []
         return out
+
+    def drain_obstacles(self) -> list[ObstacleMessage]:
+        """Obstacle reports (pop-up obstacles, :class:`vehicle_sim.sensor.ObstacleMessage`)
+        the sensor made since the last call, oldest first; scans are left to
+        :meth:`drain_scans`. A report comes before the scan of the same instant."""
+        out, self._obstacle_msgs = self._obstacle_msgs, []
+        return out
+
+    def drain_feed(self) -> list[Scan | ObstacleMessage]:
+        """Scans and obstacle reports since the last call, in the order of their ``seq``
+        (the order the feed sends them in): :meth:`drain_scans` and
+        :meth:`drain_obstacles` at once."""
+        scans, obstacles = self.drain_scans(), self.drain_obstacles()
+        if not obstacles:
+            return scans
+        return sorted(scans + obstacles, key=lambda m: m.seq)
 
     def drain_truth(self) -> list[dict]:
         """:meth:`truth_record` taken at each scan since the last call (one per scan)."""
@@ -580,7 +647,51 @@ class World:
         out["killed_at_s"] = {str(k): v for k, v in self.killed_at.items()}
         # Per agent: when it was ready, armed, started and finished its takeoff (ground starts).
         out["ground"] = self.ground.summary(self.t)
+        # Pop-up obstacles that have appeared (the aircraft inside one then: popup_inside).
+        out["popup_obstacles"] = [dict(p) for p in self.popups]
         return out
+
+
+def cells_to_rects(geom, cells) -> list[tuple[float, float, float, float]]:
+    """Disjoint rectangles (ENU m) that cover exactly the grid ``cells`` ``[(row, col), ...]``.
+
+    Runs of cells along each row, a run merged with the same run of the rows above it;
+    ordered by (first row, first column). Each rectangle lies 1 mm (a thousandth of a cell
+    at most) inside its cells' outer edges, so the cells it overlaps with positive area
+    (:func:`planner.grid.rect_cells`, what a receiver blocks) are exactly its cells,
+    whatever the rounding of the edges.
+
+    Parameters
+    ----------
+    geom : planner.frames.GridGeometry
+    cells : iterable of (row, col)
+    """
+    by_row: dict[int, list[int]] = {}
+    for r, c in sorted({(int(r), int(c)) for r, c in cells}):
+        by_row.setdefault(r, []).append(c)
+    done: list[tuple[int, int, int, int]] = []       # (r0, c0, r1, c1), inclusive
+    open_: dict[tuple[int, int], int] = {}           # run (c0, c1) -> its first row
+    prev = None
+    for r in sorted(by_row):
+        cols = by_row[r]
+        runs, start = [], cols[0]
+        for a, b in zip(cols, cols[1:] + [None]):
+            if b != a + 1:
+                runs.append((start, a))
+                start = b
+        if prev is not None and r != prev + 1:    # a gap of rows: nothing continues
+            done.extend((r0, c0, prev, c1) for (c0, c1), r0 in open_.items())
+            open_ = {}
+        nxt = {run: open_.pop(run, r) for run in runs}
+        done.extend((r0, c0, prev, c1) for (c0, c1), r0 in open_.items())
+        open_, prev = nxt, r
+    done.extend((r0, c0, prev, c1) for (c0, c1), r0 in open_.items())
+    inset = min(1e-3, geom.cell_m * 1e-3)
+    out = []
+    for r0, c0, r1, c1 in sorted(done):
+        out.append((geom.xmin + c0 * geom.cell_m + inset, geom.ymin + r0 * geom.cell_m + inset,
+                    geom.xmin + (c1 + 1) * geom.cell_m - inset, geom.ymin + (r1 + 1) * geom.cell_m - inset))
+    return out
 
 
 _MODE_NAMES = {ROUTE: "route", LOITER: "loiter", HOLD: "hold"}

@@ -94,9 +94,11 @@ def missions_of(events, sysid):
 
 @pytest.mark.slow
 def test_hold_resume_and_rtl_from_the_view_are_flown(write_scenario, tmp_path):
+    # The simulator also reports a pop-up obstacle on its feed at 30 s, off every path.
+    faults = '[faults]\nevents = [ { t = 30.0, kind = "obstacle", rect = [600.0, 1050.0, 700.0, 1150.0] } ]\n\n'
     path = write_scenario(agents=((100.0, 300.0), (100.0, 600.0), (100.0, 900.0)),
                           targets=((1900.0, 300.0, 0.0, 0.0), (1900.0, 600.0, 0.0, 0.0), (1900.0, 900.0, 0.0, 0.0)),
-                          density=0.0, duration=80.0)
+                          density=0.0, duration=80.0, faults=faults)
     out, said = tmp_path / "run", _Said()
     result = {}
     demo = threading.Thread(target=lambda: result.setdefault("rc", run_demo(
@@ -119,7 +121,10 @@ def test_hold_resume_and_rtl_from_the_view_are_flown(write_scenario, tmp_path):
     ob = acks["obstacle"]
     assert ob["ok"] and ob["results"]["cells"] == 12 and ob["results"]["touched"] == [3], ob
     assert len(seen["statics"]) >= 2
-    assert len(seen["statics"][-1]["obstacles"]) > len(seen["statics"][0]["obstacles"])
+    def area(static):
+        return sum((r[2] - r[0]) * (r[3] - r[1]) for r in static["obstacles"])
+
+    assert any(abs(area(st) - area(seen["statics"][0]) - 12 * 50.0 * 50.0) < 1.0 for st in seen["statics"][1:])
     assert seen["refused"] is not None and seen["refused"]["ok"] is False and "token" in seen["refused"]["error"]
 
     # The page saw the states: held, then flying again after the resume; returning.
@@ -134,7 +139,10 @@ def test_hold_resume_and_rtl_from_the_view_are_flown(write_scenario, tmp_path):
                                                         ("resume", [1])]
     assert [e["results"] for e in ops if e["action"] != "obstacle"] == [{"1": "ok"}, {"2": "ok"}, {"1": "ok"}]
     obst = [e for e in events if e["kind"] == "obstacle"]
-    assert len(obst) == 1 and obst[0]["source"] == "operator" and obst[0]["touched"] == [3]
+    assert [e["source"] for e in obst] == ["operator", "feed"], obst
+    assert obst[0]["touched"] == [3]
+    # The simulator's: through its feed to the brain, 2 x 2 cells, nobody's path.
+    assert obst[1]["cells"] == 4 and obst[1]["touched"] == [] and abs(obst[1]["feed_t"] - 30.0) < 0.2
     t_box = obst[0]["feed_t"]
     after = [e for e in missions_of(events, 3) if e["t"] >= t_box]
     assert after and after[0]["t"] <= t_box + 5.0 + 1.0, "vehicle 3 not replanned within one replan period"
@@ -175,7 +183,9 @@ def test_hold_resume_and_rtl_from_the_view_are_flown(write_scenario, tmp_path):
     home = np.array([100.0, 600.0])
     d_then = np.linalg.norm(xy[at(t_rtl), 1] - home)
     d_end = np.linalg.norm(xy[-1, 1] - home)
-    assert d_end < d_then - 300.0, (d_then, d_end)
+    # (it circles home at its RTL radius, 80 m; how far out it was depends on the load:
+    # the simulator and the ground station share two cores)
+    assert d_end < 0.5 * d_then and d_end < 200.0, (d_then, d_end)
 
     # The token never reached a file.
     for f in out.rglob("*"):

@@ -16,9 +16,15 @@ DURATION_S = 20.0   # about a second of CPU per seed
 
 @pytest.fixture(scope="module")
 def scenario_text():
-    from conftest import small_scenario
+    # The suite's own conftest by its path: under xdist "conftest" may name another
+    # folder's conftest module (tests/vehicle_sim has one too).
+    import importlib.util
+    from pathlib import Path
 
-    return small_scenario(agents=((100.0, 300.0), (100.0, 900.0)),
+    spec = importlib.util.spec_from_file_location("tests_root_conftest", Path(__file__).parents[1] / "conftest.py")
+    root = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(root)
+    return root.small_scenario(agents=((100.0, 300.0), (100.0, 900.0)),
                           targets=((1800.0, 400.0, -3.0, 0.0), (1750.0, 850.0, 0.0, -2.0)))
 
 

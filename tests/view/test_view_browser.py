@@ -151,7 +151,9 @@ def test_live_page_shows_the_run_and_takes_commands(demo_run, browser):
 
     # A no-fly box drawn on the map: sent, answered with the cells it blocked, and the
     # page's obstacles grow with the new static.
-    n_obstacles = page.evaluate("window.swarmView.staticMsg.obstacles.length")
+    # (the rectangles are merged anew, so their number may not grow: their area does)
+    area_js = "window.swarmView.staticMsg.obstacles.reduce((a, r) => a + (r[2] - r[0]) * (r[3] - r[1]), 0)"
+    area_before = page.evaluate(area_js)
     page.click("#nofly")
     box = page.locator("#map").bounding_box()
     cx, cy = box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.5
@@ -163,7 +165,9 @@ def test_live_page_shows_the_run_and_takes_commands(demo_run, browser):
     _wait(page, "(document.body.dataset.lastAck || '').includes('\"obstacle\"')", 20)
     ack = json.loads(_data(page)["lastAck"])
     assert ack["ok"] is True and ack["results"]["cells"] > 0, ack
-    _wait(page, f"window.swarmView.staticMsg.obstacles.length > {n_obstacles}", 10)
+    cell_m = page.evaluate("window.swarmView.staticMsg.cell_m")
+    expect = area_before + ack["results"]["cells"] * cell_m * cell_m
+    _wait(page, f"Math.abs({area_js} - {expect}) < 1", 10)
 
     # Reload: the page connects again and frames go on.
     seq = _last_frame(page)["seq"]

@@ -185,7 +185,9 @@ def test_hold_resume_and_rtl_from_the_view_are_flown(write_scenario, tmp_path):
     d_end = np.linalg.norm(xy[-1, 1] - home)
     # (it circles home at its RTL radius, 80 m; how far out it was depends on the load:
     # the simulator and the ground station share two cores)
-    assert d_end < 0.5 * d_then and d_end < 200.0, (d_then, d_end)
+    # It ends circling home at its RTL radius (80 m). Under load the ground station may
+    # have started the aircraft late, so at the command it may still have been near home.
+    assert d_end < 150.0 and (d_then < 150.0 or d_end < 0.5 * d_then), (d_then, d_end)
 
     # The token never reached a file.
     for f in out.rglob("*"):

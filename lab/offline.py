@@ -123,8 +123,11 @@ class _Lockstep:
         self.radar = RadarGeometry(sc.radar, sc.mission.area.origin) if sc.radar is not None else None
         # The trackers' stream is separate from the world's, so truth planning and tracking
         # runs of the same seed see the same world.
+        # The simulated autopilot joins a loiter from outside under L1 guidance (ArduPlane's),
+        # and flies to its centre first under pursuit (the paper's): the brain plans for it.
         self.brain = Brain(sc, rng=np.random.default_rng([self.seed, 0x6C4D]), config=brain_config, grid=world.grid,
-                           truth_oracle=self._oracle if truth_planning else None)
+                           truth_oracle=self._oracle if truth_planning else None,
+                           loiter_entry="capture" if self.sim_sc.sim.guidance == "l1" else "centre")
         self.judge = MissionJudge(self.n, world.n_targets, radius_m=sc.planner.acceptance_radius_m)
         self.score_agents, self.score_targets = TrackingScore(), TrackingScore()
         self.run = OfflineRun(metrics={}, grid=world.grid, scenario=sc)
@@ -167,7 +170,8 @@ class _Lockstep:
                 self.held[o.agent] = o          # flown once it is airborne (start_ground)
             elif self.world.agent_alive[o.agent]:
                 # Item 0 of a mission is home, not flown: the world takes items 1.. .
-                kw = {} if o.loiter_radius_m is None else {"loiter_radius_m": float(o.loiter_radius_m)}
+                kw = {} if o.loiter_radius_m is None else {"loiter_radius_m": float(o.loiter_radius_m),
+                                                           "loiter_direction": int(o.loiter_direction)}
                 # What the live ground station writes into param2 (gcs/missions/items.py), for
                 # a vehicle whose parameters it has not read (the offline brain reads none).
                 pc = self.sc.planner

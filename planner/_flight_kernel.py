@@ -20,6 +20,10 @@ CAPTURE_SINE = math.sqrt(0.5)
 #: ArduPlane flies back at the active point once this many seconds of flight past it.
 PAST_B_S = 3.0
 
+#: In AUTO, ArduPlane flies toward a loiter point as a waypoint leg until it is within this
+#: many loiter radii of it, then with the loiter law.
+LOITER_CAPTURE_RADII = 3.0
+
 
 @_jit
 def eta_to(dx, dy, vx, vy):
@@ -57,6 +61,40 @@ def l1_accel(x, y, vx, vy, px, py, bx, by, l1, damping):
 
 
 @_jit
+def loiter_accel(x, y, vx, vy, cx, cy, radius, direction, period, damping, accel_limit):
+    """ArduPlane's loiter law (``AP_L1_Control::update_loiter``): lateral acceleration
+    demand (m/s^2, positive right) to circle ``(cx, cy)`` at ``radius`` (widened to the
+    bank limit's ``V^2 / accel_limit``), ``direction`` +1 clockwise, -1 counter-clockwise.
+
+    Outside the circle it captures it: the L1 demand toward the centre, until the circle's
+    own demand (a PD on the radial error plus the centripetal term) asks for less in the
+    circle's direction; on and inside the circle the circle's demand.
+    """
+    speed = max(math.hypot(vx, vy), 0.1)
+    r = max(radius, speed * speed / accel_limit)
+    omega = 2.0 * math.pi / period
+    l1 = damping * period * speed / math.pi
+    qx, qy = x - cx, y - cy
+    dist = math.hypot(qx, qy)
+    if dist > 0.1:
+        ux, uy = qx / dist, qy / dist
+    else:
+        ux, uy = vx / speed, vy / speed
+    v_t = vx * uy - vy * ux              # clockwise tangential speed
+    v_in = -(vx * ux + vy * uy)          # speed toward the centre
+    nu = min(max(math.atan2(v_t, v_in), -0.5 * math.pi), 0.5 * math.pi)
+    a_cap = 4.0 * damping * damping * speed * speed / l1 * math.sin(nu)
+    err = dist - r
+    pd = err * omega * omega - v_in * 2.0 * damping * omega
+    if v_in < 0.0 and direction * v_t < 0.0:
+        pd = max(pd, 0.0)                # flying the wrong way: never turn further from the circle
+    a_circ = direction * (pd + v_t * v_t / max(0.5 * r, r + err))
+    if err > 0.0 and direction * a_cap < direction * a_circ:
+        return a_cap
+    return a_circ
+
+
+@_jit
 def passed(x, y, px, py, bx, by):
     """Whether ``(x, y)`` is past the line through ``B`` square to ``P -> B``."""
     abx, aby = bx - px, by - py
@@ -79,13 +117,19 @@ def turn_angle(px, py, bx, by, cx, cy):
 
 @_jit
 def fly(wps, acceptance, x0, y0, psi0, rate0, speed, accel_limit, l1, damping, wp_radius, roll_lag, dt, max_steps,
-        goal_radius, out_xy, out_active):
+        goal_radius, out_xy, out_active, loiter_radius=0.0, loiter_dir=1.0, loiter_steps=0, period=17.0):
     """Fly ``wps[1:]`` from ``(x0, y0, psi0)`` turning at ``rate0`` (rad/s); fill ``out_xy`` (max_steps + 1, 2) and
     ``out_active`` (max_steps + 1,) and return how many samples were written.
 
     ``acceptance[k] > 0`` is waypoint ``k``'s acceptance distance (ArduPlane's param2,
     which replaces its turn distance); ``<= 0`` leaves the turn distance. The flight
     ends once the last waypoint is within ``goal_radius`` or passed.
+
+    With ``loiter_radius > 0`` the last waypoint is a loiter (``NAV_LOITER_UNLIM``) of that
+    radius and direction (``loiter_dir`` +1 clockwise): flown as a leg until it is within
+    :data:`LOITER_CAPTURE_RADII` radii, then with :func:`loiter_accel` (L1 period
+    ``period``) for ``loiter_steps`` steps, which end the flight; ``out_active`` is
+    ``n_wp`` on those samples.
     """
     n_wp = wps.shape[0]
     x, y, psi, rate = x0, y0, psi0, rate0
@@ -94,19 +138,34 @@ def fly(wps, acceptance, x0, y0, psi0, rate0, speed, accel_limit, l1, damping, w
     blend = 1.0 - math.exp(-dt / roll_lag) if roll_lag > 0.0 else 1.0
     out_xy[0, 0], out_xy[0, 1], out_active[0] = x, y, k
     n = 1
+    circling = False
+    circled = 0
     for _ in range(max_steps):
         vx, vy = speed * math.sin(psi), speed * math.cos(psi)
-        a = l1_accel(x, y, vx, vy, px, py, wps[k, 0], wps[k, 1], l1, damping)
+        if loiter_radius > 0.0 and not circling and k == n_wp - 1:
+            circling = math.hypot(x - wps[k, 0], y - wps[k, 1]) <= LOITER_CAPTURE_RADII * loiter_radius
+        if circling:
+            a = loiter_accel(x, y, vx, vy, wps[k, 0], wps[k, 1], loiter_radius, loiter_dir, period, damping,
+                             accel_limit)
+        else:
+            a = l1_accel(x, y, vx, vy, px, py, wps[k, 0], wps[k, 1], l1, damping)
         a = min(max(a, -accel_limit), accel_limit)
         rate += (a / speed - rate) * blend
         psi += rate * dt
         x += speed * math.sin(psi) * dt
         y += speed * math.cos(psi) * dt
-        out_xy[n, 0], out_xy[n, 1], out_active[n] = x, y, k
+        out_xy[n, 0], out_xy[n, 1], out_active[n] = x, y, n_wp if circling else k
         n += 1
+        if circling:
+            circled += 1
+            if circled >= loiter_steps:
+                break
+            continue
         bx, by = wps[k, 0], wps[k, 1]
         d = math.hypot(x - bx, y - by)
         if k == n_wp - 1:
+            if loiter_radius > 0.0:
+                continue
             if d <= goal_radius or passed(x, y, px, py, bx, by):
                 break
             continue

@@ -32,8 +32,11 @@ from . import _forward_search as fk
 from .grid import OccupancyGrid
 from .mission import G0
 
-__all__ = ["FittedPath", "FlownTrack", "FIT_MARGIN_M", "L1Model", "entries", "fit_waypoints", "fly_l1", "resample",
-           "sight_keep"]
+__all__ = ["FittedPath", "FlownTrack", "FIT_MARGIN_M", "L1Model", "LOITER_CAPTURE_RADII", "entries", "fit_waypoints",
+           "fly_l1", "resample", "sight_keep"]
+
+#: ArduPlane flies to a loiter point as to a waypoint until within this many radii of it.
+LOITER_CAPTURE_RADII = k.LOITER_CAPTURE_RADII
 
 #: Acceptance distances are whole metres in ArduPlane (one byte of its command): 1-255.
 MAX_ACCEPTANCE_M = 255.0
@@ -100,7 +103,8 @@ class FlownTrack:
 
 def fly_l1(waypoints, *, speed: float, bank_limit_deg: float, start_heading: float, acceptance_m=None,
            model: L1Model | None = None, goal_radius_m: float = 50.0, max_time_s: float | None = None,
-           start_turn_rate: float = 0.0) -> FlownTrack:
+           start_turn_rate: float = 0.0, loiter_radius_m: float | None = None, loiter_direction: int = 1,
+           loiter_time_s: float = 0.0) -> FlownTrack:
     """Predict how ArduPlane's L1 flies ``waypoints[1:]`` from ``waypoints[0]``.
 
     Parameters
@@ -124,6 +128,16 @@ def fly_l1(waypoints, *, speed: float, bank_limit_deg: float, start_heading: flo
     start_turn_rate : float
         Turn rate at the start (rad/s, positive clockwise): an aircraft circling when the
         mission arrives rolls out of its turn first.
+    loiter_radius_m : float, optional
+        The last waypoint is a loiter (``NAV_LOITER_UNLIM``) of this radius (m, > 0; widened
+        to the bank limit's radius as ArduPlane widens it): flown as a leg until the
+        aircraft is within :data:`LOITER_CAPTURE_RADII` radii of it, then with ArduPlane's
+        loiter law for ``loiter_time_s``, which ends the flight (``goal_radius_m`` is then
+        not used). Samples on the loiter law have ``active == W``.
+    loiter_direction : int
+        +1 clockwise, -1 counter-clockwise.
+    loiter_time_s : float
+        How long the loiter is flown (s), > 0 with a loiter.
 
     Returns
     -------
@@ -136,14 +150,20 @@ def fly_l1(waypoints, *, speed: float, bank_limit_deg: float, start_heading: flo
     if not (speed > 0 and 0 < bank_limit_deg < 90):
         raise ValueError("speed must be > 0 and bank_limit_deg in (0, 90)")
     acc = np.zeros(len(wps)) if acceptance_m is None else np.asarray(acceptance_m, dtype=float).reshape(len(wps))
+    loiter_steps = 0
+    if loiter_radius_m is not None:
+        if not (loiter_radius_m > 0 and loiter_time_s > 0 and loiter_direction in (1, -1)):
+            raise ValueError("a loiter needs loiter_radius_m > 0, loiter_time_s > 0 and loiter_direction +1 or -1")
+        loiter_steps = int(math.ceil(loiter_time_s / model.dt_s))
     if max_time_s is None:
-        max_time_s = 3.0 * float(np.sum(np.hypot(*np.diff(wps, axis=0).T))) / speed + 60.0
+        max_time_s = 3.0 * float(np.sum(np.hypot(*np.diff(wps, axis=0).T))) / speed + 60.0 + loiter_time_s
     steps = int(math.ceil(max_time_s / model.dt_s))
     out_xy, out_active = k.empty_outputs(steps)
     n = k.fly(wps, np.ascontiguousarray(acc), float(wps[0, 0]), float(wps[0, 1]), float(start_heading),
               float(start_turn_rate), float(speed),
               G0 * math.tan(math.radians(bank_limit_deg)), model.l1_distance_m(speed), model.damping,
-              model.wp_radius_m, model.roll_lag_s, model.dt_s, steps, float(goal_radius_m), out_xy, out_active)
+              model.wp_radius_m, model.roll_lag_s, model.dt_s, steps, float(goal_radius_m), out_xy, out_active,
+              float(loiter_radius_m or 0.0), float(loiter_direction), loiter_steps, model.period_s)
     return FlownTrack(out_xy[:n].copy(), out_active[:n].copy(), model.dt_s)
 
 

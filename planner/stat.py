@@ -40,7 +40,7 @@ from .flight_model import FIT_MARGIN_M, fit_waypoints
 from .flyable import Flyability, LegIssue, check_flyable, forward_path, proximity_map
 from .grid import OccupancyGrid
 from .mission import G0, PlannerConfig
-from .waypoints import path_to_waypoints
+from .waypoints import path_to_waypoints, segment_clear
 
 __all__ = ["AgentPlan", "Plan", "StatPlanner", "flyable_length_bound"]
 
@@ -67,6 +67,14 @@ PROXIMITY_COST = 0.5
 #: A fitted path must be predicted to pass within this fraction of the acceptance radius of
 #: its aim point: a track that arrives at the edge of the radius misses a target that moved.
 ARRIVE_FRACTION = 0.5
+
+#: Where the fit from the lead point is not clear, lead points this many times as far
+#: along the heading are tried in turn (path_model = "fitted").
+LEAD_STEPS = (2.0, 3.0, 4.0)
+
+#: A fitted path that turns back at its lead point by more than this (degrees) is not
+#: flyable: the autopilot may take the turn either way round.
+REVERSAL_DEG = 160.0
 
 
 
@@ -242,7 +250,7 @@ class StatPlanner:
                                         float(np.broadcast_to(speeds, (len(agent_xy),))[a]),
                                         None if origins is None else np.asarray(origins, dtype=float)[a],
                                         0.0 if turn_rates is None else float(np.asarray(turn_rates)[a]),
-                                        None if models is None else models[a]))
+                                        None if models is None else models[a], goal_rc[t]))
                 continue
             source, length = "grid", None
             check = check_flyable(self.grid, wps, turn_radius_m=float(radii[a]), start_heading=float(headings[a]),
@@ -261,8 +269,42 @@ class StatPlanner:
         return tuple(out)
 
     def _fitted(self, a: int, t: int, path, start_xy, goal_xy, heading: float, radius: float,
-                speed: float, origin, rate: float, model=None) -> AgentPlan:
-        """The grid path fitted to the L1 flight model (:func:`planner.flight_model.fit_waypoints`)."""
+                speed: float, origin, rate: float, model=None, goal_rc=None) -> AgentPlan:
+        """The grid path fitted to the L1 flight model (:func:`planner.flight_model.fit_waypoints`).
+
+        Where it is not clear and the mission starts at a lead point ahead of the aircraft
+        (``origin``), the lead point is taken further along the heading (:data:`LEAD_STEPS`,
+        while that leg is clear): the grid path from a lead point a turn radius or two on
+        often turns at the next crossing instead of reversing in the street, which the
+        aircraft cannot (the first clear fit is kept)."""
+        plan = self._fitted_from(a, t, path, start_xy, goal_xy, heading, radius, speed, origin, rate, model)
+        if origin is None or goal_rc is None:
+            return plan
+        plan = _flag_reversal(plan, origin, radius)
+        if plan.flyable:
+            return plan
+        origin = np.asarray(origin, dtype=float)
+        step = np.asarray(start_xy, dtype=float) - origin
+        if not np.hypot(*step) > 1e-6:
+            return plan
+        geom = self.grid.geometry
+        own = tuple(int(v) for v in geom.world_to_cell(origin)) if geom.contains(origin[None, :])[0] else None
+        for k in LEAD_STEPS:
+            lead = origin + k * step
+            if not geom.contains(lead[None, :])[0] or not segment_clear(self.grid, origin, lead,
+                                                                       allow_cells=[own] if own else ()):
+                break
+            far = self.fields.path(geom.world_to_cell(lead), goal_rc)
+            if not far.reachable:
+                continue
+            other = _flag_reversal(self._fitted_from(a, t, far, lead, goal_xy, heading, radius, speed, origin, rate,
+                                                     model), origin, radius)
+            if other.flyable:
+                return other
+        return plan
+
+    def _fitted_from(self, a: int, t: int, path, start_xy, goal_xy, heading: float, radius: float,
+                     speed: float, origin, rate: float, model=None) -> AgentPlan:
         chain = path_to_waypoints(self.grid, path.cells, start_xy=start_xy, end_xy=goal_xy, prune=False)
         pruned = path_to_waypoints(self.grid, path.cells, start_xy=start_xy, end_xy=goal_xy, prune=True)
         keep = _indices_in(chain, pruned)
@@ -337,6 +379,26 @@ class StatPlanner:
                            speeds=speeds)
         idle = tuple(int(a) for a in np.flatnonzero(result.target_of_agent < 0))
         return Plan(plans, result.unassigned_targets, idle, cost)
+
+
+def _flag_reversal(plan: AgentPlan, origin, radius: float) -> AgentPlan:
+    """``plan``, not flyable if it turns back at its lead point by more than
+    :data:`REVERSAL_DEG`: a line-following autopilot may take that turn either way (the L1
+    demand saturates with the new leg almost behind), so its prediction is not to be trusted
+    (measured: predicted clear, flown the other way round into a block)."""
+    wps = plan.waypoints
+    if len(wps) < 2:
+        return plan
+    a, b = wps[0] - np.asarray(origin, dtype=float), wps[1] - wps[0]
+    if not (np.hypot(*a) > 1e-6 and np.hypot(*b) > 1e-6):
+        return plan
+    turn = abs(math.degrees(math.remainder(math.atan2(b[0], b[1]) - math.atan2(a[0], a[1]), 2 * math.pi)))
+    if turn <= REVERSAL_DEG:
+        return plan
+    issue = LegIssue(0, f"it turns back {turn:.0f} degrees at its lead point (either way round)")
+    old = plan.flyability.issues if plan.flyability is not None and not plan.flyability.flyable else ()
+    return AgentPlan(plan.agent, plan.target, plan.path, wps, Flyability(False, (issue,) + tuple(old), radius),
+                     plan.source, plan.length_m, plan.acceptance_m)
 
 
 def _indices_in(chain: np.ndarray, points: np.ndarray) -> list[int]:

@@ -21,7 +21,10 @@ with ``beta`` the bearing to the centre and ``d`` the distance to it: far away t
 aircraft flies at the centre, on the circle it flies the tangent, inside it heads out.
 The last term feeds forward the heading loop's lag behind a steadily turning command
 (:attr:`vehicle_sim.lqr.HeadingLoop.ramp_lag_s`); without it the type-1 heading loop
-settles on a circle some 60 % wider than asked.
+settles on a circle some 60 % wider than asked. That is the paper's (pure pursuit).
+Under L1 guidance circles are ArduPlane's loiter law instead (:func:`l1_loiter_accel`),
+bank-limited and converted to a heading command as the leg demand is, so a circle of the
+bank limit's radius is held.
 """
 
 from __future__ import annotations
@@ -35,10 +38,13 @@ from planner.mission import G0
 __all__ = [
     "DEFAULT_LOITER_RADIUS_M",
     "GUIDANCE_MODES",
+    "LOITER_CAPTURE_RADII",
     "heading_rate_gain",
     "l1_distance",
     "l1_heading",
     "l1_lateral_accel",
+    "l1_loiter_accel",
+    "l1_loiter_heading",
     "lateral_accel_limit",
     "loiter_heading",
     "passed_point",
@@ -258,6 +264,73 @@ def l1_heading(xy: np.ndarray, velocity: np.ndarray, heading: np.ndarray, prev: 
     speed = np.maximum(np.sqrt(vx * vx + vy * vy), 0.1)
     offset = _clip(a / (speed * rate_gain), MAX_HEADING_OFFSET)
     return heading + offset
+
+
+#: Under L1 guidance ArduPlane flies toward a loiter point as a waypoint leg until it is
+#: within this many loiter radii of it, then with its loiter law (``[sim] guidance = "l1"``).
+LOITER_CAPTURE_RADII = 3.0
+
+
+def l1_loiter_accel(xy: np.ndarray, velocity: np.ndarray, centre: np.ndarray, radius: np.ndarray,
+                    direction: np.ndarray, *, period_s, damping, accel_limit: np.ndarray) -> np.ndarray:
+    """ArduPlane's loiter law (``AP_L1_Control::update_loiter``): lateral acceleration
+    demand (N,) (m/s^2, positive turns right) to circle ``centre`` (N, 2).
+
+    The radius is widened to the bank limit's ``V^2 / accel_limit`` (ArduPlane's
+    ``loiter_radius``). With ``omega = 2 pi / period``, outside the circle the aircraft
+    captures it with the L1 demand toward the centre, ``4 damping^2 V^2 / L1 sin(nu)``
+    (``nu`` the angle from the velocity to the centre, limited to +-90 deg), until the
+    circle's own demand asks for less in the circle's direction; on and inside the circle
+    it flies the circle's demand, ``direction * (omega^2 e + 2 damping omega e_dot +
+    v_t^2 / max(r / 2, r + e))`` (``e`` the radial error, ``v_t`` the speed along the
+    circle), whose PD part never turns an aircraft flying the wrong way further out.
+
+    Parameters
+    ----------
+    xy, velocity : ndarray (N, 2)
+        Positions (ENU m) and ground velocities (ENU m/s).
+    centre : ndarray (N, 2)
+    radius : ndarray (N,)
+        Radii asked for (m), > 0.
+    direction : ndarray (N,)
+        +1 clockwise, -1 counter-clockwise.
+    period_s, damping : float or ndarray (N,)
+        ``NAVL1_PERIOD`` (s) and ``NAVL1_DAMPING``.
+    accel_limit : ndarray (N,)
+        ``g tan(bank limit)`` (m/s^2).
+    """
+    vx, vy = velocity[:, 0], velocity[:, 1]
+    speed = np.maximum(np.sqrt(vx * vx + vy * vy), 0.1)
+    r = np.maximum(radius, speed * speed / accel_limit)
+    omega = 2.0 * np.pi / np.asarray(period_s, dtype=float)
+    l1 = l1_distance(speed, period_s=period_s, damping=damping)
+    qx, qy = xy[:, 0] - centre[:, 0], xy[:, 1] - centre[:, 1]
+    dist = np.sqrt(qx * qx + qy * qy)
+    near = dist <= 0.1
+    safe = np.where(near, 1.0, dist)
+    ux, uy = np.where(near, vx / speed, qx / safe), np.where(near, vy / speed, qy / safe)
+    v_t = vx * uy - vy * ux                  # clockwise tangential speed
+    v_in = -(vx * ux + vy * uy)              # speed toward the centre
+    nu = _clip(np.arctan2(v_t, v_in), 0.5 * np.pi)
+    a_cap = (4.0 * damping * damping) * speed * speed / l1 * np.sin(nu)
+    err = dist - r
+    pd = err * omega * omega - v_in * (2.0 * damping) * omega
+    pd = np.where((v_in < 0.0) & (direction * v_t < 0.0), np.maximum(pd, 0.0), pd)
+    a_circ = direction * (pd + v_t * v_t / np.maximum(0.5 * r, r + err))
+    capture = (err > 0.0) & (direction * a_cap < direction * a_circ)
+    return np.where(capture, a_cap, a_circ)
+
+
+def l1_loiter_heading(xy: np.ndarray, velocity: np.ndarray, heading: np.ndarray, centre: np.ndarray,
+                      radius: np.ndarray, direction: np.ndarray, *, period_s, damping, accel_limit: np.ndarray,
+                      rate_gain: float) -> np.ndarray:
+    """Heading commands (N,) (rad) that make the heading loop fly :func:`l1_loiter_accel`,
+    capped at ``accel_limit`` and converted as :func:`l1_heading` converts the leg demand."""
+    a = _clip(l1_loiter_accel(xy, velocity, centre, radius, direction, period_s=period_s, damping=damping,
+                              accel_limit=accel_limit), accel_limit)
+    vx, vy = velocity[:, 0], velocity[:, 1]
+    speed = np.maximum(np.sqrt(vx * vx + vy * vy), 0.1)
+    return heading + _clip(a / (speed * rate_gain), MAX_HEADING_OFFSET)
 
 
 def turn_distance(radius_m, turn_angle, l1_dist_m):

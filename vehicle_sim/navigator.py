@@ -31,7 +31,11 @@ How a point is flown and reached depends on the guidance
     distance (``param2 > 0``), which then replaces the turn distance as in ArduPlane's
     ``verify_nav_wp``; or once the aircraft has passed it along the leg
     (:func:`passed_point`). A loiter point is reached inside its acceptance radius or
-    when passed.
+    when passed. As in ArduPlane's AUTO, a loiter point (and the route's last point, which
+    is circled once reached) is flown as a leg only until the aircraft is within
+    :data:`~vehicle_sim.guidance.LOITER_CAPTURE_RADII` radii of it, then with ArduPlane's
+    loiter law (:func:`~vehicle_sim.guidance.l1_loiter_accel`), which flies every circle
+    in this mode: it joins the circle from outside rather than flying over its centre.
 
 Per-aircraft values (the autopilot's parameters, :mod:`vehicle_sim.params`): the waypoint
 radius, the loiter radius and direction (``WP_LOITER_RAD``: every circle whose point gives
@@ -54,8 +58,10 @@ import numpy as np
 
 from .guidance import (
     DEFAULT_LOITER_RADIUS_M,
+    LOITER_CAPTURE_RADII,
     l1_distance,
     l1_heading,
+    l1_loiter_heading,
     lateral_accel_limit,
     loiter_heading,
     passed_point,
@@ -170,6 +176,7 @@ class Navigator:
         self.radius = np.full(n, DEFAULT_LOITER_RADIUS_M)       # the circle flown (LOITER) or next (ROUTE)
         self.direction = np.ones(n)
         self._param_circle = np.ones(n, dtype=bool)             # that circle follows loiter_param
+        self._circle_next = np.zeros(n, dtype=bool)             # ROUTE: the active point is circled once reached
         c = self.config
         self.wp_radius = np.full(n, float(c.wp_radius_m))      # WP_RADIUS (m)
         self.l1_period = np.full(n, float(c.l1_period_s))      # NAVL1_PERIOD (s)
@@ -334,9 +341,18 @@ class Navigator:
                 raise ValueError("L1 guidance needs the ground velocities")
             out = l1_heading(xy, velocity, current_heading, self.prev, self.point, period_s=self.l1_period,
                              damping=self.l1_damping, accel_limit=self.accel_limit, rate_gain=self.rate_gain)
+            # ArduPlane's loiter law: on the circle, and toward a loiter point once within a few radii.
+            d = xy - self.point
+            near = (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) <= (LOITER_CAPTURE_RADII * self.radius) ** 2
+            circ = (self.mode == LOITER) | ((self.mode == ROUTE) & self._circle_next & near)
+            if circ.any():
+                out = np.where(circ, l1_loiter_heading(xy, velocity, current_heading, self.point, self.radius,
+                                                       self.direction, period_s=self.l1_period,
+                                                       damping=self.l1_damping, accel_limit=self.accel_limit,
+                                                       rate_gain=self.rate_gain), out)
         else:
             out = waypoint_heading(xy, self.point)
-        loit = self.mode == LOITER
+        loit = (self.mode == LOITER) & (not self.config.l1)
         if loit.any():
             out = np.where(loit, loiter_heading(xy, self.point, self.radius, self.direction,
                                                 speed=speed, lag_s=lag_s), out)
@@ -356,6 +372,7 @@ class Navigator:
         self.prev[i] = prev
         self.accept[i] = p.acceptance_m
         self._set_circle(i, p.loiter_radius_m, p.direction)
+        self._circle_next[i] = p.loiter or k == len(self.routes[i]) - 1
         if self.config.l1:
             self._start_leg(i, p, k)
 

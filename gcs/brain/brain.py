@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -32,12 +33,13 @@ from planner.assignment import InfeasibleAssignmentError, assign_targets
 from planner.flight_model import L1Model
 from planner.frames import heading_vector
 from planner.grid import OccupancyGrid, build_occupancy, with_blocked_rect
-from planner.loiter import plan_loiter
-from planner.mission import agent_altitudes, turn_radius_m
+from planner.loiter import Approach, plan_loiter, plan_station
+from planner.mission import G0, agent_altitudes, turn_radius_m
 from planner.replan import PlanBasis, replan_decision
-from planner.stat import StatPlanner
+from planner.stat import ARRIVE_FRACTION, StatPlanner
 from planner.waypoints import segment_clear
 
+from ..missions.items import waypoint_param2
 from ..scenario import Scenario
 from .config import BrainConfig
 from .identity import AgentRegistry, TargetRegistry
@@ -68,12 +70,28 @@ class Brain:
         agent_heading (N,), agent_alive (N,))``: plan on these instead of the trackers'
         estimates (the offline runner's ``--truth-planning``: the same missions with
         perfect knowledge). The trackers still run, for the metrics.
+    loiter_entry : {"capture", "centre"}, optional
+        How the vehicles fly into the loiter over their target. ``"capture"`` (ArduPlane,
+        PX4): toward the loiter point as a waypoint until a few radii from it, then onto
+        the circle from outside, never over its centre; each loiter is then chosen by
+        predicting that flight (:func:`planner.loiter.plan_station`: radius from the
+        preferred down to the turn radius, direction, centre), so that it and its entry
+        keep clear of blocked cells and the circle passes over the target.
+        ``"centre"`` (the paper's aircraft): to the loiter point, then out onto the circle,
+        which is centred on the target where it can be (:func:`planner.loiter.plan_loiter`).
+        Default: ``"capture"`` under ``path_model = "fitted"`` (missions fitted to
+        ArduPlane's L1), else ``"centre"``.
     """
 
     def __init__(self, scenario: Scenario, *, rng: np.random.Generator, config: BrainConfig | None = None,
-                 grid: OccupancyGrid | None = None, truth_oracle=None) -> None:
+                 grid: OccupancyGrid | None = None, truth_oracle=None, loiter_entry: str | None = None) -> None:
         self.scenario = scenario
         self.config = config if config is not None else BrainConfig()
+        if loiter_entry is None:
+            loiter_entry = "capture" if scenario.planner.path_model == "fitted" else "centre"
+        if loiter_entry not in ("capture", "centre"):
+            raise ValueError(f'loiter_entry must be "capture" or "centre", not {loiter_entry!r}')
+        self.loiter_entry = loiter_entry
         mission = scenario.mission
         self.bounds = mission.area.bounds_m
         self.grid = grid if grid is not None else build_occupancy(mission)
@@ -118,6 +136,8 @@ class Brain:
         self._missed: dict[int, float] = {}        # agent -> distance to its target, at its aim point
         self._redo: dict[int, str] = {}            # agent -> why its mission must be sent again
         self._flown: dict[int, np.ndarray] = {}    # agent -> waypoints of the last mission sent to it
+        self._station_aims: dict[int, np.ndarray] = {}   # agent -> the aim its last planned loiter is over
+        self._flown_clear: dict[int, bool] = {}   # agent -> its last mission sent was predicted clear of cells
 
     # -- inputs --------------------------------------------------------------------------
     def start(self, t0: float = 0.0) -> list[MissionOrder]:
@@ -624,15 +644,18 @@ class Brain:
             if order is None:
                 continue
             planned.add(tid)
-            if keeping and not self._path_changed(agent, order, states[agent][0]):
+            if keeping and (not self._path_changed(agent, order, states[agent][0])
+                            or self._keeps_clear_flight(agent, order)):
                 # Not sent: the vehicle still flies its old mission and circles its old loiter,
                 # which the other agents' loiters must go on avoiding.
                 if flown_loiter is not None:
                     loiters[agent] = flown_loiter
                 continue
             orders.append(order)
-            self._aims[agent] = order.waypoints[-1].copy()
+            # A loiter joined from outside is not centred on the aim: the aim is where it must pass.
+            self._aims[agent] = self._station_aims.pop(agent, order.waypoints[-1]).copy()
             self._flown[agent] = order.waypoints.copy()
+            self._flown_clear[agent] = order.flyable is not False and "enter" not in order.loiter_note
         return orders, planned
 
     def _path_changed(self, agent: int, order: MissionOrder, xy) -> bool:
@@ -684,13 +707,77 @@ class Brain:
         if len(wps) < 2:
             wps = np.vstack([xy[None, :], aim[None, :]])
             acceptance = None
-        loiter = self._loiter_for(agent, aim, wps[-2])
-        wps = np.vstack([wps[:-1], loiter.centre[None, :]])
+        flyable, not_flyable = plan.flyable, plan.flyability.summary() if plan.flyable is False else ""
+        if self.loiter_entry == "capture":
+            loiter = self._station_for(agent, aim, state, wps, acceptance)
+            direct = loiter.approach == 0
+            # The aim kept as a waypoint before the loiter has an acceptance of its own.
+            if len(loiter.waypoints) > (2 if direct else len(wps)) or acceptance is not None:
+                acceptance = loiter.acceptance_m
+            elif direct:
+                acceptance = None
+            wps = loiter.waypoints
+            if direct:
+                # Straight into the loiter from where it is: the prediction is the check.
+                flyable = "enter" not in loiter.track_note
+                not_flyable = "" if flyable else f"leg 0: {loiter.track_note}"
+        else:
+            loiter = self._loiter_for(agent, aim, wps[-2])
+            wps = np.vstack([wps[:-1], loiter.centre[None, :]])
         return MissionOrder(agent=agent, t=t, waypoints=wps, target_id=int(tid), reason=why,
-                            plan_index=self._plan_index, flyable=plan.flyable,
-                            not_flyable=plan.flyability.summary() if plan.flyable is False else "",
+                            plan_index=self._plan_index, flyable=flyable, not_flyable=not_flyable,
                             loiter_radius_m=loiter.radius_m, loiter_note="" if loiter.clear else loiter.summary(),
-                            acceptance_m=acceptance)
+                            acceptance_m=acceptance, loiter_direction=loiter.direction)
+
+    def _keeps_clear_flight(self, agent: int, order: MissionOrder) -> bool:
+        """Whether ``agent``, on station over its target, should go on with the mission it
+        flies rather than ``order``: loiters joined from outside only, when the flown mission
+        was predicted clear of blocked cells and ``order`` (its path, or its loiter's entry)
+        is predicted into one. An aircraft circling a target that moved on is then left on
+        its circle until a check finds a way onto the next one that keeps out of the
+        buildings (one replan period later, from another point of its circle). An agent
+        still on its way is always sent the new mission (held back, it flies on to where
+        its target no longer is: measured, missions on the paper's maps 20 % slower)."""
+        if (self.loiter_entry != "capture" or agent not in self.captured
+                or not self._flown_clear.get(agent, False)):
+            return False
+        return order.flyable is False or "enter" in order.loiter_note
+
+    def _station_for(self, agent: int, aim: np.ndarray, state, wps: np.ndarray, acceptance):
+        """The loiter over ``aim`` for an aircraft that joins it from outside
+        (:func:`planner.loiter.plan_station`): straight into it from where the aircraft is
+        when that is within three preferred radii of the aim, else at the end of ``wps``
+        (the planned mission). The circle passes within half the acceptance radius of the
+        aim, and keeps apart from the other agents' loiters at its altitude."""
+        xy, heading, _ = state
+        pc = self.scenario.planner
+        sep = pc.min_separation_m
+        taken = [c for a, c in self._loiters.items()
+                 if a != agent and a not in self.lost and abs(self.altitudes[a] - self.altitudes[agent]) < sep]
+        speed, radius = float(self.speeds[agent]), float(self.turn_radii[agent])
+        bank = math.degrees(math.atan(speed * speed / (G0 * radius)))
+        preferred = float(self.loiter_radii[agent])
+        # A vehicle whose own loiter radius is wider than the plan's keeps to it.
+        smallest = radius if preferred <= max(LOITER_RADIUS_FACTOR * radius, pc.acceptance_radius_m) + 1e-6 \
+            else preferred
+        param2 = waypoint_param2(len(wps), order_acceptance_m=acceptance, waypoint_radius_m=pc.waypoint_radius_m,
+                                 acceptance_radius_m=pc.acceptance_radius_m,
+                                 vehicle_radius_known=self._models[agent] is not None)
+        kw = dict(speed=speed, bank_limit_deg=bank, heading=float(heading), turn_rate=self.turn_rate(agent),
+                  model=self._models[agent])
+        approaches = [Approach(wps, acceptance_m=param2, **kw)]
+        if np.hypot(*(np.asarray(xy) - aim)) <= 3.0 * preferred:
+            approaches.insert(0, Approach(np.vstack([xy, aim]), **kw))
+        # Over the aim, within half the acceptance radius: on station too (a target that moves
+        # on), so the circle passes over the target even where the estimate that counted it
+        # reached was some way off (measured, 5-20 m on the street maps).
+        loiter = plan_station(self.grid, approaches, turn_radius_m=smallest, radius_m=preferred,
+                              reach_m=ARRIVE_FRACTION * pc.acceptance_radius_m, taken=taken, separation_m=sep)
+        if len(approaches) == 1:
+            loiter = replace(loiter, approach=1)
+        self._loiters[agent] = (loiter.centre, loiter.radius_m, loiter.direction)
+        self._station_aims[agent] = np.asarray(aim, dtype=float).copy()
+        return loiter
 
     def _loiter_for(self, agent: int, aim: np.ndarray, leg_from: np.ndarray):
         """The loiter over ``aim``: off blocked cells where it can be, and apart from the

@@ -187,8 +187,11 @@ class MissionOrder:
         loiter's centre is ``waypoints[-1]``, which may sit beside the aim point to keep
         the circle off blocked cells (:func:`planner.loiter.plan_loiter`).
     loiter_note : str
-        Why the loiter is not clear (blocked cells under it, or another loiter too close
-        at this altitude), when it is not.
+        Why the loiter is not clear (blocked cells under it, its predicted entry into
+        them, or another loiter too close at this altitude), when it is not.
+    loiter_direction : int
+        +1 clockwise (MAVLink ``NAV_LOITER_UNLIM`` param3 positive), -1 counter-clockwise
+        (param3 negative).
     acceptance_m : ndarray of shape (W,) or None
         Per-waypoint acceptance distances (m; MAVLink ``param2``, 0: the autopilot's own
         turn distance) fitted to the L1 flight model (``path_model = "fitted"``); None:
@@ -206,6 +209,7 @@ class MissionOrder:
     loiter_radius_m: float | None = None
     loiter_note: str = ""
     acceptance_m: np.ndarray | None = None
+    loiter_direction: int = 1
 
 
 @dataclass(frozen=True)

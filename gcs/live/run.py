@@ -255,7 +255,8 @@ class _Station:
         return build_mission(self.frame, order.waypoints, alt_m=float(self.altitudes[order.agent]),
                              acceptance_radius_m=pc.acceptance_radius_m, loiter_radius_m=order.loiter_radius_m,
                              waypoint_acceptance_m=param2, takeoff_pitch_deg=takeoff,
-                             home_item=self.first_seq(order.agent + 1) == 1)
+                             home_item=self.first_seq(order.agent + 1) == 1,
+                             loiter_direction=order.loiter_direction)
 
     def first_seq(self, sysid: int) -> int:
         """The first item a vehicle flies: 1 after ArduPilot's home item; 0 on PX4, which

@@ -13,7 +13,8 @@ Layout (ArduPilot's convention, which PX4 accepts too):
 * then ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL_RELATIVE_ALT``, the acceptance
   radius in param2;
 * last: ``MAV_CMD_NAV_LOITER_UNLIM`` at the target (a fixed-wing cannot stop), the loiter
-  radius in param3 (positive: clockwise).
+  radius in param3 (positive: clockwise, negative: counter-clockwise, as ArduPlane and PX4
+  read it).
 
 The plan's first waypoint is the agent's own position and is not repeated as an item.
 """
@@ -121,7 +122,8 @@ def waypoint_param2(n_waypoints: int, *, order_acceptance_m=None, waypoint_radiu
 
 def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_radius_m: float,
                   loiter_radius_m: float | None = None, waypoint_acceptance_m=None,
-                  takeoff_pitch_deg: float | None = None, home_item: bool = True) -> tuple[MissionItem, ...]:
+                  takeoff_pitch_deg: float | None = None, home_item: bool = True,
+                  loiter_direction: int = 1) -> tuple[MissionItem, ...]:
     """Mission items for one agent's plan.
 
     Parameters
@@ -146,6 +148,8 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
     home_item : bool
         False for an autopilot that flies item 0 as a waypoint (PX4): no home item, the
         list starts with the takeoff or the first waypoint at seq 0.
+    loiter_direction : int
+        +1 clockwise (param3 positive), -1 counter-clockwise (param3 negative).
 
     Returns
     -------
@@ -163,6 +167,8 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
         per_wp = np.asarray(waypoint_acceptance_m, dtype=float).reshape(-1)
         if per_wp.shape != (len(wps),) or not np.all((per_wp >= 0) & (per_wp <= 255)):
             raise ValueError(f"waypoint_acceptance_m needs {len(wps)} values in [0, 255] m")
+    if loiter_direction not in (1, -1):
+        raise ValueError("loiter_direction must be +1 or -1")
     if takeoff_pitch_deg is not None and not 0 < takeoff_pitch_deg <= 45:
         raise ValueError("takeoff_pitch_deg must be in (0, 45]")
     latlon = frame.xy_to_latlon(wps)
@@ -179,7 +185,7 @@ def build_mission(frame: LocalFrame, waypoints_xy, *, alt_m: float, acceptance_r
                                  0.0, float(per_wp[i]), 0.0, 0.0,
                                  float(latlon[i, 0]), float(latlon[i, 1]), float(alt_m)))
     items.append(MissionItem(len(wps) - 1 + off, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_LOITER_UNLIM,
-                             0.0, 0.0, float(loiter), 0.0,
+                             0.0, 0.0, float(loiter_direction) * float(loiter), 0.0,
                              float(latlon[-1, 0]), float(latlon[-1, 1]), float(alt_m)))
     if not home_item and takeoff_pitch_deg is None:
         items[0] = replace(items[0], current=1)

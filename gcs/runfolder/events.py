@@ -30,6 +30,8 @@ def mission_event(order: MissionOrder, *, items: int | None = None) -> dict:
         e["items"] = int(items)
     if order.loiter_radius_m is not None:
         e["loiter_radius_m"] = round(float(order.loiter_radius_m), 1)
+    if getattr(order, "loiter_direction", 1) == -1:
+        e["loiter_direction"] = -1          # counter-clockwise (clockwise, the default, is not written)
     if order.loiter_note:
         e["loiter_note"] = order.loiter_note
     if order.flyable is not None:

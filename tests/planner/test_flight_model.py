@@ -123,9 +123,12 @@ def _distance_to(track, points) -> np.ndarray:
 
 
 def test_the_model_flies_where_the_simulated_aircraft_flies():
-    # A route with turns of 90, 135 and 60 degrees; compared until the last leg's end.
+    # A route with turns of 90, 135 and 60 degrees; compared until the last leg's end, where
+    # both join the loiter after the last point (the simulator's 80 m WP_LOITER_RAD) from
+    # three radii out, as ArduPlane does.
     wps = np.array([(100.0, 125.0), (700.0, 125.0), (700.0, 600.0), (350.0, 250.0), (350.0, 900.0)])
-    model = fly_l1(wps, speed=U, bank_limit_deg=BANK, start_heading=math.pi / 2, model=L1Model(dt_s=0.05))
+    model = fly_l1(wps, speed=U, bank_limit_deg=BANK, start_heading=math.pi / 2, model=L1Model(dt_s=0.05),
+                   loiter_radius_m=80.0, loiter_time_s=10.0)
     sim = _sim_flight({**_corner(), "obstacles": {}}, wps, seconds=len(model.xy) * 0.05)
     dense = resample(model.xy, 1.0)
     dev = _distance_to(dense, sim[: int(len(model.xy) * 0.05 / 0.25)])

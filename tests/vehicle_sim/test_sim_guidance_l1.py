@@ -281,7 +281,9 @@ def test_l1_never_turns_tighter_than_the_bank_limit_allows():
     error that flips sign every step). The limit is reached (within 5 %), so the check
     bites."""
     banks = [45.0, 30.0]
-    _, vel, mode, reached = _flight(L1, HARD_ROUTE, bank_deg=banks, **HARD_START)
+    # 200 s: the 30 deg aircraft joins its last circle (110 m) from outside under the loiter
+    # law and counts it reached some 50 s after the 45 deg one.
+    _, vel, mode, reached = _flight(L1, HARD_ROUTE, bank_deg=banks, **{**HARD_START, "seconds": 200.0})
     assert [s for s, _, _ in reached] == [1, 2, 3, 4, 5, 6]
     assert np.all(mode[-1] == LOITER)        # both flew the whole route (measured: R to 0.01 %)
     for i, bank in enumerate(banks):

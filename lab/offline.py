@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.brain import Brain, BrainConfig, ScanInput, VehicleState
-from gcs.brain.records import PolarPlots
+from gcs.brain.records import ObstacleReport, PolarPlots
 from gcs.live.ground_start import GroundStartConfig, takeoff_run_m
 from gcs.missions import waypoint_param2
 from gcs.runfolder import RunRecord, mission_event, order_churn, replan_event, track_line
@@ -30,6 +30,7 @@ from planner.radar import RadarGeometry
 from vehicle_sim.feed import encode_sim_scan
 from vehicle_sim.fence import FenceZones
 from vehicle_sim.scenario import load_sim_scenario
+from vehicle_sim.sensor import ObstacleMessage
 from vehicle_sim.world import World
 
 from .evaluation import MissionJudge, TrackingScore, summarise
@@ -196,9 +197,14 @@ class _Lockstep:
             xy = world.agent_xy
             self.flown += np.hypot(*(xy - self.last_xy).T) * world.agent_alive
             self.last_xy = xy.copy()
-            # The true state at each scan's instant, one per scan.
-            for s, snap in zip(world.drain_scans(), world.drain_truth()):
-                self.on_scan(s, snap)
+            # The feed in its order (pop-up obstacle reports among the scans), with the true
+            # state at each scan's instant, one per scan.
+            truths = iter(world.drain_truth())
+            for msg in world.drain_feed():
+                if isinstance(msg, ObstacleMessage):
+                    self.on_obstacle(msg)
+                else:
+                    self.on_scan(msg, next(truths))
             for rec in self.brain.replans[self.replans_seen:]:
                 self.run.events.append(replan_event(rec))
             self.replans_seen = len(self.brain.replans)
@@ -249,6 +255,16 @@ class _Lockstep:
                 self.apply([o])
                 self.run.orders.pop()                # recorded once, when it was ordered
                 self.run.events.pop()
+
+    def on_obstacle(self, msg: ObstacleMessage) -> None:
+        """A pop-up obstacle the sensor reported: the brain blocks its cells and replans the
+        agents it touches at its next check, as the live ground station does with the feed's
+        ``obstacle`` message; recorded as the live run's ``obstacle`` event."""
+        report = ObstacleReport(t=float(msg.t), rect_m=np.array(msg.rect, dtype=float), source="feed", name=msg.id)
+        out = self.brain.add_obstacle(report)
+        self.run.events.append({"kind": "obstacle", "t": float(msg.t), "source": "feed", "name": msg.id,
+                                "rect": [float(v) for v in msg.rect], "feed_t": float(msg.t), "cells": out["cells"],
+                                "touched": [a + 1 for a in out["touched"]], "inside": [a + 1 for a in out["inside"]]})
 
     def on_scan(self, s, snap: dict) -> None:
         brain, run = self.brain, self.run

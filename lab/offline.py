@@ -27,7 +27,7 @@ from gcs.scenario import Scenario, load_scenario
 from planner.fence import plan_fence
 from planner.mission import agent_altitudes
 from planner.radar import RadarGeometry
-from vehicle_sim.feed import encode_sim_scan
+from vehicle_sim.feed import encode_sim_obstacle, encode_sim_scan
 from vehicle_sim.fence import FenceZones
 from vehicle_sim.scenario import load_sim_scenario
 from vehicle_sim.sensor import ObstacleMessage
@@ -262,6 +262,8 @@ class _Lockstep:
         ``obstacle`` message; recorded as the live run's ``obstacle`` event."""
         report = ObstacleReport(t=float(msg.t), rect_m=np.array(msg.rect, dtype=float), source="feed", name=msg.id)
         out = self.brain.add_obstacle(report)
+        if self.keep_history:       # feed.jsonl has it where it arrived, as a live run's
+            self.run.feed_lines.append(encode_sim_obstacle(msg, sensor=self.sim_sc.sensor.name).decode())
         self.run.events.append({"kind": "obstacle", "t": float(msg.t), "source": "feed", "name": msg.id,
                                 "rect": [float(v) for v in msg.rect], "feed_t": float(msg.t), "cells": out["cells"],
                                 "touched": [a + 1 for a in out["touched"]], "inside": [a + 1 for a in out["inside"]]})

@@ -8,6 +8,8 @@ Three agents fly east in the open to three static targets; at t = 10 s an obstac
 100 m x 200 m appears across the middle agent's line, 650 m ahead of it.
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -32,6 +34,14 @@ def test_the_feed_obstacle_replans_only_the_agent_it_blocks_and_it_flies_around(
     assert e["name"] == "mast" and e["rect"] == list(RECT) and e["source"] == "feed"
     assert e["cells"] == 2 * 4 and e["touched"] == [2] and e["inside"] == []       # sysid 2: agent 1
     assert T_POPUP <= e["t"] < T_POPUP + 1.5                                         # the next scan's instant
+
+    # feed.jsonl has the report where it arrived: after the scans before it, before the
+    # scan of its instant, with the next seq of the sensor's one sequence.
+    lines = [json.loads(line) for line in run.feed_lines]
+    k = [i for i, d in enumerate(lines) if d["type"] == "obstacle"]
+    assert len(k) == 1 and lines[k[0]]["id"] == "mast" and lines[k[0]]["rect"] == list(RECT)
+    assert [d["seq"] for d in lines] == sorted(d["seq"] for d in lines)
+    assert lines[k[0] + 1]["t"] == lines[k[0]]["t"] == e["t"]
 
     # Only agent 1 is sent a new mission, within one replan period, and it avoids the rectangle.
     later = [o for o in run.orders if o.t >= T_POPUP]

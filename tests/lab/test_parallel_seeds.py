@@ -5,6 +5,7 @@ failed while the others finish."""
 
 import os
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -125,6 +126,53 @@ def test_a_dask_local_cluster_gives_the_metrics_of_one_process_and_retries_a_dea
         backend.run(_tasks(scenario_text), lambda rec: runs.__setitem__(rec["seed"], rec))
     assert backend.client.status == "closed" and backend.cluster.status.name == "closed"
     _check_crashes(runs, one_process, deaths)
+
+
+def _tcp_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_a_dask_scheduler_and_two_workers_started_apart_give_the_metrics_of_one_process(scenario_text, one_process,
+                                                                                      tmp_path):
+    # What a user runs on their machines: `dask scheduler`, then `dask worker ADDRESS` on
+    # each, then --scheduler ADDRESS; here three processes on loopback, ended by the test.
+    import subprocess
+
+    from distributed import Client
+
+    dask_cli = Path(sys.executable).with_name("dask")
+    port = _tcp_port()
+    address = f"tcp://127.0.0.1:{port}"
+    log = open(tmp_path / "dask.log", "w")
+    procs = [subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], stdout=log, stderr=subprocess.STDOUT)]
+    try:
+        procs += [subprocess.Popen([str(dask_cli), "worker", address, "--host", "127.0.0.1", "--nthreads", "1",
+                                    "--no-dashboard", "--name", f"w{i}"], stdout=log, stderr=subprocess.STDOUT)
+                  for i in range(2)]
+        with Client(address, timeout="30s") as probe:
+            probe.wait_for_workers(2, timeout=90)
+        runs = _run(DaskBackend(address), _tasks(scenario_text, seeds=SEEDS[:3]))
+        _assert_same(runs, {s: one_process[s] for s in SEEDS[:3]})
+        # The seeds ran in the workers started above, not here, on one thread each.
+        pids = {r["pid"] for r in runs.values()}
+        assert os.getpid() not in pids and 1 <= len(pids) <= 2
+        assert all(r["worker"]["numba_threads"] == 1 for r in runs.values())
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+        log.close()
 
 
 def test_without_the_cluster_extra_the_error_names_it(scenario_text, tmp_path, monkeypatch, capsys, write_scenario):

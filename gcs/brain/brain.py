@@ -54,6 +54,12 @@ __all__ = ["Brain", "LOITER_RADIUS_FACTOR"]
 LOITER_RADIUS_FACTOR = 1.25
 
 
+def _loiter_near_cells(note: str) -> bool:
+    """Whether a loiter's note (:func:`planner.loiter.plan_station`) says its predicted
+    entry and circle enter a blocked cell or come within the margin of one."""
+    return "enter" in note or "come within" in note
+
+
 class Brain:
     """Decisions of the ground station.
 
@@ -655,7 +661,7 @@ class Brain:
             # A loiter joined from outside is not centred on the aim: the aim is where it must pass.
             self._aims[agent] = self._station_aims.pop(agent, order.waypoints[-1]).copy()
             self._flown[agent] = order.waypoints.copy()
-            self._flown_clear[agent] = order.flyable is not False and "enter" not in order.loiter_note
+            self._flown_clear[agent] = order.flyable is not False and not _loiter_near_cells(order.loiter_note)
         return orders, planned
 
     def _path_changed(self, agent: int, order: MissionOrder, xy) -> bool:
@@ -733,7 +739,8 @@ class Brain:
         """Whether ``agent``, on station over its target, should go on with the mission it
         flies rather than ``order``: loiters joined from outside only, when the flown mission
         was predicted clear of blocked cells and ``order`` (its path, or its loiter's entry)
-        is predicted into one. An aircraft circling a target that moved on is then left on
+        is predicted into one or within the loiter's margin of one (the prediction's error is
+        about that margin: such circles were flown into cells). An aircraft circling a target that moved on is then left on
         its circle until a check finds a way onto the next one that keeps out of the
         buildings (one replan period later, from another point of its circle). An agent
         still on its way is always sent the new mission (held back, it flies on to where
@@ -741,7 +748,7 @@ class Brain:
         if (self.loiter_entry != "capture" or agent not in self.captured
                 or not self._flown_clear.get(agent, False)):
             return False
-        return order.flyable is False or "enter" in order.loiter_note
+        return order.flyable is False or _loiter_near_cells(order.loiter_note)
 
     def _station_for(self, agent: int, aim: np.ndarray, state, wps: np.ndarray, acceptance):
         """The loiter over ``aim`` for an aircraft that joins it from outside

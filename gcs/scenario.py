@@ -24,7 +24,7 @@ from typing import Any
 from planner.mission import Mission, PlannerConfig, RunConfig, parse_mission, parse_planner_config, parse_run_config
 from planner.radar import RadarConfig, parse_radar
 from planner.schema import SECTIONS, ScenarioError, Table, load_toml
-from tracker.config import BirthComponent, GLMBConfig
+from tracker.config import MOTION_MODELS, BirthComponent, GLMBConfig
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario"]
 
@@ -104,8 +104,18 @@ def _parse_glmb(t: Table, *, default_births: tuple[BirthComponent, ...]) -> GLMB
         adaptive_birth_sigma_vel=t.number("adaptive_birth_sigma_vel", d.adaptive_birth_sigma_vel, gt=0.0),
         gibbs_samples=t.integer("gibbs_samples", d.gibbs_samples, min=1, max=1_000_000),
         gate_probability=t.number("gate_probability", d.gate_probability, gt=0.0, lt=1.0),
+        motion=t.string("motion", d.motion, choices=MOTION_MODELS),
+        sigma_turn_rate=t.number("sigma_turn_rate", d.sigma_turn_rate, gt=0.0),
+        birth_sigma_turn_rate=t.number("birth_sigma_turn_rate", d.birth_sigma_turn_rate, gt=0.0),
         births=births,
     )
+    if t.has("imm_transition"):
+        rows = t.list_of_number_lists("imm_transition", length=2)
+        if len(rows) != 2:
+            raise ScenarioError(t.key("imm_transition"), f"must have 2 rows of 2 numbers, got {len(rows)} rows")
+        kwargs["imm_transition"] = tuple(tuple(float(v) for v in row) for row in rows)
+    if t.has("imm_birth_probabilities"):
+        kwargs["imm_birth_probabilities"] = t.number_list("imm_birth_probabilities", length=2)
     t.done()
     try:
         return GLMBConfig(**kwargs)

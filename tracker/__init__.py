@@ -1,7 +1,9 @@
 """Multi-target tracking for the ground station: a delta-GLMB filter and OSPA metrics.
 
 Pure library: arrays in, estimates out (no I/O, no MAVLink, no other project package).
-State convention ``[x, vx, y, vy]`` in local ENU metres and m/s.
+State convention ``[x, vx, y, vy]`` in local ENU metres and m/s, first; the coordinated-turn
+and IMM motion models (``GLMBConfig.motion = "ct" | "imm"``) add the turn rate ``omega``
+(rad/s) as a fifth entry.
 
 Main entry points
 -----------------

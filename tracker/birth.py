@@ -31,9 +31,11 @@ class BirthTerms:
 
     Attributes
     ----------
-    means : ndarray, shape (B, 4)
-        ``[x, vx, y, vy]``, m and m/s.
-    covs : ndarray, shape (B, 4, 4)
+    means : ndarray, shape (B, n)
+        ``[x, vx, y, vy]`` (m and m/s), then any further state entries (``n >= 4``; e.g.
+        the turn rate, rad/s, of the coordinated-turn state). An array that is not 2-D is
+        read as rows of 4.
+    covs : ndarray, shape (B, n, n)
     r : ndarray, shape (B,)
         Existence probabilities in (0, 1).
     """
@@ -43,8 +45,13 @@ class BirthTerms:
     r: np.ndarray
 
     def __post_init__(self) -> None:
-        means = np.asarray(self.means, dtype=float).reshape(-1, 4)
-        covs = np.asarray(self.covs, dtype=float).reshape(-1, 4, 4)
+        means = np.asarray(self.means, dtype=float)
+        if means.ndim != 2:
+            means = means.reshape(-1, 4)
+        n = means.shape[1]
+        if n < 4:
+            raise ValueError(f"birth means need at least the 4 entries [x, vx, y, vy], got {n}")
+        covs = np.asarray(self.covs, dtype=float).reshape(-1, n, n)
         r = np.asarray(self.r, dtype=float).reshape(-1)
         if not (means.shape[0] == covs.shape[0] == r.shape[0]):
             raise ValueError("means, covs and r must have the same length")
@@ -59,6 +66,41 @@ class BirthTerms:
     def __len__(self) -> int:
         return int(self.r.shape[0])
 
+    @property
+    def ndim_state(self) -> int:
+        """State dimension ``n`` of the terms."""
+        return int(self.means.shape[1])
+
+    def extended(self, ndim_state: int, extra_std: np.ndarray) -> "BirthTerms":
+        """The same terms in a larger state: the entries after the present ones with mean 0,
+        independent, with standard deviations ``extra_std``.
+
+        Parameters
+        ----------
+        ndim_state : int
+            The new dimension, ``>= self.ndim_state``.
+        extra_std : array_like, shape (ndim_state - self.ndim_state,)
+            Standard deviations of the added entries, in their units (rad/s for a turn rate), > 0.
+
+        Returns
+        -------
+        BirthTerms
+            ``self`` when the dimension is already ``ndim_state``.
+        """
+        n0 = self.ndim_state
+        extra = np.asarray(extra_std, dtype=float).reshape(-1)
+        if ndim_state == n0:
+            return self
+        if ndim_state < n0 or extra.shape[0] != ndim_state - n0 or not np.all(np.isfinite(extra) & (extra > 0)):
+            raise ValueError(f"cannot extend {n0}-dimensional birth terms to {ndim_state} with std {extra_std!r}")
+        b = len(self)
+        means = np.zeros((b, ndim_state))
+        means[:, :n0] = self.means
+        covs = np.zeros((b, ndim_state, ndim_state))
+        covs[:, :n0, :n0] = self.covs
+        covs[:, np.arange(n0, ndim_state), np.arange(n0, ndim_state)] = extra**2
+        return BirthTerms(means, covs, self.r)
+
     @staticmethod
     def empty() -> "BirthTerms":
         """No births."""
@@ -66,7 +108,7 @@ class BirthTerms:
 
     @staticmethod
     def concatenate(first: "BirthTerms", second: "BirthTerms") -> "BirthTerms":
-        """The terms of ``first`` followed by those of ``second``."""
+        """The terms of ``first`` followed by those of ``second`` (the same state dimension)."""
         return BirthTerms(
             np.concatenate([first.means, second.means]),
             np.concatenate([first.covs, second.covs]),

@@ -13,7 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BirthComponent", "GLMBConfig"]
+__all__ = ["BirthComponent", "GLMBConfig", "MOTION_MODELS"]
+
+#: Values of :attr:`GLMBConfig.motion`: constant velocity, coordinated turn, and the
+#: jump-Markov (IMM) mixture of the two.
+MOTION_MODELS = ("cv", "ct", "imm")
 
 
 def _finite(name: str, value: float) -> None:
@@ -121,6 +125,30 @@ class GLMBConfig:
         Adaptive birth terms with a smaller existence probability are not created.
     max_adaptive_births : int
         At most this many adaptive birth terms per scan (the most probable are kept).
+    motion : {"cv", "ct", "imm"}
+        The motion model. ``"cv"`` (default): nearly constant velocity, state
+        ``[x, vx, y, vy]`` (:class:`tracker.models.ConstantVelocity`, ``sigma_accel``).
+        ``"ct"``: coordinated turn with the turn rate in the state,
+        ``[x, vx, y, vy, omega]`` (m, m/s, rad/s), by an EKF
+        (:class:`tracker.models.CoordinatedTurn`, ``sigma_accel`` and ``sigma_turn_rate``).
+        ``"imm"``: each track a jump-Markov mixture of constant velocity (turn rate 0) and
+        the coordinated turn on the same five-entry state, switching by
+        ``imm_transition`` (IMM interaction, :mod:`tracker.imm`).
+    sigma_turn_rate : float
+        ``"ct"`` and ``"imm"``: standard deviation of the turn rate's white derivative,
+        rad/s^2 (over a step ``dt`` the turn rate's variance grows by
+        ``(sigma_turn_rate dt)^2``), > 0.
+    birth_sigma_turn_rate : float
+        ``"ct"`` and ``"imm"``: standard deviation of a newborn track's turn rate (its mean
+        is 0), rad/s, > 0; for configured and adaptive births alike.
+    imm_transition : tuple of 2 tuples of 2 floats
+        ``"imm"``: the mode switching matrix per scan, rows and columns in the order
+        (constant velocity, coordinated turn): ``imm_transition[i][j]`` is the probability
+        of mode ``j`` at a scan given mode ``i`` at the previous one. Rows sum to 1;
+        default ``((0.9, 0.1), (0.1, 0.9))``.
+    imm_birth_probabilities : tuple of 2 floats
+        ``"imm"``: mode probabilities of a newborn track (constant velocity, coordinated
+        turn), summing to 1; default ``(0.5, 0.5)``.
     """
 
     p_survival: float = 0.99
@@ -139,6 +167,11 @@ class GLMBConfig:
     adaptive_birth_sigma_vel: float = 10.0
     adaptive_birth_min_r: float = 1e-4
     max_adaptive_births: int = 50
+    motion: str = "cv"
+    sigma_turn_rate: float = 0.02
+    birth_sigma_turn_rate: float = 0.1
+    imm_transition: tuple[tuple[float, float], tuple[float, float]] = ((0.9, 0.1), (0.1, 0.9))
+    imm_birth_probabilities: tuple[float, float] = (0.5, 0.5)
 
     def __post_init__(self) -> None:
         births = self.births
@@ -166,3 +199,26 @@ class GLMBConfig:
         _open_unit("adaptive_birth_r_max", self.adaptive_birth_r_max)
         _positive("adaptive_birth_sigma_vel", self.adaptive_birth_sigma_vel)
         _open_unit("adaptive_birth_min_r", self.adaptive_birth_min_r)
+        self._check_motion()
+
+    def _check_motion(self) -> None:
+        if self.motion not in MOTION_MODELS:
+            raise ValueError(f"motion must be one of {MOTION_MODELS}, got {self.motion!r}")
+        _positive("sigma_turn_rate", self.sigma_turn_rate)
+        _positive("birth_sigma_turn_rate", self.birth_sigma_turn_rate)
+        try:
+            rows = tuple(tuple(float(v) for v in row) for row in self.imm_transition)
+            birth = tuple(float(v) for v in self.imm_birth_probabilities)
+        except (TypeError, ValueError):
+            raise ValueError("imm_transition must be 2 rows of 2 numbers and imm_birth_probabilities 2 numbers") from None
+        if len(rows) != 2 or any(len(row) != 2 for row in rows):
+            raise ValueError(f"imm_transition must be 2 rows of 2 probabilities, got {self.imm_transition!r}")
+        for name, values in (("imm_transition", [v for row in rows for v in row]), ("imm_birth_probabilities", birth)):
+            if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in values):
+                raise ValueError(f"{name} entries must be probabilities in [0, 1], got {getattr(self, name)!r}")
+        if any(abs(sum(row) - 1.0) > 1e-9 for row in rows):
+            raise ValueError(f"imm_transition rows must sum to 1, got {self.imm_transition!r}")
+        if len(birth) != 2 or abs(sum(birth) - 1.0) > 1e-9:
+            raise ValueError(f"imm_birth_probabilities must be 2 probabilities summing to 1, got {self.imm_birth_probabilities!r}")
+        object.__setattr__(self, "imm_transition", rows)
+        object.__setattr__(self, "imm_birth_probabilities", birth)

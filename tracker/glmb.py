@@ -26,6 +26,18 @@ One scan (Sec. IV of the paper)
    normalised in the log domain, hypotheses below a threshold are pruned and the rest capped.
 5. The component table is rebuilt from the components the kept hypotheses use: a missed
    detection keeps the prediction, a detection takes the pair's posterior.
+
+Motion models
+-------------
+``GLMBConfig.motion`` picks the track density: ``"cv"`` and ``"ct"`` one Gaussian per
+component (constant velocity, or the coordinated-turn EKF with the turn rate as a fifth
+state entry); ``"imm"`` a mixture of one Gaussian per motion mode with mode probabilities
+(:mod:`tracker.imm`: the IMM approximation of the jump-Markov GLMB). The hypotheses, costs
+and Gibbs sampling are the same for all three; with ``"imm"`` a component's likelihood is
+its mode mixture's, and the table also holds each component's per-mode Gaussians and mode
+probabilities (``_mix_means``, ``_mix_covs``, ``_probs``) besides the moment-matched
+``_means`` and ``_covs`` that estimates report. Entries after ``[x, vx, y, vy]`` (the turn
+rate) are born with mean 0 and std ``birth_sigma_turn_rate``.
 """
 
 from __future__ import annotations
@@ -36,17 +48,53 @@ import numpy as np
 from scipy.special import logsumexp
 from scipy.stats import chi2
 
-from . import kalman
+from . import imm, kalman
+from ._rows import group_rows
 from .birth import AdaptiveBirth, BirthTerms, configured_births
 from .config import GLMBConfig
 from .estimate import TrackEstimate, cardinality_distribution, extract_estimates
-from ._rows import group_rows
 from .gibbs import GibbsProblem, sample
-from .models import ConstantVelocity, MeasurementModel, MotionModel, PositionMeasurement
+from .imm import JumpMarkovMotion
+from .models import (
+    ConstantVelocity,
+    CoordinatedTurn,
+    MeasurementModel,
+    MotionModel,
+    PositionMeasurement,
+    ZeroTurnConstantVelocity,
+)
 
-__all__ = ["GLMBFilter"]
+__all__ = ["GLMBFilter", "motion_model"]
 
 _SENTINEL = np.iinfo(np.int64).max
+
+
+def motion_model(config: GLMBConfig) -> MotionModel | JumpMarkovMotion:
+    """The motion model ``config.motion`` names, with the config's parameters.
+
+    Parameters
+    ----------
+    config : GLMBConfig
+
+    Returns
+    -------
+    MotionModel or JumpMarkovMotion
+        ``"cv"``: ``ConstantVelocity(sigma_accel)``; ``"ct"``:
+        ``CoordinatedTurn(sigma_accel, sigma_turn_rate)``; ``"imm"``: a
+        :class:`~tracker.imm.JumpMarkovMotion` of
+        ``ZeroTurnConstantVelocity(sigma_accel)`` (mode 0) and the coordinated turn (mode 1)
+        with ``imm_transition`` and ``imm_birth_probabilities``.
+    """
+    if config.motion == "cv":
+        return ConstantVelocity(config.sigma_accel)
+    ct = CoordinatedTurn(config.sigma_accel, config.sigma_turn_rate)
+    if config.motion == "ct":
+        return ct
+    return JumpMarkovMotion(
+        models=(ZeroTurnConstantVelocity(config.sigma_accel), ct),
+        transition=np.array(config.imm_transition),
+        birth_probabilities=np.array(config.imm_birth_probabilities),
+    )
 
 
 def _validate_detections(detections, ndim: int) -> np.ndarray:
@@ -71,8 +119,11 @@ class GLMBFilter:
         clutter is uniform (clutter intensity ``clutter_rate / area``).
     rng : numpy.random.Generator
         The only source of randomness (Gibbs sampling).
-    motion : MotionModel, optional
-        Defaults to :class:`~tracker.models.ConstantVelocity` with ``config.sigma_accel``.
+    motion : MotionModel or JumpMarkovMotion, optional
+        Defaults to the model ``config.motion`` names (:func:`motion_model`): constant
+        velocity with ``config.sigma_accel`` unless configured otherwise. A
+        :class:`~tracker.imm.JumpMarkovMotion` makes every track a mode mixture. The state
+        has ``[x, vx, y, vy]`` first and may have more entries after them.
     measurement : MeasurementModel, optional
         Defaults to :class:`~tracker.models.PositionMeasurement` with ``config.sigma_meas_m``.
 
@@ -91,7 +142,7 @@ class GLMBFilter:
         *,
         bounds: tuple[float, float, float, float],
         rng: np.random.Generator,
-        motion: MotionModel | None = None,
+        motion: MotionModel | JumpMarkovMotion | None = None,
         measurement: MeasurementModel | None = None,
     ) -> None:
         if not isinstance(config, GLMBConfig):
@@ -104,13 +155,19 @@ class GLMBFilter:
         self.config = config
         self.bounds = b
         self._rng = rng
-        self.motion = motion if motion is not None else ConstantVelocity(config.sigma_accel)
+        self.motion = motion if motion is not None else motion_model(config)
+        if not isinstance(self.motion, (MotionModel, JumpMarkovMotion)):
+            raise TypeError("motion must be a MotionModel or a JumpMarkovMotion")
+        self._jmm = self.motion if isinstance(self.motion, JumpMarkovMotion) else None
         self.measurement = measurement if measurement is not None else PositionMeasurement(config.sigma_meas_m)
         n = self.motion.ndim_state
+        if n < 4:
+            raise ValueError(f"the motion model's state must start with [x, vx, y, vy], got ndim_state {n}")
+        self._extra_std = np.full(n - 4, config.birth_sigma_turn_rate)
         self._area = (b[2] - b[0]) * (b[3] - b[1])
         self._log_kappa = math.log(config.clutter_rate / self._area)
         self._gates: dict[int, float] = {}
-        self._births = configured_births(config.births)
+        self._births = configured_births(config.births).extended(n, self._extra_std)
         self._adaptive = (
             AdaptiveBirth(
                 rate=config.adaptive_birth_rate,
@@ -128,6 +185,7 @@ class GLMBFilter:
         self._means = np.zeros((0, n))
         self._covs = np.zeros((0, n, n))
         self._labels = np.zeros((0, 2), dtype=np.int64)
+        self._reset_mixtures()
         self._log_w = np.zeros(1)
         self._hyp_ptr = np.zeros(2, dtype=np.int64)
         self._hyp_idx = np.zeros(0, dtype=np.int64)
@@ -205,7 +263,9 @@ class GLMBFilter:
             tracks = []
             for t in self._hyp_idx[self._hyp_ptr[h] : self._hyp_ptr[h + 1]]:
                 label = (int(self._labels[t, 0]), int(self._labels[t, 1]))
-                tracks.append(TrackEstimate(label=label, mean=self._means[t], cov=self._covs[t], existence=existence.get(label, 0.0)))
+                tracks.append(TrackEstimate(label=label, mean=self._means[t], cov=self._covs[t],
+                                            existence=existence.get(label, 0.0),
+                                            model_probabilities=None if self._probs is None else self._probs[t]))
             tracks.sort(key=lambda e: e.label)
             out.append((float(w), tracks))
         return out
@@ -251,26 +311,38 @@ class GLMBFilter:
         n_meas = z.shape[0]
 
         # 1. Prediction of the components and this scan's birth terms.
-        means_s, covs_s = kalman.predict(self.motion, self._means, self._covs, dt)
-        births = self._births
-        if len(self._pending):
-            pm, pc = kalman.predict(self.motion, self._pending.means, self._pending.covs, dt)
-            births = BirthTerms.concatenate(births, BirthTerms(pm, pc, self._pending.r))
-        n_surv = means_s.shape[0]
-        n_birth = len(births)
-        rows_means = np.concatenate([means_s, births.means]) if n_birth else means_s
-        rows_covs = np.concatenate([covs_s, births.covs]) if n_birth else covs_s
+        if self._jmm is None:
+            means_s, covs_s = kalman.predict(self.motion, self._means, self._covs, dt)
+            births = self._births
+            if len(self._pending):
+                pm, pc = kalman.predict(self.motion, self._pending.means, self._pending.covs, dt)
+                births = BirthTerms.concatenate(births, BirthTerms(pm, pc, self._pending.r))
+            n_surv = means_s.shape[0]
+            n_birth = len(births)
+            rows_means = np.concatenate([means_s, births.means]) if n_birth else means_s
+            rows_covs = np.concatenate([covs_s, births.covs]) if n_birth else covs_s
+            birth_r = births.r
+        else:
+            rows_mix, birth_r, n_surv = self._predict_mixtures(dt)
+            n_birth = birth_r.shape[0]
         birth_labels = np.stack([np.full(n_birth, self._scan), np.arange(n_birth)], axis=1).astype(np.int64)
         rows_labels = np.concatenate([self._labels, birth_labels])
         n_rows = n_surv + n_birth
 
         # 2. Per-row innovations, per-pair likelihoods, gating and costs.
-        innov = kalman.innovate(model, rows_means, rows_covs)
-        log_exist = np.concatenate([np.full(n_surv, math.log(cfg.p_survival)), np.log(births.r)])
-        log_absent = np.concatenate([np.full(n_surv, math.log1p(-cfg.p_survival)), np.log1p(-births.r)])
+        if self._jmm is None:
+            innov = kalman.innovate(model, rows_means, rows_covs)
+        else:
+            mix_innov = imm.mixture_innovate(model, *rows_mix)
+            mode_loglik = None
+        log_exist = np.concatenate([np.full(n_surv, math.log(cfg.p_survival)), np.log(birth_r)])
+        log_absent = np.concatenate([np.full(n_surv, math.log1p(-cfg.p_survival)), np.log1p(-birth_r)])
         log_miss = log_exist + math.log1p(-cfg.p_detect)
         if n_meas and n_rows:
-            d2, loglik = kalman.pair_statistics(model, innov, z)
+            if self._jmm is None:
+                d2, loglik = kalman.pair_statistics(model, innov, z)
+            else:
+                d2, loglik, mode_loglik = imm.mixture_pair_statistics(model, mix_innov, z)
             g_rows, g_meas = np.nonzero(d2 < self._gate(model.ndim_meas))
             # Clutter intensity in measurement space: uniform in ENU times the map's Jacobian.
             log_kappa = self._log_kappa + model.log_clutter_jacobian(z)
@@ -308,15 +380,23 @@ class GLMBFilter:
         rows = uid // (n_meas + 1)
         meas = uid % (n_meas + 1) - 1  # -1: missed
         detected = meas >= 0
-        means_new = rows_means[rows].copy()
-        covs_new = rows_covs[rows].copy()
-        if np.any(detected):
-            means_new[detected] = kalman.updated_means(
-                model, rows_means, innov, z, rows[detected], meas[detected]
-            )
-            covs_new[detected] = innov.cov_post[rows[detected]]
-        self._means = means_new
-        self._covs = covs_new
+        if self._jmm is None:
+            means_new = rows_means[rows].copy()
+            covs_new = rows_covs[rows].copy()
+            if np.any(detected):
+                means_new[detected] = kalman.updated_means(
+                    model, rows_means, innov, z, rows[detected], meas[detected]
+                )
+                covs_new[detected] = innov.cov_post[rows[detected]]
+            self._means = means_new
+            self._covs = covs_new
+        else:
+            mix_m, mix_c, mix_p = (a[rows].copy() for a in rows_mix)
+            if np.any(detected):
+                post = imm.mixture_posteriors(model, rows_mix[0], mix_innov, mode_loglik, z, rows[detected], meas[detected])
+                mix_m[detected], mix_c[detected], mix_p[detected] = post
+            self._mix_means, self._mix_covs, self._probs = mix_m, mix_c, mix_p
+            self._means, self._covs = imm.combine(mix_m, mix_c, mix_p)
         self._labels = rows_labels[rows]
         self._log_w = log_w
         self._hyp_ptr = np.zeros(log_w.shape[0] + 1, dtype=np.int64)
@@ -328,18 +408,49 @@ class GLMBFilter:
         self._assoc_prob = _association_probability(w, counts, meas[new_idx], n_meas)
         if self._adaptive is not None:
             birth_xy, birth_cov = model.birth_positions(z)
-            self._pending = self._adaptive.propose(birth_xy, self._assoc_prob, covariances=birth_cov)
+            self._pending = self._adaptive.propose(birth_xy, self._assoc_prob, covariances=birth_cov).extended(
+                self.motion.ndim_state, self._extra_std)
 
         self._time = t
         self._scan += 1
-        self._estimates = extract_estimates(w, self._hyp_ptr, self._hyp_idx, self._means, self._covs, self._labels)
+        self._estimates = extract_estimates(w, self._hyp_ptr, self._hyp_idx, self._means, self._covs, self._labels,
+                                            model_probabilities=self._probs)
         return list(self._estimates)
+
+    def _reset_mixtures(self) -> None:
+        """Empty per-mode tables of a multiple-model filter (None for a single model)."""
+        if self._jmm is None:
+            self._mix_means = self._mix_covs = self._probs = None
+            return
+        n, m = self._jmm.ndim_state, self._jmm.num_models
+        self._mix_means = np.zeros((0, m, n))
+        self._mix_covs = np.zeros((0, m, n, n))
+        self._probs = np.zeros((0, m))
+
+    def _predict_mixtures(self, dt: float) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray, int]:
+        """Stage 1 of a multiple-model filter: the components' IMM prediction, then this
+        scan's birth terms as mode mixtures (the pending adaptive ones predicted over ``dt``).
+
+        Returns ``((means (R, M, n), covs (R, M, n, n), probs (R, M)), birth r (B,), surviving rows)``.
+        """
+        jm = self._jmm
+        parts = [jm.predict(self._mix_means, self._mix_covs, self._probs, dt)]
+        n_surv = parts[0][0].shape[0]
+        birth_r = [self._births.r]
+        parts.append(jm.birth_mixture(self._births.means, self._births.covs))
+        if len(self._pending):
+            pending = jm.birth_mixture(self._pending.means, self._pending.covs)
+            parts.append(jm.predict(*pending, dt))
+            birth_r.append(self._pending.r)
+        rows = tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+        return rows, np.concatenate(birth_r), n_surv
 
     def _reset_empty(self, t: float) -> None:
         n = self.motion.ndim_state
         self._means = np.zeros((0, n))
         self._covs = np.zeros((0, n, n))
         self._labels = np.zeros((0, 2), dtype=np.int64)
+        self._reset_mixtures()
         self._log_w = np.zeros(1)
         self._hyp_ptr = np.zeros(2, dtype=np.int64)
         self._hyp_idx = np.zeros(0, dtype=np.int64)

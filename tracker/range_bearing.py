@@ -77,14 +77,15 @@ class RangeBearingMeasurement(MeasurementModel):
 
     # -- the model interface ------------------------------------------------------------
     def predict_measurement(self, means: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted ``[range, azimuth]`` (T, 2) and Jacobian (T, 2, 4) at each state ``[x, vx, y, vy]``."""
+        """Predicted ``[range, azimuth]`` (T, 2) and Jacobian (T, 2, n) at each state (T, n) whose
+        first four entries are ``[x, vx, y, vy]`` (later entries, e.g. a turn rate, do not enter)."""
         means = np.asarray(means, dtype=float)
         dx = means[:, 0] - self.sensor_x
         dy = means[:, 2] - self.sensor_y
         rho = np.hypot(dx, dy)
         z_hat = np.stack([rho, np.arctan2(dx, dy)], axis=1)
         r = np.maximum(rho, MIN_RANGE_M)
-        h = np.zeros((means.shape[0], 2, 4))
+        h = np.zeros((means.shape[0], 2, means.shape[1]))
         h[:, 0, 0] = dx / r
         h[:, 0, 2] = dy / r
         # d atan2(dx, dy) / d dx = dy / r^2, / d dy = -dx / r^2

@@ -4,6 +4,8 @@
 and most GLMB papers (12 targets over 100 one-second scans, up to 10 at a time, born at
 four sites, two last present at scan 70), exactly as that code generates it, and the
 variant this project used before. :func:`many_targets_truth` is a scale case.
+:func:`turning_pair_truth` and :func:`manoeuvring_truth` are manoeuvring (coordinated-turn)
+targets for the CT and IMM motion models.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import BirthComponent, GLMBConfig
+from .models import ct_transition
 
 __all__ = [
     "Truth",
@@ -22,6 +25,9 @@ __all__ = [
     "VO_BOUNDS",
     "many_targets_truth",
     "simulate_scans",
+    "MANOEUVRE_BOUNDS",
+    "turning_pair_truth",
+    "manoeuvring_truth",
 ]
 
 #: Surveillance region of the standard benchmark, ``(xmin, ymin, xmax, ymax)`` metres.
@@ -262,3 +268,90 @@ def simulate_scans(
         z = np.concatenate([det, clutter])
         scans.append(z[rng.permutation(z.shape[0])])
     return scans
+
+
+def _ct_track(start: np.ndarray, turn_rates: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Noiseless coordinated-turn states (K, 4) from ``start`` ``[x, vx, y, vy]`` at ``times[0]``;
+    ``turn_rates[k]`` (rad/s) is flown over the step from ``times[k - 1]`` to ``times[k]``."""
+    out = np.empty((times.shape[0], 4))
+    s = np.append(np.asarray(start, dtype=float), 0.0)
+    out[0] = s[:4]
+    for k in range(1, times.shape[0]):
+        s[4] = turn_rates[k]
+        s = ct_transition(s, float(times[k] - times[k - 1]))
+        out[k] = s[:4]
+    return out
+
+
+#: Surveillance region of the manoeuvring-target scenes, ``(xmin, ymin, xmax, ymax)`` metres.
+MANOEUVRE_BOUNDS = (-2000.0, -2000.0, 2000.0, 2000.0)
+
+
+def turning_pair_truth(
+    *, n_scans: int = 80, turn_rate: float = 0.1, turn_from_scan: int = 10
+) -> tuple[Truth, tuple[BirthComponent, ...]]:
+    """Two targets, one flying straight and one turning: the manoeuvring-target test scene.
+
+    Target 0 flies east at 15 m/s from (-600, 300); target 1 flies north at 20 m/s from
+    (0, -600), straight for ``turn_from_scan`` scans and then turns left at ``turn_rate``
+    rad/s to the end (a circle of radius ``20 / turn_rate`` m: 200 m at 0.1 rad/s, like a
+    fixed-wing agent loitering). Both are present from the first scan (``t = 1`` s) to the
+    last, one scan per second.
+
+    Returns
+    -------
+    truth : Truth
+    births : tuple of BirthComponent
+        One at each start position (std 10 m and 20 m/s, mean velocity 0, ``r = 0.03``).
+    """
+    times = np.arange(1.0, n_scans + 1.0)
+    starts = np.array([[-600.0, 15.0, 300.0, 0.0], [0.0, 0.0, -600.0, 20.0]])
+    rates = np.zeros((2, n_scans))
+    rates[1, turn_from_scan + 1 :] = turn_rate
+    states = np.stack([_ct_track(starts[n], rates[n], times) for n in range(2)], axis=1)
+    births = tuple(BirthComponent(float(s[0]), float(s[2]), sigma_pos_m=10.0, sigma_vel=20.0, r=0.03) for s in starts)
+    return Truth(times, states), births
+
+
+def manoeuvring_truth(
+    n_targets: int = 8,
+    *,
+    rng: np.random.Generator,
+    n_scans: int = 100,
+    speed_range: tuple[float, float] = (15.0, 25.0),
+    turn_rate_range: tuple[float, float] = (0.05, 0.15),
+    straight_s: tuple[float, float] = (10.0, 25.0),
+    turn_s: tuple[float, float] = (10.0, 30.0),
+) -> tuple[Truth, tuple[BirthComponent, ...]]:
+    """Fixed-wing-like targets alternating straight legs and coordinated turns.
+
+    Each target starts at a uniform position in ``[-800, 800]^2`` m with a uniform heading
+    and a speed in ``speed_range`` (m/s), then alternates a straight leg (duration uniform
+    in ``straight_s``, seconds) and a turn (duration uniform in ``turn_s``, turn rate of
+    uniform magnitude in ``turn_rate_range`` rad/s and random sign), noiseless, one scan per
+    second from ``t = 1`` s; all targets are present at every scan. Meant for the region
+    :data:`MANOEUVRE_BOUNDS`.
+
+    Returns
+    -------
+    truth : Truth
+    births : tuple of BirthComponent
+        One at each start position (std 10 m and 20 m/s, mean velocity 0, ``r = 0.03``).
+    """
+    times = np.arange(1.0, n_scans + 1.0)
+    states = np.empty((n_scans, n_targets, 4))
+    births = []
+    for n in range(n_targets):
+        x, y = rng.uniform(-800.0, 800.0, 2)
+        heading = rng.uniform(-np.pi, np.pi)
+        speed = rng.uniform(*speed_range)
+        rates = np.zeros(n_scans)
+        k = int(round(rng.uniform(*straight_s)))
+        while k < n_scans:
+            length = int(round(rng.uniform(*turn_s)))
+            rates[k : k + length] = rng.choice([-1.0, 1.0]) * rng.uniform(*turn_rate_range)
+            k += length + int(round(rng.uniform(*straight_s)))
+        start = np.array([x, speed * np.cos(heading), y, speed * np.sin(heading)])
+        states[:, n] = _ct_track(start, rates, times)
+        births.append(BirthComponent(float(x), float(y), sigma_pos_m=10.0, sigma_vel=20.0, r=0.03))
+    return Truth(times, states), tuple(births)

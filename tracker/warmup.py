@@ -1,9 +1,11 @@
 """Compile the tracker's kernels ahead of the first scan (see :mod:`planner.warmup`).
 
-The Gibbs sampler and the row kernels (:mod:`tracker.gibbs`, :mod:`tracker._rows`) are
-compiled by numba on first use and cached on disk: several seconds on a cold cache, which
-a live run would pay on its first scan. One short filter run on the reference scenario's
-model reaches them with the argument types of real use.
+The Gibbs sampler, the row kernels and the manoeuvring-target models' kernels
+(:mod:`tracker.gibbs`, :mod:`tracker._rows`, :mod:`tracker._motion`) are compiled by numba
+on first use and cached on disk: several seconds on a cold cache, which a live run would
+pay on its first scan. Short filter runs on the reference scenario's model (constant
+velocity, then the IMM of constant velocity and coordinated turn) reach them with the
+argument types of real use.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import time
 
 import numpy as np
 
-from . import _rows, gibbs
+from . import _motion, _rows, gibbs
 from .glmb import GLMBFilter
 from .scenarios import VO_BOUNDS, vo_benchmark_config
 
@@ -22,7 +24,7 @@ __all__ = ["compiled_kernels", "warm_up"]
 def compiled_kernels() -> dict[str, int]:
     """For each kernel of the tracker: how many signatures this process holds."""
     out = {}
-    for module in (gibbs, _rows):
+    for module in (gibbs, _rows, _motion):
         for name in dir(module):
             f = getattr(module, name)
             if hasattr(f, "signatures") and hasattr(f, "stats"):
@@ -31,10 +33,12 @@ def compiled_kernels() -> dict[str, int]:
 
 
 def warm_up() -> float:
-    """Three scans of a filter on random detections; returns the wall seconds it took."""
+    """Three scans of a constant-velocity filter and three of an IMM one on random
+    detections; returns the wall seconds it took."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(0)
-    f = GLMBFilter(vo_benchmark_config(), rng=rng, bounds=VO_BOUNDS)
-    for k in range(1, 4):
-        f.step(float(k), rng.uniform(-1000.0, 1000.0, (30, 2)))
+    for motion in ("cv", "imm"):
+        f = GLMBFilter(vo_benchmark_config(motion=motion), rng=rng, bounds=VO_BOUNDS)
+        for k in range(1, 4):
+            f.step(float(k), rng.uniform(-1000.0, 1000.0, (30, 2)))
     return time.perf_counter() - t0

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tracker.metrics import ospa, ospa2, ospa_components, track_distance_matrix, tracks_from_estimates
 from tracker.estimate import TrackEstimate
+from tracker.metrics import ospa, ospa2, ospa_components, track_distance_matrix, tracks_from_estimates
 
 
 def test_ospa_hand_computed_p1_and_p2():

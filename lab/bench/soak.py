@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -25,6 +26,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from lab.progress import Progress
 
 __all__ = ["analyse", "main", "soak"]
 
@@ -49,9 +52,59 @@ def soak(*, duration_s: float, speedup: float, out: Path, scenario: Path = SCENA
     cmd = [sys.executable, "-m", "lab.cli", "demo", str(scenario), "--speedup", str(speedup), "--duration",
            str(duration_s), "--keep-going", "--out", str(out)]
     t0 = time.monotonic()
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=duration_s / speedup + 300.0,
-                          env=dict(os.environ, MAVLINK20="1"))
-    return analyse(out, exit_code=proc.returncode, stderr=proc.stderr, wall_s=time.monotonic() - t0)
+    deadline = t0 + duration_s / speedup + 300.0
+    progress = Progress(int(math.ceil(duration_s / PROGRESS_STEP_S)), unit="sim min")
+    shown = 0
+    with tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, text=True, cwd=ROOT,
+                                env=dict(os.environ, MAVLINK20="1"))
+        try:
+            while proc.poll() is None:
+                if time.monotonic() > deadline:
+                    proc.kill()
+                    proc.wait(timeout=30)
+                    break
+                time.sleep(2.0)
+                # The run's mission clock (its clock events, one a second): a line per
+                # simulated minute flown.
+                t = _mission_clock(out / "events.jsonl")
+                while t is not None and shown < progress.total and t >= (shown + 1) * PROGRESS_STEP_S:
+                    shown += 1
+                    progress.item(f"soak: {shown * PROGRESS_STEP_S:.0f} s of {duration_s:.0f} s simulated")
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=30)
+            t = _mission_clock(out / "events.jsonl")
+            while t is not None and shown < progress.total and t >= (shown + 1) * PROGRESS_STEP_S - 1.0:
+                shown += 1                              # the last minute, flown as the run ended
+                progress.item(f"soak: {shown * PROGRESS_STEP_S:.0f} s of {duration_s:.0f} s simulated")
+            progress.close()
+        err.seek(0)
+        stderr = err.read()
+    return analyse(out, exit_code=proc.returncode, stderr=stderr, wall_s=time.monotonic() - t0)
+
+
+#: Simulated seconds per progress step of the soak.
+PROGRESS_STEP_S = 60.0
+
+
+def _mission_clock(events: Path) -> float | None:
+    """The latest mission time (s) of a live run's ``clock`` events, from the file's tail."""
+    try:
+        with open(events, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 16384))
+            tail = f.read().splitlines()
+    except OSError:
+        return None
+    for raw in reversed(tail):
+        if b'"clock"' in raw:
+            try:
+                return float(json.loads(raw)["t"])
+            except (ValueError, KeyError, TypeError):
+                continue
+    return None
 
 
 def analyse(out: Path, *, exit_code: int, stderr: str, wall_s: float) -> dict:

@@ -38,3 +38,17 @@ def test_soak_figures_from_a_run_folder(tmp_path):
     assert analyse(out, exit_code=-9, stderr="", wall_s=5.0)["crashed"]
     _write(out / "events.jsonl", events[:-1])
     assert analyse(out, exit_code=0, stderr="", wall_s=5.0)["crashed"]   # no end record
+
+
+def test_the_soak_progress_reads_the_run_clock_from_the_events_tail(tmp_path):
+    from lab.bench.soak import _mission_clock
+
+    path = tmp_path / "events.jsonl"
+    assert _mission_clock(path) is None                     # not written yet
+    rows = [{"kind": "clock", "t": float(t), "rate": 10.0} for t in range(0, 900, 1)]
+    rows += [{"kind": "health", "rss_mb": 100.0 + k, "pad": "x" * 200} for k in range(20)]
+    _write(path, rows)
+    assert _mission_clock(path) == 899.0
+    with open(path, "a") as f:
+        f.write('{"kind": "clock", "t": 9')                  # a line being written
+    assert _mission_clock(path) == 899.0

@@ -56,6 +56,8 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from lab.progress import Progress
+
 __all__ = ["CONFIGS", "DEFAULT_SCENARIOS", "Config", "Job", "main", "parse_seeds", "resolve_scenarios",
            "run_bench", "scenario_variant", "summarise_cell", "toml_dumps"]
 
@@ -551,8 +553,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _progress(k: int, n: int, job: Job, res: dict) -> None:
-    print(f"[{k:>{len(str(n))}}/{n}] {_run_line(job, res)}", file=sys.stderr, flush=True)
+def _progress_printer(total: int):
+    """A ``progress(k, n, job, result)`` for :func:`run_bench`: a bar with the ETA on a
+    terminal, else a line per run (:class:`lab.progress.Progress`), on stderr."""
+    bar = Progress(total, unit="run", stream=sys.stderr)
+
+    def progress(k: int, n: int, job: Job, res: dict) -> None:
+        bar.item(_run_line(job, res), failed="error" in res)
+        if k == n:
+            bar.close()
+
+    return progress
 
 
 def _report_failures(rows: list[dict]) -> int:
@@ -590,7 +601,8 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out or Path(tmp)
         try:
             table = run_bench(scenarios=scenarios, configs=configs, seeds=seeds, out=out, workers=args.workers,
-                              duration_s=args.duration, progress=_progress)
+                              duration_s=args.duration,
+                              progress=_progress_printer(len(scenarios) * len(configs) * len(seeds)))
         except ScenarioError as exc:
             print(f"swarm-gcs bench safety: scenario error: {exc}", file=sys.stderr)
             return 2

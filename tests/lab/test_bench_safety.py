@@ -131,8 +131,9 @@ def test_rows_hold_the_runs_numbers(bench):
         assert f"{row['min_separation_3d_m']:.1f}" in line and f"{row['completed_seeds']}/2" in line
         assert f"{row['uploads_per_vehicle_min_median']:.3f}" in line
     n = 2 * len(safety.CONFIGS)
-    # Progress, one line per run (the count right-aligned).
-    assert re.search(rf"\[\s*1/{n}\]", bench["stderr"]) and f"[{n}/{n}]" in bench["stderr"]
+    # Progress off a terminal: one line per run, with the count, the failures and the ETA.
+    counts = re.findall(rf"\[(\d+)/{n}, 0 failed, ETA [^\]]+\]", bench["stderr"])
+    assert [int(c) for c in counts] == list(range(1, n + 1))
 
 
 def test_variants_carry_each_configuration_and_leave_the_source_alone(bench):

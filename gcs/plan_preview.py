@@ -46,7 +46,7 @@ def initial_plan(scenario: Scenario, *, workers: int | None = None) -> InitialPl
     start (``t_birth <= 0 < t_death``), as the ground station's first plan does; targets
     born later are listed as unassigned. Target indices are the scenario's."""
     grid = build_occupancy(scenario.mission)
-    planner = StatPlanner(grid, scenario.planner, workers=workers)
+    planner = StatPlanner(grid, scenario.planner, workers=workers, danger=scenario.mission.danger)
     targets = scenario.mission.targets
     agent_xy = np.array([[a.x, a.y] for a in scenario.mission.agents], dtype=float)
     present = [k for k, t in enumerate(targets) if t.t_birth <= 0.0 < t.t_death]

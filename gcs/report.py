@@ -56,10 +56,29 @@ def _obstacle_cells(ax, run, *, alpha: float = 0.75):
     ax.plot([], [], "s", color=(0.25, 0.25, 0.25, alpha), label="obstacle")
 
 
+def _danger_zones(ax, run, *, alpha: float = 0.22):
+    """The scenario's danger zones as translucent cells over the map (one legend entry)."""
+    zones = getattr(run.scenario.mission, "danger", ())
+    if not zones or run.grid is None:
+        return
+    from matplotlib.colors import ListedColormap
+
+    from planner.danger import zone_mask
+
+    geom = run.grid.geometry
+    colour = (0.85, 0.25, 0.0)
+    for zone in zones:
+        ax.imshow(zone_mask(geom, zone), origin="lower", extent=geom.extent, interpolation="nearest",
+                  cmap=ListedColormap([(1, 1, 1, 0), (*colour, alpha)]), vmin=0, vmax=1, zorder=0.5)
+    names = ", ".join(f"{z.id} {z.cost_per_m:g}/m" for z in zones)
+    ax.plot([], [], "s", color=(*colour, 0.5), label=f"danger ({names})")
+
+
 def _truth_figure(run, path: Path):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 6.6))
     _obstacle_cells(ax, run)
+    _danger_zones(ax, run)
     A = np.array([t["agents"] for t in run.truth])          # (K, N, 2)
     T = np.array([t["targets"] for t in run.truth])         # (K, M, 2)
     a_alive = np.array([t["agent_alive"] for t in run.truth])
@@ -137,6 +156,7 @@ def _plans_figure(run, path: Path):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 6.6))
     _obstacle_cells(ax, run, alpha=0.45)
+    _danger_zones(ax, run)
     n_plans = max((o.plan_index for o in run.orders), default=0) + 1
     for o in run.orders:
         age = o.plan_index / max(n_plans - 1, 1)
@@ -188,6 +208,9 @@ def write_report(run: RunRecord, out_dir: Path, *, seeds_summary: dict | None = 
              f"{_fmt(m['min_separation_3d_m'], ' m')} / {_fmt(m['time_below_separation_s'], ' s')} |",
              f"| target switches / uploads per vehicle per minute | {_fmt(m['target_switches_per_agent_min'])} / "
              f"{_fmt(m['uploads_per_vehicle_min'])} |",
+             *([f"| danger flown per agent: m inside ({', '.join(m['danger']['zones'])}) / with cost | "
+                f"{'; '.join('/'.join(f'{v:.0f}' for v in row) for row in m['danger']['inside_m'])} m / "
+                f"{', '.join(f'{v:.0f}' for v in m['danger']['cost_m'])} m |"] if "danger" in m else []),
              f"| replans | {m['replans']} |",
              f"| agents tracker: OSPA / OSPA(2) / card. error | {_fmt(m['agents']['ospa_mean_m'])} m / "
              f"{_fmt(m['agents']['ospa2_mean_m'])} m / {_fmt(m['agents']['cardinality_error_mean'])} |",

@@ -24,6 +24,7 @@ from gcs.live.ground_start import GroundStartConfig, takeoff_run_m
 from gcs.missions import waypoint_param2
 from gcs.runfolder import RunRecord, mission_event, order_churn, replan_event, track_line
 from gcs.scenario import Scenario, load_scenario
+from planner.danger import DangerMeter
 from planner.fence import plan_fence
 from planner.mission import agent_altitudes
 from planner.radar import RadarGeometry
@@ -133,6 +134,8 @@ class _Lockstep:
         self.score_agents, self.score_targets = TrackingScore(), TrackingScore()
         self.run = OfflineRun(metrics={}, grid=world.grid, scenario=sc)
         self.flown = np.zeros(self.n)
+        # Metres flown inside each [[danger]] zone while it is active, per agent.
+        self.danger = DangerMeter(world.grid.geometry, sc.mission.danger, self.n) if sc.mission.danger else None
         self.last_xy = world.agent_xy.copy()
         self.brain_s: list[float] = []
         self.replans_seen = 0
@@ -157,6 +160,7 @@ class _Lockstep:
         self.events_seen = 0
         self.released: dict[int, str] = {}
         self.released_t: dict[int, float] = {}     # agent -> simulated time it was last released
+        self.found: dict[int, dict] = {}           # target id not in the scenario -> when and what it was
 
     def _oracle(self, t):
         world = self.world
@@ -196,6 +200,8 @@ class _Lockstep:
             self.watch_autopilots()      # before the tick's scans: a released agent gets nothing
             xy = world.agent_xy
             self.flown += np.hypot(*(xy - self.last_xy).T) * world.agent_alive
+            if self.danger is not None:
+                self.danger.add(world.t, self.last_xy, xy, world.agent_alive)
             self.last_xy = xy.copy()
             # The feed in its order (pop-up obstacle reports among the scans), with the true
             # state at each scan's instant, one per scan.
@@ -308,6 +314,13 @@ class _Lockstep:
                                                        world.target_xy, world.target_alive)
                              if i in brain.assignment else -1 for i in range(self.n)])
         self.judge.update(t, assigned, world.agent_xy, world.agent_alive, world.target_xy, world.target_alive)
+        for tid, t_conf, xy in brain.found_targets():
+            if tid not in self.found:
+                # What it was when confirmed (this tick, within 0.25 s): the true target within
+                # the judge's gate of the estimate, or -1 (a false target, clutter-born).
+                self.found[tid] = {"id": tid, "t_confirmed_s": round(t_conf, 3), "x": round(float(xy[0]), 1),
+                                   "y": round(float(xy[1]), 1), "true_target": self.judge.true_target_of(
+                                       tid, xy, world.target_xy, world.target_alive)}
         return self.judge.complete
 
     def result(self) -> OfflineRun:
@@ -325,7 +338,9 @@ class _Lockstep:
             "completed": judge.complete,
             "t_complete_s": None if not judge.complete else round(judge.t_complete, 3),
             "capture_t_s": [None if np.isnan(v) else round(float(v), 3) for v in judge.capture_t],
+            **_found_metrics(self.found, brain.replans),
             "path_flown_m": [round(float(v), 1) for v in self.flown],
+            **({"danger": self.danger.metrics()} if self.danger is not None else {}),
             "obstacle_entries": int(len(safety.get("obstacle_entries", []))),
             "obstacle_entries_transit": safety["obstacle_entries_transit"],
             "obstacle_entries_station": safety["obstacle_entries_station"],
@@ -356,6 +371,18 @@ class _Lockstep:
                             "agents_card": [sa.n_est, sa.n_true], "targets_card": [st.n_est, st.n_true]},
         }
         return run
+
+
+def _found_metrics(found: dict[int, dict], replans) -> dict:
+    """``found_targets``: each target the scenario did not list that the brain confirmed
+    (``id``, ``t_confirmed_s``, its estimate ``x``, ``y`` then, ``true_target``: the true
+    target it was then, -1 for none, and ``assigned``: whether any plan gave it an agent);
+    ``found_targets_count``, and ``found_false_assigned``: how many of those with no true
+    target got an agent."""
+    assigned = {tid for rec in replans for _, tid in rec.assignments}
+    rows = [{**found[k], "assigned": k in assigned} for k in sorted(found)]
+    return {"found_targets": rows, "found_targets_count": len(rows),
+            "found_false_assigned": sum(1 for r in rows if r["true_target"] < 0 and r["assigned"])}
 
 
 def _scan_input(s, radar: RadarGeometry | None) -> ScanInput:

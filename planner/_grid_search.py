@@ -497,3 +497,349 @@ def prune_path(blocked, pts, ok_r0, ok_c0, ok_r1, ok_c1):
         n_keep += 1
         anchor = nxt
     return keep[:n_keep]
+
+
+# -- danger zones: a per-cell extra cost ------------------------------------------------------
+# ``penalty`` is a C-contiguous float64 array of the grid's shape, >= 0: the extra cost per
+# cell of length flown inside each cell (danger_weight x the cell's cost_per_m). A move
+# between two cell centres is half in each cell, so a move of length ``step`` (1 or sqrt(2)
+# cells) costs ``step * (1 + (p_u + p_v) / 2)``: symmetric, so a field grown from the target
+# gives the agent's cost to it. The kernels above (no zones) are not used with a penalty
+# and these are not used without one, so plans without danger zones are unchanged.
+@_jit
+def _move_cost(diag, p_u, p_v):
+    """Cost in cells of one move between cell centres with these penalties."""
+    step = SQRT2 if diag else 1.0
+    return step * (1.0 + 0.5 * (p_u + p_v))
+
+
+@_jit
+def weighted_field(blocked, penalty, src_r, src_c, goal_cells):
+    """Least-cost field from ``(src_r, src_c)`` with the per-cell ``penalty``.
+
+    Dijkstra on a binary heap (move costs are no longer multiples of a bucket width), on
+    the same padded flag grid and with the same movement rules, source and early exit as
+    :func:`distance_field`.
+
+    Returns
+    -------
+    ns, nd : int32 arrays of shape (n_rows, n_cols)
+        Move counts of the least-cost path to each cell, -1 where not settled.
+    cost : float64 array of shape (n_rows, n_cols)
+        Its cost in cells, ``inf`` where not settled.
+    nxt : int64 array of shape (n_rows, n_cols)
+        Flat index (``row * n_cols + col``) of the next cell towards the source on that
+        path; -1 at the source and where not settled.
+    complete : bool
+    """
+    n_rows, n_cols = blocked.shape
+    w = n_cols + 2
+    n = (n_rows + 2) * w
+    pad, remaining = _flag_grid(blocked, goal_cells)
+    pen = np.zeros(n)
+    for r in range(n_rows):
+        base = (r + 1) * w + 1
+        for c in range(n_cols):
+            pen[base + c] = penalty[r, c]
+    off, side_r, side_c = _neighbour_offsets(w)
+    ns = np.full(n, UNREACHED, dtype=np.int32)
+    nd = np.full(n, UNREACHED, dtype=np.int32)
+    dist = np.full(n, np.inf)
+    nxt = np.full(n, -1, dtype=np.int64)
+    early_exit = remaining > 0
+    cap = 8 * n + 1
+    keys = np.empty(cap, dtype=np.float64)
+    vals = np.empty(cap, dtype=np.int64)
+    src = (src_r + 1) * w + src_c + 1
+    ns[src] = 0
+    nd[src] = 0
+    dist[src] = 0.0
+    size = _heap_push(keys, vals, 0, 0.0, src)
+    done = False
+    while size > 0:
+        _, u, size = _heap_pop(keys, vals, size)
+        if pad[u] & 2:
+            continue
+        pad[u] |= 2
+        if pad[u] & 4:
+            remaining -= 1
+            if early_exit and remaining == 0:
+                done = True
+                break
+        du_ = dist[u]
+        pu = pen[u]
+        for kk in range(8):
+            v = u + off[kk]
+            if pad[v] & 3:
+                continue
+            diag = 1 if side_c[kk] != 0 and side_r[kk] != 0 else 0
+            if diag and ((pad[u + side_r[kk]] | pad[u + side_c[kk]]) & 1):
+                continue
+            g_new = du_ + _move_cost(diag, pu, pen[v])
+            if g_new >= dist[v]:
+                continue
+            dist[v] = g_new
+            ns[v] = ns[u] + 1 - diag
+            nd[v] = nd[u] + diag
+            nxt[v] = u
+            size = _heap_push(keys, vals, size, g_new, v)
+    # After an early exit the last cell settled was never expanded, so the field is
+    # complete only when the queue ran empty.
+    complete = not done
+    ns_out = np.full((n_rows, n_cols), UNREACHED, dtype=np.int32)
+    nd_out = np.full((n_rows, n_cols), UNREACHED, dtype=np.int32)
+    cost_out = np.full((n_rows, n_cols), np.inf)
+    nxt_out = np.full((n_rows, n_cols), -1, dtype=np.int64)
+    for r in range(n_rows):
+        base = (r + 1) * w + 1
+        for c in range(n_cols):
+            i = base + c
+            if complete or pad[i] & 2:
+                ns_out[r, c] = ns[i]
+                nd_out[r, c] = nd[i]
+                cost_out[r, c] = dist[i] if ns[i] != UNREACHED else np.inf
+                j = nxt[i]
+                if j >= 0 and ns[i] != UNREACHED:
+                    nxt_out[r, c] = (j // w - 1) * n_cols + (j % w - 1)
+    return ns_out, nd_out, cost_out, nxt_out, complete
+
+
+@_jit
+def weighted_query(blocked, penalty, ns, nd, cost, r, c, src_r, src_c):
+    """Move counts, cost (cells) and first step from cell (r, c) to a weighted field's source.
+
+    Returns ``(n_straight, n_diag, cost, first)``: ``first`` is the flat index of the
+    neighbour a blocked query cell leaves by (its best legal move, as for
+    :func:`field_query`), -1 when the cell is settled itself; ``(-1, -1, inf, -1)`` when
+    unknown.
+    """
+    n_cols = blocked.shape[1]
+    if ns[r, c] != UNREACHED:
+        return ns[r, c], nd[r, c], cost[r, c], -1
+    if not blocked[r, c]:
+        return -1, -1, np.inf, -1
+    best_s = -1
+    best_d = -1
+    best = np.inf
+    first = -1
+    for k in range(8):
+        dr = _DR[k]
+        dc = _DC[k]
+        if not _move_ok(blocked, r, c, dr, dc, src_r, src_c):
+            continue
+        vr = r + dr
+        vc = c + dc
+        s = ns[vr, vc]
+        if s == UNREACHED:
+            continue
+        diag = 1 if (dr != 0 and dc != 0) else 0
+        g = cost[vr, vc] + _move_cost(diag, penalty[r, c], penalty[vr, vc])
+        if g < best:
+            best = g
+            best_s = s + 1 - diag
+            best_d = nd[vr, vc] + diag
+            first = vr * n_cols + vc
+    return best_s, best_d, best, first
+
+
+@_jit
+def weighted_path(blocked, penalty, ns, nd, cost, nxt, r, c, src_r, src_c):
+    """The least-cost path from (r, c) to a weighted field's source, by its next-cell links.
+
+    Returns an int64 array of shape (K, 2), (0, 2) when (r, c) is not reached.
+    """
+    n_cols = blocked.shape[1]
+    s0, d0, _, first = weighted_query(blocked, penalty, ns, nd, cost, r, c, src_r, src_c)
+    if s0 < 0:
+        return np.empty((0, 2), dtype=np.int64)
+    count = s0 + d0 + 1
+    path = np.empty((count, 2), dtype=np.int64)
+    path[0, 0] = r
+    path[0, 1] = c
+    cur = first if first >= 0 else nxt[r, c]
+    for i in range(1, count):
+        if cur < 0:   # cannot happen on a consistent field; fail loudly upstream
+            return np.empty((0, 2), dtype=np.int64)
+        cr = cur // n_cols
+        cc = cur - cr * n_cols
+        path[i, 0] = cr
+        path[i, 1] = cc
+        cur = nxt[cr, cc]
+    return path
+
+
+@_jit
+def astar_weighted(blocked, penalty, start_r, start_c, goal_r, goal_c):
+    """:func:`astar` with the per-cell ``penalty``: the least-cost path.
+
+    The Euclidean heuristic stays admissible and consistent (a move never costs less than
+    its length). Returns ``(path, n_straight, n_diag, cost)``, cost in cells (``inf`` and
+    -1 counts when unreachable).
+    """
+    n_rows, n_cols = blocked.shape
+    n = n_rows * n_cols
+    ns = np.full(n, UNREACHED, dtype=np.int64)
+    nd = np.full(n, UNREACHED, dtype=np.int64)
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.uint8)
+    cap = 8 * n + 1
+    keys = np.empty(cap, dtype=np.float64)
+    vals = np.empty(cap, dtype=np.int64)
+    start = start_r * n_cols + start_c
+    goal = goal_r * n_cols + goal_c
+    ns[start] = 0
+    nd[start] = 0
+    g[start] = 0.0
+    h0 = np.sqrt(float((start_r - goal_r) ** 2 + (start_c - goal_c) ** 2))
+    size = _heap_push(keys, vals, 0, h0, start)
+    found = False
+    while size > 0:
+        _, u, size = _heap_pop(keys, vals, size)
+        if closed[u]:
+            continue
+        closed[u] = 1
+        if u == goal:
+            found = True
+            break
+        r = u // n_cols
+        c = u - r * n_cols
+        for k in range(8):
+            dr = _DR[k]
+            dc = _DC[k]
+            if not _move_ok(blocked, r, c, dr, dc, goal_r, goal_c):
+                continue
+            vr = r + dr
+            vc = c + dc
+            v = vr * n_cols + vc
+            if closed[v]:
+                continue
+            diag = 1 if (dr != 0 and dc != 0) else 0
+            g_new = g[u] + _move_cost(diag, penalty[r, c], penalty[vr, vc])
+            if g_new >= g[v]:
+                continue
+            g[v] = g_new
+            ns[v] = ns[u] + 1 - diag
+            nd[v] = nd[u] + diag
+            parent[v] = u
+            h = np.sqrt(float((vr - goal_r) ** 2 + (vc - goal_c) ** 2))
+            size = _heap_push(keys, vals, size, g_new + h, v)
+    if not found:
+        return np.empty((0, 2), dtype=np.int64), -1, -1, np.inf
+    count = 1
+    v = goal
+    while v != start:
+        v = parent[v]
+        count += 1
+    path = np.empty((count, 2), dtype=np.int64)
+    v = goal
+    for i in range(count - 1, -1, -1):
+        path[i, 0] = v // n_cols
+        path[i, 1] = v - (v // n_cols) * n_cols
+        v = parent[v]
+    return path, ns[goal], nd[goal], g[goal]
+
+
+@_jit
+def _penalty_at(penalty, r, c):
+    n_rows, n_cols = penalty.shape
+    if r < 0 or r >= n_rows or c < 0 or c >= n_cols:
+        return 0.0
+    return penalty[r, c]
+
+
+@_jit
+def segment_danger(penalty, u0, v0, u1, v1):
+    """Integral of ``penalty`` along a segment (grid units), in cells x penalty.
+
+    The segment is cut where it crosses the grid's lines; each piece lies in the cell of
+    its midpoint (outside the grid: 0). A piece that runs along a grid line counts with
+    the larger penalty of the two cells it separates.
+    """
+    du = u1 - u0
+    dv = v1 - v0
+    length = np.sqrt(du * du + dv * dv)
+    if length == 0.0:
+        return 0.0
+    n_u = 0
+    n_v = 0
+    ku0 = 0
+    kv0 = 0
+    if du != 0.0:
+        ku0 = int(np.floor(min(u0, u1))) + 1
+        ku1 = int(np.ceil(max(u0, u1))) - 1
+        n_u = max(0, ku1 - ku0 + 1)
+    if dv != 0.0:
+        kv0 = int(np.floor(min(v0, v1))) + 1
+        kv1 = int(np.ceil(max(v0, v1))) - 1
+        n_v = max(0, kv1 - kv0 + 1)
+    ts = np.empty(n_u + n_v + 2)
+    ts[0] = 0.0
+    m = 1
+    for i in range(n_u):
+        ts[m] = (ku0 + i - u0) / du
+        m += 1
+    for i in range(n_v):
+        ts[m] = (kv0 + i - v0) / dv
+        m += 1
+    ts[m] = 1.0
+    ts = np.sort(ts)
+    total = 0.0
+    for i in range(ts.shape[0] - 1):
+        ta = ts[i]
+        tb = ts[i + 1]
+        if not tb > ta:
+            continue
+        tm = 0.5 * (ta + tb)
+        um = u0 + tm * du
+        vm = v0 + tm * dv
+        c = int(np.floor(um))
+        r = int(np.floor(vm))
+        p = _penalty_at(penalty, r, c)
+        if du == 0.0 and um == np.floor(um):
+            p = max(p, _penalty_at(penalty, r, c - 1))
+        if dv == 0.0 and vm == np.floor(vm):
+            p = max(p, _penalty_at(penalty, r - 1, c))
+        total += p * (tb - ta)
+    return total * length
+
+
+@_jit
+def prune_path_danger(blocked, penalty, pts, ok_r0, ok_c0, ok_r1, ok_c1):
+    """:func:`prune_path` where a shortcut must also fly no more danger than the chain.
+
+    A later point is in sight from the anchor when the segment is clear of blocked cells
+    (:func:`segment_clear`) and its :func:`segment_danger` is at most that of the chain
+    between the two points (measured the same way, plus 1e-9 relative).
+    """
+    k = pts.shape[0]
+    keep = np.empty(k, dtype=np.int64)
+    if k == 0:
+        return keep[:0]
+    cum = np.zeros(k)
+    for i in range(1, k):
+        cum[i] = cum[i - 1] + segment_danger(penalty, pts[i - 1, 0], pts[i - 1, 1], pts[i, 0], pts[i, 1])
+    keep[0] = 0
+    n_keep = 1
+    anchor = 0
+    while anchor < k - 1:
+        nxt = anchor + 1
+        j = anchor + 2
+        misses = 0
+        while j < k and misses < LOOKAHEAD:
+            ok = segment_clear(blocked, pts[anchor, 0], pts[anchor, 1], pts[j, 0], pts[j, 1],
+                               ok_r0, ok_c0, ok_r1, ok_c1)
+            if ok:
+                chain = cum[j] - cum[anchor]
+                ok = segment_danger(penalty, pts[anchor, 0], pts[anchor, 1], pts[j, 0], pts[j, 1]) \
+                    <= chain + 1e-9 * (1.0 + chain)
+            if ok:
+                nxt = j
+                misses = 0
+            else:
+                misses += 1
+            j += 1
+        keep[n_keep] = nxt
+        n_keep += 1
+        anchor = nxt
+    return keep[:n_keep]

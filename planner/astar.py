@@ -35,12 +35,16 @@ class GridPath:
         Move counts (-1 when unreachable).
     length_m : float
         ``(n_straight + sqrt(2) * n_diagonal) * cell_m``; ``inf`` when unreachable.
+    cost_m : float, optional
+        Its cost (m) with danger zones (:mod:`planner.danger`): each cell's length times
+        ``1 + danger_weight * cost_per_m``; None when planned without (the cost is the length).
     """
 
     cells: np.ndarray
     n_straight: int
     n_diagonal: int
     length_m: float
+    cost_m: float | None = None
 
     @property
     def reachable(self) -> bool:
@@ -67,7 +71,17 @@ def _check_cell(grid: OccupancyGrid, rc, name: str) -> tuple[int, int]:
     return r, c
 
 
-def astar(grid: OccupancyGrid, start_rc, goal_rc) -> GridPath:
+def _check_penalty(grid: OccupancyGrid, penalty) -> np.ndarray:
+    """``penalty`` as the kernels take it (C-contiguous float64 of the grid's shape, finite, >= 0)."""
+    pen = np.ascontiguousarray(penalty, dtype=np.float64)
+    if pen.shape != grid.shape:
+        raise ValueError(f"penalty has shape {pen.shape}, the grid {grid.shape}")
+    if not (np.all(np.isfinite(pen)) and np.all(pen >= 0)):
+        raise ValueError("penalty must be finite and >= 0")
+    return pen
+
+
+def astar(grid: OccupancyGrid, start_rc, goal_rc, *, penalty=None) -> GridPath:
     """Shortest 8-connected path from ``start_rc`` to ``goal_rc``.
 
     Parameters
@@ -75,6 +89,10 @@ def astar(grid: OccupancyGrid, start_rc, goal_rc) -> GridPath:
     grid : OccupancyGrid
     start_rc, goal_rc : (int, int)
         ``(row, col)`` cells.
+    penalty : ndarray of float, shape ``grid.shape``, optional
+        Danger zones' extra cost per unit length in each cell (>= 0,
+        :meth:`planner.danger.DangerMap.penalty`): the least-cost path instead, with its
+        ``cost_m``.
 
     Returns
     -------
@@ -83,5 +101,10 @@ def astar(grid: OccupancyGrid, start_rc, goal_rc) -> GridPath:
     """
     sr, sc = _check_cell(grid, start_rc, "start")
     gr, gc = _check_cell(grid, goal_rc, "goal")
+    if penalty is not None:
+        pen = _check_penalty(grid, penalty)
+        cells, n_s, n_d, cost = k.astar_weighted(grid.cells_u8, pen, sr, sc, gr, gc)
+        return GridPath(cells, int(n_s), int(n_d), path_length_m(int(n_s), int(n_d), grid.geometry.cell_m),
+                        float(cost) * grid.geometry.cell_m)
     cells, n_s, n_d = k.astar(grid.cells_u8, sr, sc, gr, gc)
     return GridPath(cells, int(n_s), int(n_d), path_length_m(int(n_s), int(n_d), grid.geometry.cell_m))

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _grid_search as k
-from .astar import GridPath, path_length_m
+from .astar import GridPath, _check_penalty, path_length_m
 from .grid import OccupancyGrid
 
 __all__ = ["CostFieldCache", "DistanceField", "distance_field"]
@@ -41,12 +41,20 @@ class DistanceField:
         unreachable, blocked or was not settled before the early exit.
     complete : bool
         True when every reachable cell is settled.
+    cost : ndarray of float64, shape (n_rows, n_cols), optional
+        With danger zones: the least cost (cells) from each settled cell to the source,
+        ``inf`` elsewhere; the move counts are then those of that least-cost path.
+        None without (the cost is the length).
+    next_cell : ndarray of int64, shape (n_rows, n_cols), optional
+        With danger zones: flat index of the next cell towards the source on that path.
     """
 
     source: tuple[int, int]
     n_straight: np.ndarray
     n_diagonal: np.ndarray
     complete: bool
+    cost: np.ndarray | None = None
+    next_cell: np.ndarray | None = None
 
     def covers(self, cells: np.ndarray) -> bool:
         """Whether every cell in ``cells`` (shape (G, 2)) is settled (or known unreachable)."""
@@ -76,7 +84,7 @@ def _goal_cells(grid: OccupancyGrid, cells: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out, dtype=np.int64)
 
 
-def distance_field(grid: OccupancyGrid, source_rc, *, goals=None) -> DistanceField:
+def distance_field(grid: OccupancyGrid, source_rc, *, goals=None, penalty=None) -> DistanceField:
     """Grow the shortest-path field of ``source_rc``.
 
     Parameters
@@ -86,6 +94,9 @@ def distance_field(grid: OccupancyGrid, source_rc, *, goals=None) -> DistanceFie
         Source cell; may be blocked (a target on an obstacle).
     goals : array_like of int, shape (G, 2), optional
         Stop once these cells can be answered; default: settle the whole grid.
+    penalty : ndarray of float, shape ``grid.shape``, optional
+        Danger zones' extra cost per unit length per cell (:meth:`planner.danger.DangerMap.penalty`):
+        the least-cost field instead (:func:`planner._grid_search.weighted_field`).
 
     Returns
     -------
@@ -99,6 +110,10 @@ def distance_field(grid: OccupancyGrid, source_rc, *, goals=None) -> DistanceFie
     if goals is not None and len(goal_cells) == 0:
         # Every query cell is walled in: nothing to settle for them, but keep the field valid.
         goal_cells = np.array([[sr, sc]], dtype=np.int64)
+    if penalty is not None:
+        ns, nd, cost, nxt, complete = k.weighted_field(grid.cells_u8, _check_penalty(grid, penalty), sr, sc,
+                                                       goal_cells)
+        return DistanceField((sr, sc), ns, nd, bool(complete), cost, nxt)
     ns, nd, complete = k.distance_field(grid.cells_u8, sr, sc, goal_cells)
     return DistanceField((sr, sc), ns, nd, bool(complete))
 
@@ -113,6 +128,10 @@ class CostFieldCache:
     workers : int, optional
         Threads used to grow missing fields (the kernel releases the GIL);
         default: the number of CPUs.
+    penalty : ndarray of float, shape ``grid.shape``, optional
+        Danger zones' per-cell extra cost (:meth:`planner.danger.DangerMap.penalty`): the
+        fields, the matrix and the paths are then least-cost ones and the matrix holds
+        costs (m), not lengths. Fields are only valid for this penalty too.
 
     Attributes
     ----------
@@ -120,8 +139,9 @@ class CostFieldCache:
         Running counts, for benchmarks and logs.
     """
 
-    def __init__(self, grid: OccupancyGrid, *, workers: int | None = None) -> None:
+    def __init__(self, grid: OccupancyGrid, *, workers: int | None = None, penalty=None) -> None:
         self.grid = grid
+        self.penalty = None if penalty is None else _check_penalty(grid, penalty)
         self.workers = max(1, workers if workers is not None else (os.cpu_count() or 1))
         self._fields: dict[tuple[int, int], DistanceField] = {}
         self.fields_computed = 0
@@ -154,7 +174,7 @@ class CostFieldCache:
                 missing.append(key)
         if missing:
             def grow(key):
-                return key, distance_field(self.grid, key, goals=agent_rc)
+                return key, distance_field(self.grid, key, goals=agent_rc, penalty=self.penalty)
 
             if self.workers > 1 and len(missing) > 1:
                 with ThreadPoolExecutor(max_workers=min(self.workers, len(missing))) as pool:
@@ -194,6 +214,9 @@ class CostFieldCache:
         rows, cols = agent_rc[:, 0], agent_rc[:, 1]
         inside = self.grid.blocked[rows, cols]
         for j, f in enumerate(fields):
+            if f.cost is not None:
+                cost[:, j] = self._weighted_column(f, rows, cols, inside)
+                continue
             n_s = f.n_straight[rows, cols].astype(np.int64)
             n_d = f.n_diagonal[rows, cols].astype(np.int64)
             # An agent inside an obstacle (blocked cell) leaves it by its best legal move.
@@ -205,12 +228,30 @@ class CostFieldCache:
             cost[ok, j] = path_length_m(n_s[ok], n_d[ok], cell_m)
         return cost
 
+    def _weighted_column(self, f: DistanceField, rows, cols, inside) -> np.ndarray:
+        """Costs (m) from the agent cells to a least-cost field's source."""
+        col = f.cost[rows, cols].copy()
+        sr, sc = f.source
+        for i in np.flatnonzero(inside):
+            col[i] = k.weighted_query(self.grid.cells_u8, self.penalty, f.n_straight, f.n_diagonal, f.cost,
+                                      int(rows[i]), int(cols[i]), sr, sc)[2]
+        return col * self.grid.geometry.cell_m
+
     def path(self, agent_rc, target_rc) -> GridPath:
         """A shortest path from an agent cell to a target cell, read off the target's field."""
         (field,) = self.fields_for(np.asarray([target_rc]), np.asarray([agent_rc]), keep_only=False)
         r, c = int(agent_rc[0]), int(agent_rc[1])
         sr, sc = field.source
         u8 = self.grid.cells_u8
+        if field.cost is not None:
+            pen = self.penalty
+            cells = k.weighted_path(u8, pen, field.n_straight, field.n_diagonal, field.cost, field.next_cell,
+                                    r, c, sr, sc)
+            n_s, n_d, cost, _ = k.weighted_query(u8, pen, field.n_straight, field.n_diagonal, field.cost, r, c, sr, sc)
+            if len(cells) == 0:
+                return GridPath(cells, -1, -1, np.inf, np.inf)
+            cell_m = self.grid.geometry.cell_m
+            return GridPath(cells, int(n_s), int(n_d), path_length_m(int(n_s), int(n_d), cell_m), float(cost) * cell_m)
         cells = k.field_path(u8, field.n_straight, field.n_diagonal, r, c, sr, sc)
         n_s, n_d = k.field_query(u8, field.n_straight, field.n_diagonal, r, c, sr, sc)
         if len(cells) == 0:

@@ -17,7 +17,7 @@ import numpy as np
 from .frames import GridGeometry
 from .mission import Mission
 
-__all__ = ["OccupancyGrid", "build_occupancy", "random_obstacles", "rect_cells", "with_blocked_rect"]
+__all__ = ["OccupancyGrid", "build_occupancy", "polygon_cells", "random_obstacles", "rect_cells", "with_blocked_rect"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,6 +96,64 @@ def rect_cells(geom: GridGeometry, rect) -> tuple[slice, slice]:
     """Row and column slices of the cells a rectangle ``(xmin, ymin, xmax, ymax)`` (ENU m)
     overlaps with positive area, clipped to the grid (empty slices when it misses it)."""
     return _rect_cells(geom, rect)
+
+
+def polygon_cells(geom: GridGeometry, vertices) -> np.ndarray:
+    """Mask of the cells a polygon (ENU m, even-odd rule) overlaps with positive area.
+
+    A cell overlaps the polygon's inside with positive area exactly when its centre is
+    inside or an edge of the polygon passes through the cell's open interior (a piece of
+    an edge inside the cell has inside on one side of it). A rectangle given as a polygon
+    gives the cells of :func:`rect_cells`.
+
+    Parameters
+    ----------
+    geom : GridGeometry
+    vertices : array_like of shape (K, 2), K >= 3
+
+    Returns
+    -------
+    ndarray of bool, shape ``geom.shape``
+    """
+    poly = np.asarray(vertices, dtype=float).reshape(-1, 2)
+    mask = np.zeros(geom.shape, dtype=bool)
+    rows, cols = _rect_cells(geom, (*poly.min(axis=0), *poly.max(axis=0)))
+    r = np.arange(rows.start, rows.stop)
+    c = np.arange(cols.start, cols.stop)
+    if not (len(r) and len(c)):
+        return mask
+    cc, rr = np.meshgrid(c, r)
+    x0 = geom.xmin + cc * geom.cell_m
+    y0 = geom.ymin + rr * geom.cell_m
+    x1, y1 = x0 + geom.cell_m, y0 + geom.cell_m
+    cx, cy = x0 + 0.5 * geom.cell_m, y0 + 0.5 * geom.cell_m
+    inside = np.zeros(cc.shape, dtype=bool)
+    crossed = np.zeros(cc.shape, dtype=bool)
+    for (ax, ay), (bx, by) in zip(poly, np.roll(poly, -1, axis=0)):
+        # Even-odd: a ray from the centre towards +x crosses this edge.
+        if ay != by:
+            straddles = (ay > cy) != (by > cy)
+            x_at = ax + (cy - ay) * (bx - ax) / (by - ay)
+            inside ^= straddles & (cx < x_at)
+        # Liang-Barsky clip of the edge to the closed cell; the clipped piece's midpoint
+        # strictly inside means the edge passes through the open interior.
+        dx, dy = bx - ax, by - ay
+        t0 = np.zeros(cc.shape)
+        t1 = np.ones(cc.shape)
+        hit = np.ones(cc.shape, dtype=bool)
+        for p, q in ((-dx, ax - x0), (dx, x1 - ax), (-dy, ay - y0), (dy, y1 - ay)):
+            if p == 0:
+                hit &= q >= 0
+            elif p < 0:
+                t0 = np.maximum(t0, q / p)
+            else:
+                t1 = np.minimum(t1, q / p)
+        hit &= t0 <= t1
+        tm = 0.5 * (t0 + t1)
+        mx, my = ax + tm * dx, ay + tm * dy
+        crossed |= hit & (mx > x0) & (mx < x1) & (my > y0) & (my < y1)
+    mask[rows, cols] = inside | crossed
+    return mask
 
 
 def with_blocked_rect(grid: OccupancyGrid, rect) -> tuple[OccupancyGrid, np.ndarray]:

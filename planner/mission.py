@@ -21,6 +21,7 @@ from .schema import ScenarioError, Table
 __all__ = [
     "AgentSpec",
     "Area",
+    "DangerZone",
     "Mission",
     "Obstacles",
     "PlannerConfig",
@@ -35,6 +36,8 @@ __all__ = [
 
 #: Largest grid the planner accepts (cells per side); bigger grids are a typo in cell_m.
 MAX_GRID_SIDE = 4096
+#: Largest ``[[targets]] priority`` and ``[planner] unknown_target_priority``.
+MAX_PRIORITY = 1e6
 
 
 @dataclass(frozen=True)
@@ -98,6 +101,52 @@ class Obstacles:
         for r in self.rects_m:
             if not (r[0] < r[2] and r[1] < r[3]):
                 raise ValueError(f"rectangle {r} must satisfy xmin < xmax and ymin < ymax")
+
+
+@dataclass(frozen=True)
+class DangerZone:
+    """A danger zone (scenario ``[[danger]]``): crossable, but each metre flown inside costs.
+
+    Exactly one of ``rect``, ``polygon`` and ``cells`` is given; :mod:`planner.danger`
+    turns it into grid cells (a rectangle or polygon: every cell it overlaps with positive
+    area, as ``[obstacles] rects_m``).
+
+    Parameters
+    ----------
+    id : str
+        Its name in reports (``d1``, ``d2``, ... by default).
+    cost_per_m : float
+        Extra cost of each metre flown inside, in metres of path length per metre (> 0):
+        with ``[planner] danger_weight = 1`` a metre inside counts as ``1 + cost_per_m``
+        metres.
+    rect : (xmin, ymin, xmax, ymax), optional
+        ENU metres.
+    polygon : tuple of (x, y), optional
+        ENU metres, at least 3 vertices (even-odd rule).
+    cells : tuple of (row, col), optional
+    t_start, t_end : float
+        The zone counts for ``t_start <= t < t_end`` (s of mission time).
+    """
+
+    id: str
+    cost_per_m: float
+    rect: tuple[float, float, float, float] | None = None
+    polygon: tuple[tuple[float, float], ...] | None = None
+    cells: tuple[tuple[int, int], ...] | None = None
+    t_start: float = 0.0
+    t_end: float = 1e9
+
+    def __post_init__(self) -> None:
+        if sum(v is not None for v in (self.rect, self.polygon, self.cells)) != 1:
+            raise ValueError("a danger zone needs exactly one of rect, polygon and cells")
+        if not (math.isfinite(self.cost_per_m) and self.cost_per_m > 0):
+            raise ValueError("cost_per_m must be finite and > 0")
+        if not self.t_start < self.t_end:
+            raise ValueError("t_start must be < t_end")
+
+    def active(self, t: float) -> bool:
+        """Whether the zone counts at mission time ``t`` (s)."""
+        return self.t_start <= t < self.t_end
 
 
 @dataclass(frozen=True)
@@ -177,6 +226,9 @@ class TargetSpec:
         Gaussian around the nominal values with these per-axis standard deviations
         (the paper's "random target location/motion" case); the GCS still starts from
         the nominal values and learns the truth from the feed.
+    priority : float
+        Importance of the target, a positive weight (1 by default). It counts only under
+        ``[planner] objective = "weighted-time"`` (:func:`planner.assignment.assign_targets`).
     """
 
     x: float
@@ -187,12 +239,15 @@ class TargetSpec:
     t_death: float = 1e9
     sigma_pos_m: float = 0.0
     sigma_vel: float = 0.0
+    priority: float = 1.0
 
     def __post_init__(self) -> None:
         if not self.t_birth < self.t_death:
             raise ValueError("t_birth must be < t_death")
         if self.sigma_pos_m < 0 or self.sigma_vel < 0:
             raise ValueError("sigma_pos_m and sigma_vel must be >= 0")
+        if not (math.isfinite(self.priority) and 0 < self.priority <= MAX_PRIORITY):
+            raise ValueError(f"priority must be in (0, {MAX_PRIORITY:g}]")
 
 
 @dataclass(frozen=True)
@@ -203,6 +258,7 @@ class Mission:
     obstacles: Obstacles
     agents: tuple[AgentSpec, ...]
     targets: tuple[TargetSpec, ...]
+    danger: tuple[DangerZone, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.agents:
@@ -234,6 +290,16 @@ class PlannerConfig:
     extra_targets : {"optimal", "drop-farthest"}
         More targets than agents: solve the rectangular assignment, or first leave out
         the targets farthest from every agent (paper).
+    objective : {"time", "weighted-time"}
+        What the assignment minimises. ``"time"`` (the default, the paper's): the total
+        path length (initial plan) or flight time (replans), every target alike.
+        ``"weighted-time"``: each target's time-to-reach weighted by its ``priority``, a
+        target left without an agent charged the second wave's bound, and spare agents
+        sent where priority times time saved is largest
+        (:func:`planner.assignment.objective_cost`, docs/planner.md "Target priorities").
+    unknown_target_priority : float
+        The priority of a target the sensor finds during the mission that the scenario
+        did not list (confirmed by the ground station's target registry), > 0.
     prune_waypoints : bool
         Line-of-sight pruning of the A* cell path (few waypoints per mission).
     path_model : {"grid", "fitted", "flyable"}
@@ -262,6 +328,10 @@ class PlannerConfig:
         whatever target it is given, so replans and reassignments never bring two agents
         to one altitude. 0 (the default, the paper) flies every agent at its own ``alt``.
         A spacing of at least ``min_separation_m`` keeps any two agents apart.
+    danger_weight : float
+        How paths trade length against danger (``[[danger]]`` zones, :mod:`planner.danger`):
+        a metre flown inside zones of total ``cost_per_m`` c costs ``1 + danger_weight * c``
+        metres of path. 1 by default; 0 plans as if there were no zones.
     """
 
     replan_period_s: float = 5.0
@@ -270,12 +340,15 @@ class PlannerConfig:
     waypoint_radius_m: float | None = None
     spare_agents: str = "closest"
     extra_targets: str = "optimal"
+    objective: str = "time"
+    unknown_target_priority: float = 1.0
     prune_waypoints: bool = True
     path_model: str = "grid"
     path_clearance_m: float = 10.0
     search_budget: int = 20000
     min_separation_m: float = 50.0
     altitude_layers_m: float = 0.0
+    danger_weight: float = 1.0
 
     def __post_init__(self) -> None:
         if self.spare_agents not in SPARE_AGENT_POLICIES:
@@ -284,6 +357,10 @@ class PlannerConfig:
             raise ValueError(f"path_model must be one of {PATH_MODELS}")
         if self.extra_targets not in EXTRA_TARGET_POLICIES:
             raise ValueError(f"extra_targets must be one of {EXTRA_TARGET_POLICIES}")
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}")
+        if not (math.isfinite(self.unknown_target_priority) and 0 < self.unknown_target_priority <= MAX_PRIORITY):
+            raise ValueError(f"unknown_target_priority must be in (0, {MAX_PRIORITY:g}]")
         if not (self.replan_period_s > 0 and self.move_threshold_m > 0 and self.acceptance_radius_m > 0):
             raise ValueError("replan_period_s, move_threshold_m and acceptance_radius_m must be > 0")
         if self.waypoint_radius_m is not None and not 1.0 <= self.waypoint_radius_m <= 255.0:
@@ -294,6 +371,8 @@ class PlannerConfig:
             raise ValueError("min_separation_m must be > 0")
         if not 0 <= self.altitude_layers_m <= 1000:
             raise ValueError("altitude_layers_m must be in [0, 1000]")
+        if not 0 <= self.danger_weight <= 1000:
+            raise ValueError("danger_weight must be in [0, 1000]")
 
 
 @dataclass(frozen=True)
@@ -355,6 +434,8 @@ def parse_run_config(root: Table) -> RunConfig:
 
 SPARE_AGENT_POLICIES = ("closest", "loiter")
 EXTRA_TARGET_POLICIES = ("optimal", "drop-farthest")
+#: ``[planner] objective``: what the assignment minimises (:mod:`planner.assignment`).
+OBJECTIVES = ("time", "weighted-time")
 PATH_MODELS = ("fitted", "flyable", "grid")
 #: ``[run] on_complete``: what the vehicles do once the mission is complete.
 ON_COMPLETE = ("loiter", "rtl")
@@ -363,12 +444,12 @@ FENCE_CHOICES = ("area", "area+obstacles", "none")
 
 
 def parse_mission(root: Table) -> Mission:
-    """Validate the ``[area]``, ``[obstacles]``, ``[[agents]]`` and ``[[targets]]`` sections.
+    """Validate the ``[area]``, ``[obstacles]``, ``[[agents]]``, ``[[targets]]`` and ``[[danger]]`` sections.
 
     Parameters
     ----------
     root : Table
-        The document root. Only the four sections above are read (and marked used).
+        The document root. Only the five sections above are read (and marked used).
 
     Raises
     ------
@@ -383,7 +464,8 @@ def parse_mission(root: Table) -> Mission:
     targets = tuple(_parse_target(t, area) for t in root.tables("targets", required=True))
     if not targets:
         raise ScenarioError("targets", "at least one [[targets]] table is required")
-    return Mission(area=area, obstacles=obstacles, agents=agents, targets=targets)
+    danger = parse_danger(root, area)
+    return Mission(area=area, obstacles=obstacles, agents=agents, targets=targets, danger=danger)
 
 
 def agent_altitudes(mission: Mission, config: PlannerConfig) -> np.ndarray:
@@ -406,12 +488,16 @@ def parse_planner_config(root: Table) -> PlannerConfig:
         waypoint_radius_m=_waypoint_radius(t),
         spare_agents=t.string("spare_agents", defaults.spare_agents, choices=SPARE_AGENT_POLICIES),
         extra_targets=t.string("extra_targets", defaults.extra_targets, choices=EXTRA_TARGET_POLICIES),
+        objective=t.string("objective", defaults.objective, choices=OBJECTIVES),
+        unknown_target_priority=t.number("unknown_target_priority", defaults.unknown_target_priority, gt=0.0,
+                                         max=MAX_PRIORITY),
         prune_waypoints=t.boolean("prune_waypoints", defaults.prune_waypoints),
         path_model=t.string("path_model", defaults.path_model, choices=PATH_MODELS),
         path_clearance_m=t.number("path_clearance_m", defaults.path_clearance_m, min=0.0, max=1000.0),
         search_budget=t.integer("search_budget", defaults.search_budget, min=1, max=10_000_000),
         min_separation_m=t.number("min_separation_m", defaults.min_separation_m, gt=0.0, max=10000.0),
         altitude_layers_m=t.number("altitude_layers_m", defaults.altitude_layers_m, min=0.0, max=1000.0),
+        danger_weight=t.number("danger_weight", defaults.danger_weight, min=0.0, max=1000.0),
     )
     t.done()
     return cfg
@@ -464,6 +550,62 @@ def _parse_obstacles(t: Table, area: Area) -> Obstacles:
     return Obstacles(random_density=density, seed=seed, rects_m=rects, cells=cells)
 
 
+def parse_danger(root: Table, area: Area) -> tuple[DangerZone, ...]:
+    """Validate the ``[[danger]]`` zones (optional; docs/scenario.md).
+
+    Each zone has exactly one of ``rect``, ``polygon`` (ENU m, inside ``area.bounds_m``)
+    and ``cells`` (inside the grid), a ``cost_per_m`` > 0 and an optional time window.
+    """
+    zones = []
+    xmin, ymin, xmax, ymax = area.bounds_m
+    inside = lambda x, y: xmin <= x <= xmax and ymin <= y <= ymax  # noqa: E731
+    for i, t in enumerate(root.tables("danger")):
+        shapes = [name for name in ("rect", "polygon", "cells") if t.has(name)]
+        if len(shapes) != 1:
+            got = ", ".join(shapes) if shapes else "none"
+            raise ScenarioError(t.path, f"needs exactly one of rect, polygon and cells (got {got})")
+        rect = polygon = cells = None
+        if shapes[0] == "rect":
+            rect = t.number_list("rect", length=4)
+            if not (rect[0] < rect[2] and rect[1] < rect[3]):
+                raise ScenarioError(t.key("rect"), "must be [xmin, ymin, xmax, ymax] with xmin < xmax, ymin < ymax")
+            if not (inside(rect[0], rect[1]) and inside(rect[2], rect[3])):
+                raise ScenarioError(t.key("rect"), f"{list(rect)} is outside area.bounds_m {list(area.bounds_m)}")
+        elif shapes[0] == "polygon":
+            polygon = t.list_of_number_lists("polygon", length=2)
+            if len(polygon) < 3:
+                raise ScenarioError(t.key("polygon"), f"needs at least 3 vertices, got {len(polygon)}")
+            for j, (x, y) in enumerate(polygon):
+                if not inside(x, y):
+                    raise ScenarioError(f"{t.key('polygon')}[{j}]",
+                                        f"({x:g}, {y:g}) is outside area.bounds_m {list(area.bounds_m)}")
+            twice_area = sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(polygon, polygon[1:] + polygon[:1]))
+            if not abs(twice_area) > 0:
+                raise ScenarioError(t.key("polygon"), "has zero area")
+        else:
+            cells = t.list_of_number_lists("cells", length=2, integer=True)
+            if not cells:
+                raise ScenarioError(t.key("cells"), "needs at least one [row, col]")
+            rows, cols = area.grid.shape
+            for j, (r, c) in enumerate(cells):
+                if not (0 <= r < rows and 0 <= c < cols):
+                    raise ScenarioError(f"{t.key('cells')}[{j}]", f"cell [{r}, {c}] is outside the {rows}x{cols} grid")
+        cost = t.number("cost_per_m", gt=0.0, max=1000.0)
+        t_start = t.number("t_start", 0.0, min=0.0)
+        t_end = t.number("t_end", 1e9, gt=0.0)
+        if not t_start < t_end:
+            raise ScenarioError(t.key("t_end"), f"must be > t_start ({t_start:g}), got {t_end:g}")
+        name = t.string("id", f"d{i + 1}")
+        if not 1 <= len(name) <= 56 or not name.isprintable():
+            raise ScenarioError(t.key("id"), f"must be 1-56 printable characters, got {name!r}")
+        if any(z.id == name for z in zones):
+            raise ScenarioError(t.key("id"), f"{name!r} is already the id of another zone")
+        t.done()
+        zones.append(DangerZone(id=name, cost_per_m=cost, rect=rect, polygon=polygon, cells=cells,
+                                t_start=t_start, t_end=t_end))
+    return tuple(zones)
+
+
 def _parse_position(t: Table, area: Area) -> tuple[float, float]:
     x = t.number("x")
     y = t.number("y")
@@ -500,6 +642,7 @@ def _parse_target(t: Table, area: Area) -> TargetSpec:
         x=x, y=y, vx=vx, vy=vy, t_birth=t_birth, t_death=t_death,
         sigma_pos_m=t.number("sigma_pos_m", 0.0, min=0.0),
         sigma_vel=t.number("sigma_vel", 0.0, min=0.0),
+        priority=t.number("priority", 1.0, gt=0.0, max=MAX_PRIORITY),
     )
     t.done()
     return spec

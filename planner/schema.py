@@ -24,6 +24,7 @@ SECTIONS: dict[str, str] = {
     "obstacles": "planner",
     "agents": "planner",
     "targets": "planner",
+    "danger": "planner",
     "planner": "planner",
     "sensor": "vehicle_sim",
     "faults": "vehicle_sim",

@@ -36,6 +36,7 @@ import numpy as np
 from .assignment import assign_targets
 from .astar import GridPath
 from .cost_field import CostFieldCache, DistanceField
+from .danger import DangerMap
 from .flight_model import FIT_MARGIN_M, fit_waypoints
 from .flyable import Flyability, LegIssue, check_flyable, forward_path, proximity_map
 from .grid import OccupancyGrid
@@ -135,7 +136,8 @@ class Plan:
         Agents without a target (spare agents under ``"loiter"``, or agents that reach
         no target).
     cost : ndarray of shape (N, M)
-        The path-length matrix (m) the assignment was solved on.
+        The path-length matrix (m) the assignment was solved on; with danger zones active,
+        the path costs (m, :attr:`planner.astar.GridPath.cost_m`).
     """
 
     assignments: tuple[AgentPlan, ...]
@@ -170,13 +172,37 @@ class StatPlanner:
         Count policies and waypoint pruning; defaults as documented there.
     workers : int, optional
         Threads for growing cost fields (see :class:`~planner.cost_field.CostFieldCache`).
+    danger : sequence of DangerZone, optional
+        The mission's danger zones (:mod:`planner.danger`). The ones active at the plan
+        time (:meth:`set_time`; 0 until it is called) add their cost to every search,
+        weighted by ``config.danger_weight``; without any (or with weight 0) the planner
+        is exactly the one without zones.
     """
 
-    def __init__(self, grid: OccupancyGrid, config: PlannerConfig | None = None, *, workers: int | None = None) -> None:
+    def __init__(self, grid: OccupancyGrid, config: PlannerConfig | None = None, *, workers: int | None = None,
+                 danger=()) -> None:
         self.grid = grid
         self.config = config if config is not None else PlannerConfig()
+        self._workers = workers
         self.fields = CostFieldCache(grid, workers=workers)
         self._proximity: np.ndarray | None = None
+        self.danger = DangerMap(grid.geometry, danger) if len(danger) else None
+        self.penalty: np.ndarray | None = None     # per-cell extra cost of the active zones
+        self._active: tuple[int, ...] = ()
+        self.set_time(0.0)
+
+    def set_time(self, t: float) -> None:
+        """Plan at mission time ``t`` (s): the danger zones active then count, the others
+        not (a zone's window is taken as it is at plan time, not as the flight goes on).
+        The cost fields are regrown only when the set of active zones changes."""
+        if self.danger is None:
+            return
+        active = self.danger.active(t)
+        if active == self._active:
+            return
+        self._active = active
+        self.penalty = self.danger.penalty(active, self.config.danger_weight)
+        self.fields = CostFieldCache(self.grid, workers=self._workers, penalty=self.penalty)
 
     def _cells(self, name: str, xy) -> tuple[np.ndarray, np.ndarray]:
         geom = self.grid.geometry
@@ -241,7 +267,7 @@ class StatPlanner:
             if not path.reachable:
                 continue
             wps = path_to_waypoints(self.grid, path.cells, start_xy=agent_xy[a], end_xy=goal_xy[t],
-                                    prune=self.config.prune_waypoints)
+                                    prune=self.config.prune_waypoints, penalty=self.penalty)
             if not kinematic:
                 out.append(AgentPlan(int(a), int(t), path, wps))
                 continue
@@ -306,7 +332,8 @@ class StatPlanner:
     def _fitted_from(self, a: int, t: int, path, start_xy, goal_xy, heading: float, radius: float,
                      speed: float, origin, rate: float, model=None) -> AgentPlan:
         chain = path_to_waypoints(self.grid, path.cells, start_xy=start_xy, end_xy=goal_xy, prune=False)
-        pruned = path_to_waypoints(self.grid, path.cells, start_xy=start_xy, end_xy=goal_xy, prune=True)
+        pruned = path_to_waypoints(self.grid, path.cells, start_xy=start_xy, end_xy=goal_xy, prune=True,
+                                   penalty=self.penalty)
         keep = _indices_in(chain, pruned)
         bank = math.degrees(math.atan(speed * speed / (G0 * radius)))
         kw = dict(speed=speed, bank_limit_deg=bank, start_heading=heading, goal_free_m=self.config.acceptance_radius_m,

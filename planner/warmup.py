@@ -23,9 +23,10 @@ from . import _flight_kernel as flight_kernels
 from . import _forward_search as forward_kernels
 from . import _grid_search as kernels
 from .astar import astar
+from .danger import DangerMeter
 from .flyable import forward_path, proximity_map
 from .grid import OccupancyGrid
-from .mission import PlannerConfig
+from .mission import DangerZone, PlannerConfig
 from .stat import StatPlanner
 from .waypoints import segment_clear
 
@@ -64,6 +65,16 @@ def warm_up() -> float:
                  proximity=proximity_map(grid, 15.0), proximity_cost=0.5)
     astar(grid, (1, 1), (5, 14))
     segment_clear(grid, agents[0], targets[0])
+    # Danger zones: the least-cost searches, the pruning that adds no danger, the metering.
+    zone = (DangerZone(id="warm", cost_per_m=2.0, rect=(90.0, 0.0, 130.0, 120.0)),)
+    danger = StatPlanner(grid, danger=zone)
+    danger.plan(agents, targets)
+    inside = geo.cell_to_world(np.array([[4, 7]]))       # a blocked cell: left by its best move
+    danger.cost_matrix(inside, targets)
+    StatPlanner(grid, PlannerConfig(path_model="fitted"), danger=zone).plan(
+        agents, targets, headings=np.zeros(2), turn_radius_m=np.full(2, 15.0), speeds=np.full(2, 10.0))
+    astar(grid, (1, 1), (5, 14), penalty=danger.penalty)
+    DangerMeter(geo, zone, 1).add(0.0, agents[:1], targets[:1], np.ones(1, dtype=bool))
     return time.perf_counter() - t0
 
 

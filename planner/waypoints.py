@@ -38,7 +38,7 @@ def segment_clear(grid: OccupancyGrid, p0, p1, *, allow_cells=()) -> bool:
 
 
 def path_to_waypoints(grid: OccupancyGrid, cells: np.ndarray, *, start_xy=None, end_xy=None,
-                      prune: bool = True) -> np.ndarray:
+                      prune: bool = True, penalty=None) -> np.ndarray:
     """Waypoints (ENU m) of a grid path.
 
     Parameters
@@ -51,6 +51,11 @@ def path_to_waypoints(grid: OccupancyGrid, cells: np.ndarray, *, start_xy=None, 
         and the target's); each must lie in its end cell.
     prune : bool
         Line-of-sight pruning; ``False`` returns every cell centre (raw output).
+    penalty : ndarray of float, shape ``grid.shape``, optional
+        Danger zones' per-cell extra cost (:meth:`planner.danger.DangerMap.penalty`): a
+        shortcut is then in sight only if it also flies no more danger than the chain it
+        replaces (:func:`planner._grid_search.prune_path_danger`), so pruning never adds
+        danger to the path.
 
     Returns
     -------
@@ -80,5 +85,9 @@ def path_to_waypoints(grid: OccupancyGrid, cells: np.ndarray, *, start_xy=None, 
     uv = np.ascontiguousarray(geom.to_grid_units(pts))
     r0, c0 = cells[0]
     r1, c1 = cells[-1]
+    if penalty is not None:
+        pen = np.ascontiguousarray(penalty, dtype=np.float64)
+        keep = k.prune_path_danger(grid.cells_u8, pen, uv, int(r0), int(c0), int(r1), int(c1))
+        return pts[keep]
     keep = k.prune_path(grid.cells_u8, uv, int(r0), int(c0), int(r1), int(c1))
     return pts[keep]

@@ -29,7 +29,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from planner.assignment import InfeasibleAssignmentError, assign_targets
+from planner.assignment import InfeasibleAssignmentError, assign_targets, objective_cost, unserved_charge
 from planner.flight_model import L1Model
 from planner.frames import heading_vector
 from planner.grid import OccupancyGrid, build_occupancy, with_blocked_rect
@@ -101,7 +101,7 @@ class Brain:
         mission = scenario.mission
         self.bounds = mission.area.bounds_m
         self.grid = grid if grid is not None else build_occupancy(mission)
-        self.planner = StatPlanner(self.grid, scenario.planner)
+        self.planner = StatPlanner(self.grid, scenario.planner, danger=mission.danger)
         self.obstacles: list[ObstacleReport] = []    # reported during the mission (add_obstacle)
         self.trackers = TrackerPair(scenario.tracker_agents, scenario.tracker_targets, bounds=self.bounds, rng=rng,
                                     drop_agent_detections=self.config.drop_agent_detections)
@@ -324,7 +324,7 @@ class Brain:
         mask[new[:, 0], new[:, 1]] = True
         only_new = OccupancyGrid(grid.geometry, mask)
         self.grid = grid
-        self.planner = StatPlanner(self.grid, self.scenario.planner)
+        self.planner = StatPlanner(self.grid, self.scenario.planner, danger=self.scenario.mission.danger)
         label = report.name or f"[{', '.join(f'{v:.0f}' for v in report.rect_m)}]"
         current = {}
         for o in self.orders:
@@ -437,6 +437,22 @@ class Brain:
         """The mission target id each target track's label stands for (the registry's binding)."""
         return {} if self.targets is None else self.targets.ids_by_label()
 
+    def priorities(self, target_ids) -> np.ndarray:
+        """Priority of each target id, shape (K,): the scenario's ``[[targets]] priority`` for
+        its targets (ids ``0..M-1``), ``[planner] unknown_target_priority`` for a target found
+        during the mission. Only ``[planner] objective = "weighted-time"`` counts them."""
+        listed = self.scenario.mission.targets
+        unknown = self.scenario.planner.unknown_target_priority
+        return np.array([listed[t].priority if 0 <= t < len(listed) else unknown for t in target_ids], dtype=float)
+
+    def found_targets(self) -> list[tuple[int, float, np.ndarray]]:
+        """Targets the scenario did not list that the target registry confirmed:
+        ``(id, feed time confirmed (s), estimate then (2,) ENU m)``, by id; none when
+        planning on truth."""
+        if self.targets is None or self.truth_oracle is not None:
+            return []
+        return self.targets.found()
+
     def alive_agents(self) -> list[int]:
         if self.truth_oracle is not None:
             alive = self.truth_oracle(self.t)[5]
@@ -526,6 +542,7 @@ class Brain:
     def _replan(self, t: float, reasons, *, initial: bool = False, decision=None,
                 redo: set[int] = frozenset()) -> list[MissionOrder]:
         t_start = time.perf_counter()  # compute time of the decision, for the log; decisions never read it
+        self.planner.set_time(t)       # the danger zones active now
         alive = self.planning_agents()
         # Agents that reached their target stay on it, and so do offline agents in their
         # grace period (they fly their last mission and cannot be re-tasked); the others
@@ -598,17 +615,22 @@ class Brain:
         else:
             aim = np.broadcast_to(f_xy[None, :, :], cost.shape + (2,))
             length = cost
+        objective, priority = planner_cfg.objective, self.priorities(f_ids)
         if initial:
+            # Under "weighted-time" the initial plan weighs times-to-reach (s), as replans do.
+            base = length if objective == "time" else length / speeds[:, None]
             try:
-                return assign_targets(length, **policies).pairs(), aim, False
+                return assign_targets(base, **policies, objective=objective, priority=priority).pairs(), aim, False
             except InfeasibleAssignmentError:
                 return [], aim, False
         flight = length / speeds[:, None]
         previous = np.array([f_ids.index(self.assignment[i]) if self.assignment.get(i) in f_ids else -1
                              for i in free_agents], dtype=np.int64)
         cost_s = switch_cost_s(flight, turn_time_s(xy, heading, aim, speeds, self.turn_radii[free_agents]), previous)
+        # One objective for the fresh, the kept and the comparison (planner.assignment.objective_cost).
+        weights = dict(objective=objective, priority=priority, unserved_cost=unserved_charge(cost_s))
         try:
-            candidate = assign_targets(cost_s, **policies).target_of_agent
+            candidate = assign_targets(cost_s, **policies, **weights).target_of_agent
         except InfeasibleAssignmentError:
             candidate = np.full(len(free_agents), -1, dtype=np.int64)
         # An agent whose target vanished or is out of reach from its lead point keeps
@@ -617,8 +639,8 @@ class Brain:
         # adopt the fresh one for the whole swarm.
         rows = np.arange(len(free_agents))
         reachable = np.isfinite(cost_s[rows, np.maximum(previous, 0)])
-        kept = repair_kept(np.where((previous >= 0) & reachable, previous, -1), cost_s, **policies)
-        choice = keep_or_switch(candidate, kept, cost_s, flight, gain_s=cfg.reassign_gain_s,
+        kept = repair_kept(np.where((previous >= 0) & reachable, previous, -1), cost_s, **policies, **weights)
+        choice = keep_or_switch(candidate, kept, objective_cost(cost_s, **weights), flight, gain_s=cfg.reassign_gain_s,
                                 margin=cfg.switch_margin)
         pairs = [(int(a), int(k)) for a, k in enumerate(choice.choice) if k >= 0]
         return pairs, aim, bool((previous >= 0).any() and not choice.switched)

@@ -45,6 +45,8 @@ class _Target:
     missing: int = 0               # scans in a row without one
     confirmed: bool = False
     gone: bool = False
+    t_confirmed: float | None = None       # feed time it was first confirmed
+    xy_confirmed: np.ndarray | None = None  # its estimate then
 
     def predicted(self, t: float) -> np.ndarray:
         return self.xy + self.v * max(0.0, t - self.t_last)
@@ -82,6 +84,7 @@ class TargetRegistry:
             self._targets.append(_Target(j, xy.copy(), v.copy(), t_last=max(t0, tb), t_active=tb,
                                          confirmed=present, missing=-confirm_scans))
         self._by_label: dict[tuple, _Target] = {}
+        self.n_listed = len(self._targets)
 
     def _clip(self, xy: np.ndarray) -> np.ndarray:
         xmin, ymin, xmax, ymax = self.bounds
@@ -150,6 +153,8 @@ class TargetRegistry:
         g.gone = False
         if g.streak >= self.confirm_scans:
             g.confirmed = True
+        if g.confirmed and g.t_confirmed is None:
+            g.t_confirmed, g.xy_confirmed = t, xy.copy()
 
     def live(self, t: float) -> tuple[tuple[int, ...], np.ndarray, np.ndarray]:
         """Targets that count now: ``(ids, positions (K, 2), velocities (K, 2))``.
@@ -164,6 +169,13 @@ class TargetRegistry:
                 xy.append(self._clip(g.predicted(t)))
                 v.append(g.v)
         return tuple(ids), np.array(xy).reshape(-1, 2), np.array(v).reshape(-1, 2)
+
+    def found(self) -> list[tuple[int, float, np.ndarray]]:
+        """Targets the mission did not list (ids from ``n_listed`` on) that were confirmed:
+        ``(id, feed time first confirmed (s), estimate then (2,))``, by id; whether gone
+        since or not."""
+        return [(g.id, float(g.t_confirmed), g.xy_confirmed.copy()) for g in self._targets[self.n_listed:]
+                if g.t_confirmed is not None]
 
     def label_of(self, target_id: int) -> tuple | None:
         return self._targets[target_id].label if 0 <= target_id < len(self._targets) else None

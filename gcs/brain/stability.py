@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.assignment import InfeasibleAssignmentError, assign_targets
+from planner.assignment import InfeasibleAssignmentError, assign_targets, objective_cost, unserved_charge
 from planner.frames import wrap_pi
 
 __all__ = ["PathChange", "SwitchDecision", "keep_or_switch", "path_change", "path_distance_m", "path_length_m",
@@ -98,7 +98,8 @@ def switch_cost_s(flight_s, turn_s, previous) -> np.ndarray:
     return flight_s + np.where(changed, np.asarray(turn_s, float), 0.0)
 
 
-def repair_kept(kept, cost_s, *, spare_agents: str, extra_targets: str) -> np.ndarray:
+def repair_kept(kept, cost_s, *, spare_agents: str, extra_targets: str, objective: str = "time", priority=None,
+                unserved_cost: float | None = None) -> np.ndarray:
     """The kept assignment made whole: agents without a kept target get the targets nobody keeps.
 
     Parameters
@@ -111,6 +112,13 @@ def repair_kept(kept, cost_s, *, spare_agents: str, extra_targets: str) -> np.nd
     spare_agents, extra_targets : str, keyword-only
         The scenario's count policies (:func:`planner.assignment.assign_targets`); spare
         agents go to their closest target only when there are more agents than targets.
+    objective : {"time", "weighted-time"}, keyword-only
+        The scenario's objective (:func:`planner.assignment.objective_cost`).
+    priority : array_like of float, shape (M,), keyword-only
+        Target priorities, under ``"weighted-time"``.
+    unserved_cost : float, keyword-only
+        The charge of a target left unserved (s), the full matrix's
+        (:func:`planner.assignment.unserved_charge` of ``cost_s``) by default.
 
     Returns
     -------
@@ -121,19 +129,25 @@ def repair_kept(kept, cost_s, *, spare_agents: str, extra_targets: str) -> np.nd
     out = np.asarray(kept, np.int64).copy()
     cost_s = np.asarray(cost_s, float)
     n, m = cost_s.shape
+    weighted = objective != "time" and priority is not None
+    if weighted and unserved_cost is None:
+        unserved_cost = unserved_charge(cost_s)
     open_agents = np.flatnonzero(out < 0)
     open_targets = np.setdiff1d(np.arange(m), out[out >= 0])
     if len(open_agents) and len(open_targets):
         sub = cost_s[np.ix_(open_agents, open_targets)]
+        kw = dict(objective=objective, priority=np.asarray(priority, float)[open_targets],
+                  unserved_cost=unserved_cost) if weighted else {}
         try:
-            fill = assign_targets(sub, spare_agents="loiter", extra_targets=extra_targets).target_of_agent
+            fill = assign_targets(sub, spare_agents="loiter", extra_targets=extra_targets, **kw).target_of_agent
         except InfeasibleAssignmentError:
             fill = np.full(len(open_agents), -1)
         out[open_agents[fill >= 0]] = open_targets[fill[fill >= 0]]
     if spare_agents == "closest" and n > m:
+        work = objective_cost(cost_s, objective=objective, priority=priority, unserved_cost=unserved_cost)
         for a in np.flatnonzero(out < 0):
             if np.isfinite(cost_s[a]).any():
-                out[a] = int(np.argmin(cost_s[a]))
+                out[a] = int(np.argmin(work[a]))
     return out
 
 
@@ -170,7 +184,9 @@ def keep_or_switch(candidate, kept, cost_s, flight_s, *, gain_s: float, margin: 
     candidate, kept : array_like of int, shape (N,)
         Target column per agent, -1 for none (``kept`` as :func:`repair_kept` returns it).
     cost_s : array_like of shape (N, M)
-        :func:`switch_cost_s`: what each pair costs, turn included.
+        :func:`switch_cost_s`: what each pair costs, turn included (under ``[planner]
+        objective = "weighted-time"`` its :func:`planner.assignment.objective_cost`:
+        priority-weighted seconds, a target left unserved charged).
     flight_s : array_like of shape (N, M)
         Flight time alone (s), the base of the relative test.
     gain_s : float, keyword-only

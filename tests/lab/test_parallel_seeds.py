@@ -56,10 +56,21 @@ def _assert_same(runs, reference):
         assert comparable(a) == comparable(b)
 
 
-def test_two_local_processes_give_the_metrics_of_one(scenario_text, one_process):
+def test_two_local_processes_on_a_cold_numba_cache_give_the_metrics_of_one(scenario_text, one_process, tmp_path,
+                                                                           monkeypatch):
+    # Both workers start on one empty cache directory at once (a fresh machine, or a
+    # cluster's local disk): each compiles the kernels, they write the same cache files side
+    # by side, and the seeds' metrics are those of the warm process. (The other pool and
+    # Dask tests run on the warm cache.)
+    cache = tmp_path / "numba-cache"
+    cache.mkdir()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
     assert all(r["pid"] == os.getpid() for r in one_process.values())
     runs = _run(LocalPool(2), _tasks(scenario_text))
     _assert_same(runs, one_process)
+    assert all(r["worker"]["numba_cache_dir"] == str(cache) for r in runs.values())
+    # The kernels were compiled into it (an index and at least one object file each).
+    assert len(list(cache.rglob("*.nbi"))) >= 5 and list(cache.rglob("*.nbc"))
     pids = {r["pid"] for r in runs.values()}
     assert os.getpid() not in pids and len(pids) == 2
     assert all(r["attempts"] == 1 for r in runs.values())
@@ -70,21 +81,6 @@ def test_two_local_processes_give_the_metrics_of_one(scenario_text, one_process)
 
 
 _OMP_BEFORE = os.environ.get("OMP_NUM_THREADS")
-
-
-def test_workers_with_a_cold_numba_cache_compile_once_and_give_the_same_metrics(scenario_text, one_process,
-                                                                             tmp_path, monkeypatch):
-    # Both workers start on one empty cache directory at once (a fresh machine, or a
-    # cluster's local disk): each compiles the kernels, they write the same cache files side
-    # by side, and the seeds' metrics are those of the warm process.
-    cache = tmp_path / "numba-cache"
-    cache.mkdir()
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
-    runs = _run(LocalPool(2), _tasks(scenario_text, seeds=SEEDS[:2]))
-    _assert_same(runs, {s: one_process[s] for s in SEEDS[:2]})
-    assert all(r["worker"]["numba_cache_dir"] == str(cache) for r in runs.values())
-    # The kernels were compiled into it (an index and at least one object file each).
-    assert len(list(cache.rglob("*.nbi"))) >= 5 and list(cache.rglob("*.nbc"))
 
 
 def _crash(monkeypatch, tmp_path, spec):

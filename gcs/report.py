@@ -214,6 +214,8 @@ def write_report(run: RunRecord, out_dir: Path, *, seeds_summary: dict | None = 
              f"| replans | {m['replans']} |",
              f"| agents tracker: OSPA / OSPA(2) / card. error | {_fmt(m['agents']['ospa_mean_m'])} m / "
              f"{_fmt(m['agents']['ospa2_mean_m'])} m / {_fmt(m['agents']['cardinality_error_mean'])} |",
+             f"| agents / targets tracker: identity switches (CLEAR MOT) | "
+             f"{m['agents'].get('identity_switches', '-')} / {m['targets'].get('identity_switches', '-')} |",
              f"| targets tracker: OSPA / OSPA(2) / card. error | {_fmt(m['targets']['ospa_mean_m'])} m / "
              f"{_fmt(m['targets']['ospa2_mean_m'])} m / {_fmt(m['targets']['cardinality_error_mean'])} |",
              f"| brain compute per scan (median / max) | {m['brain_s_per_scan_median'] * 1e3:.1f} ms / "
@@ -228,8 +230,10 @@ def write_report(run: RunRecord, out_dir: Path, *, seeds_summary: dict | None = 
         for key in ("t_complete_s", "replans", "obstacle_entries", "obstacle_entries_transit",
                     "obstacle_entries_station", "min_separation_3d_m", "time_below_separation_s",
                     "target_switches_per_agent_min", "uploads_per_vehicle_min", "path_flown_m", "targets_ospa_m",
-                    "targets_ospa2_m", "targets_card_error", "agents_ospa_m", "agents_card_error", "brain_s_per_scan",
-                    "real_time_factor"):
+                    "targets_ospa2_m", "targets_card_error", "targets_identity_switches", "agents_ospa_m",
+                    "agents_card_error", "agents_identity_switches", "brain_s_per_scan", "real_time_factor"):
+            if key not in s:
+                continue
             v = s[key]
             lines.append(f"| {key} | {_fmt(v['mean'])} | {_fmt(v['median'])} | "
                          f"{_fmt(v['p05'])} - {_fmt(v['p95'])} |")

@@ -430,6 +430,11 @@ def summarise_runs(runs: list[dict]) -> dict:
         "agents_ospa_m": summarise([r["agents"]["ospa_mean_m"] for r in runs]),
         "agents_ospa2_m": summarise([r["agents"]["ospa2_mean_m"] for r in runs]),
         "agents_card_error": summarise([r["agents"]["cardinality_error_mean"] for r in runs]),
+        # Older per-seed files (resumed runs) have no identity switches: left out.
+        "agents_identity_switches": summarise([r["agents"]["identity_switches"] for r in runs
+                                               if "identity_switches" in r["agents"]]),
+        "targets_identity_switches": summarise([r["targets"]["identity_switches"] for r in runs
+                                                if "identity_switches" in r["targets"]]),
         "brain_s_per_scan": summarise([r["brain_s_per_scan_median"] for r in runs]),
         "real_time_factor": summarise([r["real_time_factor"] for r in runs]),
     }

@@ -19,7 +19,9 @@ when only one does. Tracks are arrays over a common scan grid, NaN where absent.
 
 :class:`TrackingScore` scores one tracker over a run, scan by scan: OSPA per scan, OSPA(2)
 over a sliding window of scans, and both cardinalities (the offline runner's and the live
-report's figures against a simulator's truth).
+report's figures against a simulator's truth), and CLEAR MOT's identity switches: how
+often a true object is matched to another track than before (a swap of labels, or a
+track lost and born again under a new one).
 """
 
 from __future__ import annotations
@@ -238,11 +240,14 @@ class TrackingScore:
         self.n_true: list[int] = []
         self._est_hist: list[dict] = []
         self._true_hist: list[dict] = []
+        self.identity_switches = 0
+        self._label_of: dict = {}           # true id -> the track label it was last matched to
 
     def update(self, t: float, est: dict, truth: dict) -> None:
         """``est`` and ``truth`` map a track label / true id to its position (2,)."""
         X = np.array(list(truth.values())).reshape(-1, 2)
         Y = np.array(list(est.values())).reshape(-1, 2)
+        self._match(est, truth)
         self.t.append(t)
         self.ospa.append(ospa_components(X, Y, c=self.c, p=self.p).distance)
         self.n_est.append(len(est))
@@ -252,6 +257,34 @@ class TrackingScore:
         self._est_hist = self._est_hist[-self.window:]
         self._true_hist = self._true_hist[-self.window:]
         self.ospa2.append(ospa2(self._tracks(self._true_hist), self._tracks(self._est_hist), c=self.c, p=self.p).distance)
+
+    def _match(self, est: dict, truth: dict) -> None:
+        """CLEAR MOT's correspondence (Bernardin and Stiefelhagen, "Evaluating multiple
+        object tracking performance: the CLEAR MOT metrics", 2008), with the cut-off ``c``
+        as its threshold: a true object keeps the track it was matched to while that track
+        exists and is within ``c`` and not taken; the others are matched by least total
+        distance among pairs within ``c``. An object matched to a track other than its last
+        one (however long ago) is an identity switch."""
+        taken, pairs = set(), {}
+        for k, x in truth.items():
+            lab = self._label_of.get(k)
+            if lab in est and lab not in taken and float(np.hypot(*(np.asarray(est[lab]) - x))) < self.c:
+                pairs[k] = lab
+                taken.add(lab)
+        rest_t = [k for k in truth if k not in pairs]
+        rest_e = [lab for lab in est if lab not in taken]
+        if rest_t and rest_e:
+            d = np.hypot(*(np.array([truth[k] for k in rest_t])[:, None, :]
+                           - np.array([est[lab] for lab in rest_e])[None, :, :]).transpose(2, 0, 1))
+            rows, cols = linear_sum_assignment(np.where(d < self.c, d, 1e3 * self.c))
+            for r, c_ in zip(rows, cols):
+                if d[r, c_] < self.c:
+                    pairs[rest_t[r]] = rest_e[c_]
+        for k, lab in pairs.items():
+            prev = self._label_of.get(k)
+            if prev is not None and prev != lab:
+                self.identity_switches += 1
+            self._label_of[k] = lab
 
     @staticmethod
     def _tracks(hist: list[dict]) -> np.ndarray:
@@ -269,4 +302,5 @@ class TrackingScore:
             "ospa_mean_m": float(np.mean(self.ospa)) if self.ospa else None,
             "ospa2_mean_m": float(np.mean(self.ospa2)) if self.ospa2 else None,
             "cardinality_error_mean": float(np.mean(card)) if len(card) else None,
+            "identity_switches": int(self.identity_switches),
         }

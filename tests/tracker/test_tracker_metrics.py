@@ -109,3 +109,42 @@ def test_tracks_from_estimates():
     np.testing.assert_array_equal(tracks[0, :2], [[1, 2], [2, 4]])
     assert np.all(np.isnan(tracks[0, 2])) and np.all(np.isnan(tracks[1, [0, 2]]))
     np.testing.assert_array_equal(tracks[1, 1], [5, 10])
+
+
+# -- identity switches (CLEAR MOT correspondence) ---------------------------------------
+def _switches(scans, c=100.0):
+    from tracker.metrics import TrackingScore
+
+    score = TrackingScore(c=c)
+    for k, (est, truth) in enumerate(scans):
+        score.update(float(k), {lab: np.array(v, float) for lab, v in est.items()},
+                     {i: np.array(v, float) for i, v in truth.items()})
+    return score.summary()["identity_switches"]
+
+
+def test_steady_labels_make_no_identity_switch():
+    scans = [({"a": (t, 5.0), "b": (500.0 + t, -5.0)}, {1: (t, 0.0), 2: (500.0 + t, 0.0)}) for t in range(5)]
+    assert _switches(scans) == 0
+
+
+def test_two_tracks_that_trade_objects_are_two_switches():
+    before = ({"a": (0.0, 0.0), "b": (500.0, 0.0)}, {1: (0.0, 0.0), 2: (500.0, 0.0)})
+    traded = ({"a": (500.0, 0.0), "b": (0.0, 0.0)}, {1: (0.0, 0.0), 2: (500.0, 0.0)})
+    assert _switches([before, before, traded, traded]) == 2
+
+
+def test_a_track_lost_and_born_again_under_a_new_label_is_one_switch_and_a_gap_alone_is_none():
+    truth = {1: (0.0, 0.0)}
+    assert _switches([({"a": (0.0, 0.0)}, truth), ({}, truth), ({}, truth), ({"c": (3.0, 0.0)}, truth)]) == 1
+    assert _switches([({"a": (0.0, 0.0)}, truth), ({}, truth), ({"a": (3.0, 0.0)}, truth)]) == 0
+
+
+def test_a_valid_correspondence_is_kept_though_another_track_is_nearer():
+    # Two objects 30 m apart; at scan 2 the tracks drift so that the least-distance match
+    # would swap them, but each is still within c of its own object: CLEAR MOT keeps them.
+    truth = {1: (0.0, 0.0), 2: (30.0, 0.0)}
+    steady = ({"a": (0.0, 0.0), "b": (30.0, 0.0)}, truth)
+    drifted = ({"a": (28.0, 0.0), "b": (2.0, 0.0)}, truth)
+    assert _switches([steady, drifted, steady]) == 0
+    # Beyond the cut-off the old pairing is no longer valid.
+    assert _switches([steady, drifted, steady], c=20.0) == 4

@@ -311,30 +311,18 @@ class GLMBFilter:
         n_meas = z.shape[0]
 
         # 1. Prediction of the components and this scan's birth terms.
-        if self._jmm is None:
-            means_s, covs_s = kalman.predict(self.motion, self._means, self._covs, dt)
-            births = self._births
-            if len(self._pending):
-                pm, pc = kalman.predict(self.motion, self._pending.means, self._pending.covs, dt)
-                births = BirthTerms.concatenate(births, BirthTerms(pm, pc, self._pending.r))
-            n_surv = means_s.shape[0]
-            n_birth = len(births)
-            rows_means = np.concatenate([means_s, births.means]) if n_birth else means_s
-            rows_covs = np.concatenate([covs_s, births.covs]) if n_birth else covs_s
-            birth_r = births.r
-        else:
-            rows_mix, birth_r, n_surv = self._predict_mixtures(dt)
-            n_birth = birth_r.shape[0]
+        rows_state, birth_r, n_surv = self._predict_rows(dt)
+        n_birth = birth_r.shape[0]
         birth_labels = np.stack([np.full(n_birth, self._scan), np.arange(n_birth)], axis=1).astype(np.int64)
         rows_labels = np.concatenate([self._labels, birth_labels])
         n_rows = n_surv + n_birth
 
         # 2. Per-row innovations, per-pair likelihoods, gating and costs.
+        mode_loglik = None
         if self._jmm is None:
-            innov = kalman.innovate(model, rows_means, rows_covs)
+            innov = kalman.innovate(model, *rows_state)
         else:
-            mix_innov = imm.mixture_innovate(model, *rows_mix)
-            mode_loglik = None
+            innov = imm.mixture_innovate(model, *rows_state)
         log_exist = np.concatenate([np.full(n_surv, math.log(cfg.p_survival)), np.log(birth_r)])
         log_absent = np.concatenate([np.full(n_surv, math.log1p(-cfg.p_survival)), np.log1p(-birth_r)])
         log_miss = log_exist + math.log1p(-cfg.p_detect)
@@ -342,7 +330,7 @@ class GLMBFilter:
             if self._jmm is None:
                 d2, loglik = kalman.pair_statistics(model, innov, z)
             else:
-                d2, loglik, mode_loglik = imm.mixture_pair_statistics(model, mix_innov, z)
+                d2, loglik, mode_loglik = imm.mixture_pair_statistics(model, innov, z)
             g_rows, g_meas = np.nonzero(d2 < self._gate(model.ndim_meas))
             # Clutter intensity in measurement space: uniform in ENU times the map's Jacobian.
             log_kappa = self._log_kappa + model.log_clutter_jacobian(z)
@@ -379,24 +367,7 @@ class GLMBFilter:
         new_idx = new_idx.reshape(-1).astype(np.int64)
         rows = uid // (n_meas + 1)
         meas = uid % (n_meas + 1) - 1  # -1: missed
-        detected = meas >= 0
-        if self._jmm is None:
-            means_new = rows_means[rows].copy()
-            covs_new = rows_covs[rows].copy()
-            if np.any(detected):
-                means_new[detected] = kalman.updated_means(
-                    model, rows_means, innov, z, rows[detected], meas[detected]
-                )
-                covs_new[detected] = innov.cov_post[rows[detected]]
-            self._means = means_new
-            self._covs = covs_new
-        else:
-            mix_m, mix_c, mix_p = (a[rows].copy() for a in rows_mix)
-            if np.any(detected):
-                post = imm.mixture_posteriors(model, rows_mix[0], mix_innov, mode_loglik, z, rows[detected], meas[detected])
-                mix_m[detected], mix_c[detected], mix_p[detected] = post
-            self._mix_means, self._mix_covs, self._probs = mix_m, mix_c, mix_p
-            self._means, self._covs = imm.combine(mix_m, mix_c, mix_p)
+        self._set_components(model, rows_state, innov, mode_loglik, z, rows, meas)
         self._labels = rows_labels[rows]
         self._log_w = log_w
         self._hyp_ptr = np.zeros(log_w.shape[0] + 1, dtype=np.int64)
@@ -416,6 +387,43 @@ class GLMBFilter:
         self._estimates = extract_estimates(w, self._hyp_ptr, self._hyp_idx, self._means, self._covs, self._labels,
                                             model_probabilities=self._probs)
         return list(self._estimates)
+
+    def _predict_rows(self, dt: float):
+        """Stage 1 of :meth:`step`: the surviving components predicted over ``dt`` and this
+        scan's birth terms after them. Returns ``(rows_state, birth_r, n_surv)``:
+        ``rows_state`` is ``(means, covs)`` of every row, or the per-mode mixtures
+        ``(means, covs, probabilities)`` under a jump-Markov model."""
+        if self._jmm is not None:
+            return self._predict_mixtures(dt)
+        means_s, covs_s = kalman.predict(self.motion, self._means, self._covs, dt)
+        births = self._births
+        if len(self._pending):
+            pm, pc = kalman.predict(self.motion, self._pending.means, self._pending.covs, dt)
+            births = BirthTerms.concatenate(births, BirthTerms(pm, pc, self._pending.r))
+        if len(births):
+            return (np.concatenate([means_s, births.means]), np.concatenate([covs_s, births.covs])), births.r, \
+                means_s.shape[0]
+        return (means_s, covs_s), births.r, means_s.shape[0]
+
+    def _set_components(self, model, rows_state, innov, mode_loglik, z, rows, meas) -> None:
+        """Stage 5 of :meth:`step`: the component table from the rows in use, ``rows`` with
+        their measurement ``meas`` (-1: missed), updated where detected."""
+        detected = meas >= 0
+        if self._jmm is None:
+            rows_means, rows_covs = rows_state
+            means_new = rows_means[rows].copy()
+            covs_new = rows_covs[rows].copy()
+            if np.any(detected):
+                means_new[detected] = kalman.updated_means(model, rows_means, innov, z, rows[detected], meas[detected])
+                covs_new[detected] = innov.cov_post[rows[detected]]
+            self._means, self._covs = means_new, covs_new
+            return
+        mix_m, mix_c, mix_p = (a[rows].copy() for a in rows_state)
+        if np.any(detected):
+            post = imm.mixture_posteriors(model, rows_state[0], innov, mode_loglik, z, rows[detected], meas[detected])
+            mix_m[detected], mix_c[detected], mix_p[detected] = post
+        self._mix_means, self._mix_covs, self._probs = mix_m, mix_c, mix_p
+        self._means, self._covs = imm.combine(mix_m, mix_c, mix_p)
 
     def _reset_mixtures(self) -> None:
         """Empty per-mode tables of a multiple-model filter (None for a single model)."""

@@ -436,41 +436,7 @@ class RunReplay:
             self.tlog[s] = v
 
         # Missions and what was on board.
-        missions: dict[int, list[tuple[float, float | None, dict]]] = {}
-        for e in by_kind.get("mission", []):
-            s, t = _int(e.get("sysid")), _num(e.get("t"))
-            if s is None or t is None:
-                continue
-            try:
-                wps = np.array(e.get("waypoints") or [], dtype=float).reshape(-1, 2)
-            except (TypeError, ValueError):
-                continue
-            m = {"waypoints": wps, "loiter_radius_m": _num(e.get("loiter_radius_m")), "plan": _int(e.get("plan")),
-                 "target": _int(e.get("target")), "_offset": (_int(e.get("items")) or len(wps)) - len(wps)}
-            missions.setdefault(s, []).append((t, _num(e.get("wall")), m))
-        uploads: dict[int, list[dict]] = {}
-        for e in by_kind.get("upload", []):
-            s = _int(e.get("sysid"))
-            if s is not None:
-                uploads.setdefault(s, []).append(e)
-        self.missions: dict[int, _Steps] = {}
-        for s in self.sysids:
-            ms = missions.get(s, [])
-            ups = uploads.get(s, [])
-            if ups and all(w is not None for _, w, _ in ms):
-                ms = sorted(ms, key=lambda m: m[1])
-                walls = [w for _, w, _ in ms]
-                pairs = []
-                for u in ups:
-                    uw, ft = _num(u.get("wall")), mapped(u)
-                    if not u.get("ok") or uw is None or ft is None:
-                        continue
-                    k = bisect.bisect_right(walls, uw) - 1   # the last mission written before it
-                    if k >= 0:
-                        pairs.append((max(ft, ms[k][0]), ms[k][2]))
-                self.missions[s] = _Steps(pairs)
-            else:
-                self.missions[s] = _Steps((t, m) for t, _, m in ms)
+        self.missions, missions = _mission_steps(by_kind, self.sysids, mapped)
 
         # What each vehicle is doing, as the ground station knew it.
         self.states = self._state_steps(by_kind, mapped)
@@ -774,6 +740,50 @@ def _main(argv=None) -> int:
     print(f"{args.run_dir}: {'live' if rp.live else 'offline'}, {len(rp.sysids)} vehicles, span {t0:g}..{t1:g} s; "
           f"open {t_open:.2f} s, {per * 1e3:.2f} ms per frame over {len(ts)} frames")
     return 0
+
+
+def _mission_steps(by_kind: dict, sysids, mapped) -> tuple[dict, dict]:
+    """Each vehicle's missions as the steps of what was on board: a mission from the
+    feed time its verified upload was acknowledged (matched to the last mission event
+    written before it, by wall time), or from its event's time when uploads cannot be
+    matched. ``mapped(event)`` gives an event's feed time. Returns the steps per sysid and
+    the mission events read, ``sysid -> [(feed t, wall, mission)]``."""
+    missions: dict[int, list[tuple[float, float | None, dict]]] = {}
+    for e in by_kind.get("mission", []):
+        s, t = _int(e.get("sysid")), _num(e.get("t"))
+        if s is None or t is None:
+            continue
+        try:
+            wps = np.array(e.get("waypoints") or [], dtype=float).reshape(-1, 2)
+        except (TypeError, ValueError):
+            continue
+        m = {"waypoints": wps, "loiter_radius_m": _num(e.get("loiter_radius_m")), "plan": _int(e.get("plan")),
+             "target": _int(e.get("target")), "_offset": (_int(e.get("items")) or len(wps)) - len(wps)}
+        missions.setdefault(s, []).append((t, _num(e.get("wall")), m))
+    uploads: dict[int, list[dict]] = {}
+    for e in by_kind.get("upload", []):
+        s = _int(e.get("sysid"))
+        if s is not None:
+            uploads.setdefault(s, []).append(e)
+    out: dict[int, _Steps] = {}
+    for s in sysids:
+        ms = missions.get(s, [])
+        ups = uploads.get(s, [])
+        if ups and all(w is not None for _, w, _ in ms):
+            ms = sorted(ms, key=lambda m: m[1])
+            walls = [w for _, w, _ in ms]
+            pairs = []
+            for u in ups:
+                uw, ft = _num(u.get("wall")), mapped(u)
+                if not u.get("ok") or uw is None or ft is None:
+                    continue
+                k = bisect.bisect_right(walls, uw) - 1   # the last mission written before it
+                if k >= 0:
+                    pairs.append((max(ft, ms[k][0]), ms[k][2]))
+            out[s] = _Steps(pairs)
+        else:
+            out[s] = _Steps((t, m) for t, _, m in ms)
+    return out, missions
 
 
 if __name__ == "__main__":

@@ -26,10 +26,11 @@ demo: $(STAMP)
 	$(BIN)/swarm-gcs demo $(SCENARIO) --speedup 10
 
 # The kernels' cache is checked first (instant when warm; after an edit of the kernels it
-# compiles them once, so no test pays for it). Two workers, one test file each at a time.
+# compiles them once, so no test pays for it). Two workers, one test file each at a time,
+# handed out in the order of the collection: the longest files first (tests/conftest.py).
 test: $(STAMP)
 	$(BIN)/python -m lab.warmup
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 bench: $(STAMP)
 	$(BIN)/swarm-gcs bench

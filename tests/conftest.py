@@ -59,3 +59,68 @@ def write_scenario(tmp_path):
         path.write_text(small_scenario(**kw))
         return path
     return write
+
+
+#: The longest test files, about longest first (seconds of one worker, summed over the file's tests,
+#: from `pytest --junitxml` of the whole suite on the 2-core machine under load; a quiet
+#: machine takes about half). `make test` hands whole files to its two workers in the order
+#: of the collection (pytest-xdist's `--no-loadscope-reorder`; by default it hands out the
+#: files with the most tests first, which left the one-test loopback files, the longest of
+#: all, to the end: 20-45 s of one worker idle while the other finished them). While the first
+#: file's pools and Dask workers (two more processes) run, the other worker has the
+#: lockstep files, which do not run against the clock, so no loopback test starts beside
+#: them. Only the order changes; a file not listed runs after these, in the usual order.
+LONGEST_FILES = (
+    "tests/lab/test_parallel_seeds.py",  # 237
+    "tests/lab/test_offline_ground.py",  # 118
+    "tests/planner/test_loiter_station.py",  # 80
+    "tests/lab/test_offline.py",  # 70
+    "tests/planner/test_flight_model.py",  # 69
+    "tests/gcs/test_asterix_live.py",  # 125 (less 50: its refusals now share one interpreter)
+    "tests/lab/test_live_demo.py",  # 108
+    "tests/vehicle_sim/test_sim_cli_mavproxy.py",  # 105
+    "tests/lab/test_cli_offline.py",  # 64
+    "tests/vehicle_sim/test_sim_guidance_l1.py",  # 61
+    "tests/gcs/test_live_end.py",  # 61
+    "tests/view/test_view_browser.py",  # 57
+    "tests/gcs/test_mavproxy_watch.py",  # 57
+    "tests/gcs/test_feed_hostile_live.py",  # 56
+    "tests/lab/test_live_reboot.py",  # 55
+    "tests/lab/test_cli_view.py",  # 55
+    "tests/lab/test_offline_resume.py",  # 53
+    "tests/lab/test_first_hour.py",  # 51
+    "tests/lab/test_live_faults.py",  # 50
+    "tests/gcs/test_live_released.py",  # 49
+    "tests/vehicle_sim/test_sim_world_faults.py",  # 48
+    "tests/lab/test_bench_safety.py",  # 45
+    "tests/vehicle_sim/test_sim_params.py",  # 44
+    "tests/vehicle_sim/test_sim_battery.py",  # 39
+    "tests/gcs/test_live_px4.py",  # 37
+    "tests/gcs/test_live_ground_start.py",  # 37
+    "tests/vehicle_sim/test_sim_ground.py",  # 36
+    "tests/gcs/test_brain_tracker_mode.py",  # 35
+    "tests/gcs/test_brain_stability.py",  # 35
+    "tests/lab/test_offline_safety.py",  # 34
+    "tests/gcs/test_live_restart.py",  # 34
+    "tests/gcs/test_live_params.py",  # 33
+    "tests/gcs_mavlink/test_gcs_mav_bench.py",  # 31
+    "tests/vehicle_sim/test_sim_asterix.py",  # 30
+    "tests/vehicle_sim/test_sim_fence.py",  # 29
+    "tests/gcs/test_asterix_loopback.py",  # 29
+    "tests/gcs/test_live_operator.py",  # 27
+    "tests/gcs/test_feed_auth.py",  # 27
+    "tests/lab/test_sweep.py",  # 27
+    "tests/lab/test_cli_plan.py",  # 24
+    "tests/gcs/test_live_report_truth.py",  # 24
+    "tests/lab/test_offline_popup.py",  # 21
+    "tests/lab/test_flown_corner.py",  # 20
+    "tests/gcs/test_feed_fuzz.py",  # 19
+    "tests/gcs_mavlink/test_gcs_mav_hostile.py",  # 18
+    "tests/vehicle_sim/test_sim_px4.py",  # 17
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    # A stable sort: each file's tests keep their order, and so do the files not listed.
+    rank = {path: i for i, path in enumerate(LONGEST_FILES)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::", 1)[0], len(rank)))

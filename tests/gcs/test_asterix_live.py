@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_each import cli_each
 from radar_scenarios import radar_scenario_text
 
 ROOT = Path(__file__).parents[2]
@@ -63,14 +64,13 @@ def test_demo_on_a_radar_over_multicast_completes_and_replays_exactly(tmp_path):
 
 def test_run_refuses_asterix_options_it_cannot_honour(tmp_path):
     plain = ROOT / "scenarios" / "paper-horizontal.toml"
-    bad = _cli("run", plain, "--feed-format", "asterix", "--out", tmp_path / "a", timeout=60)
-    assert bad.returncode == 2 and 'kind = "radar"' in bad.stderr
     radar = ROOT / "scenarios" / "radar-horizontal.toml"
-    bad = _cli("run", radar, "--feed-format", "asterix", "--cat048-edition", "1.15", "--out", tmp_path / "b",
-               timeout=60)
-    assert bad.returncode == 2 and "edition '1.15' is not supported" in bad.stderr
-    bad = _cli("run", radar, "--feed-format", "asterix", "--feed-multicast", "10.0.0.1", "--out", tmp_path / "c",
-               timeout=60)
-    assert bad.returncode == 2 and "not a multicast group" in bad.stderr
-    bad = _cli("track", ROOT / "scenarios" / "radar-horizontal.toml", "--scenario", plain, timeout=60)
-    assert bad.returncode == 2 and "no [sensor]" in bad.stderr
+    (rc1, err1), (rc2, err2), (rc3, err3), (rc4, err4) = cli_each(
+        ("run", plain, "--feed-format", "asterix", "--out", tmp_path / "a"),
+        ("run", radar, "--feed-format", "asterix", "--cat048-edition", "1.15", "--out", tmp_path / "b"),
+        ("run", radar, "--feed-format", "asterix", "--feed-multicast", "10.0.0.1", "--out", tmp_path / "c"),
+        ("track", radar, "--scenario", plain), env=ENV)
+    assert rc1 == 2 and 'kind = "radar"' in err1
+    assert rc2 == 2 and "edition '1.15' is not supported" in err2
+    assert rc3 == 2 and "not a multicast group" in err3
+    assert rc4 == 2 and "no [sensor]" in err4

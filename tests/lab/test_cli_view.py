@@ -12,6 +12,8 @@ import time
 import urllib.request
 from pathlib import Path
 
+from cli_each import cli_each
+
 ROOT = Path(__file__).parents[2]
 SCENARIO = ROOT / "scenarios" / "paper-fig1-one-agent.toml"
 
@@ -49,15 +51,15 @@ def test_view_serves_a_replay_of_an_offline_folder_until_ctrl_c(tmp_path):
 
 
 def test_view_refuses_what_is_not_a_run_folder(tmp_path):
-    r = _cli("view", tmp_path / "nowhere")
-    assert r.returncode == 2 and "nowhere" in r.stderr, r.stderr
     (tmp_path / "empty").mkdir()
-    r = _cli("view", tmp_path / "empty")
-    assert r.returncode == 2 and "scenario.toml" in r.stderr, r.stderr
+    (rc, err), (rc_empty, err_empty) = cli_each(("view", tmp_path / "nowhere"), ("view", tmp_path / "empty"))
+    assert rc == 2 and "nowhere" in err, err
+    assert rc_empty == 2 and "scenario.toml" in err_empty, err_empty
 
 
 def test_bad_view_addresses_are_refused(tmp_path):
-    r = _cli("run", SCENARIO, "--view", "127.0.0.1:http", "--out", tmp_path / "r", "--wall-timeout", "5")
-    assert r.returncode == 2 and "not a number" in r.stderr, r.stderr
-    r = _cli("demo", SCENARIO, "--view", "127.0.0.1:99999", "--out", tmp_path / "d")
-    assert r.returncode == 2 and "0-65535" in r.stderr, r.stderr
+    (rc_run, err_run), (rc_demo, err_demo) = cli_each(
+        ("run", SCENARIO, "--view", "127.0.0.1:http", "--out", tmp_path / "r", "--wall-timeout", "5"),
+        ("demo", SCENARIO, "--view", "127.0.0.1:99999", "--out", tmp_path / "d"))
+    assert rc_run == 2 and "not a number" in err_run, err_run
+    assert rc_demo == 2 and "0-65535" in err_demo, err_demo

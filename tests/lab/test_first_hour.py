@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_each import cli_each
 
 from feedwire import encode_scan
 from gcs.feeds import recorded_chunks, recording_kind
@@ -82,16 +83,17 @@ def test_kernels_are_compiled_ahead_so_the_first_plan_and_scan_load_machine_code
 def test_a_link_that_cannot_open_is_one_line_naming_the_url_exit_4_and_a_run_folder(tmp_path):
     url = f"tcp:127.0.0.1:{_closed_tcp_port()}"
     out = tmp_path / "run"
-    proc = _cli("run", ONE_AGENT, "--connect", url, "--feed-listen", f"127.0.0.1:{free_udp_port()}", "--out", out)
-    assert proc.returncode == 4, proc.stderr
-    assert "Traceback" not in proc.stderr
-    first = proc.stderr.splitlines()[0]
+    (rc, err), (rc_bad, err_bad) = cli_each(
+        ("run", ONE_AGENT, "--connect", url, "--feed-listen", f"127.0.0.1:{free_udp_port()}", "--out", out),
+        ("run", ONE_AGENT, "--connect", "bogus:127.0.0.1:1", "--out", tmp_path / "r2"), env=ENV)
+    assert rc == 4, err
+    assert "Traceback" not in err
+    first = err.splitlines()[0]
     assert first.startswith("swarm-gcs: MAVLink link:") and url in first
     assert (out / "scenario.toml").exists() and (out / "report.md").exists()
     m = json.loads((out / "metrics.json").read_text())["live"]
     assert m["ended_by"] == "link error" and url in m["error"]
-    bad = _cli("run", ONE_AGENT, "--connect", "bogus:127.0.0.1:1", "--out", tmp_path / "r2")
-    assert bad.returncode == 2 and "Traceback" not in bad.stderr and "bogus" in bad.stderr
+    assert rc_bad == 2 and "Traceback" not in err_bad and "bogus" in err_bad
 
 
 def test_the_wall_timeout_bounds_discovery_too_and_no_vehicle_exits_3_with_a_warning(tmp_path):

@@ -116,10 +116,26 @@ def turn_angle(px, py, bx, by, cx, cy):
 
 
 @_jit
-def fly(wps, acceptance, x0, y0, psi0, rate0, speed, accel_limit, l1, damping, wp_radius, roll_lag, dt, max_steps,
-        goal_radius, out_xy, out_active, loiter_radius=0.0, loiter_dir=1.0, loiter_steps=0, period=17.0):
-    """Fly ``wps[1:]`` from ``(x0, y0, psi0)`` turning at ``rate0`` (rad/s); fill ``out_xy`` (max_steps + 1, 2) and
-    ``out_active`` (max_steps + 1,) and return how many samples were written.
+def _switch_distance(wps, acceptance, px, py, k, l1, wp_radius):
+    """How close to waypoint ``k`` (m) the leg from ``(px, py)`` switches to the next: its
+    acceptance distance when it has one, else ArduPlane's turn distance (0 for the last)."""
+    if k >= wps.shape[0] - 1:
+        return 0.0
+    if acceptance[k] > 0.0:
+        return acceptance[k]
+    turn = abs(turn_angle(px, py, wps[k, 0], wps[k, 1], wps[k + 1, 0], wps[k + 1, 1]))
+    return min(wp_radius, l1) * (min(turn, 0.5 * math.pi) / (0.5 * math.pi))
+
+
+@_jit
+def fly_from(wps, acceptance, x, y, psi, rate, px, py, k, n, speed, accel_limit, l1, damping, wp_radius, roll_lag, dt,
+             max_steps, goal_radius, out_xy, out_active, loiter_radius, loiter_dir, loiter_steps, period, stop_k):
+    """Fly ``wps[k:]`` on from a state: the first ``n`` samples are in ``out_xy``
+    (max_steps + 1, 2) and ``out_active`` (max_steps + 1,) (a flight's start: ``n = 1``,
+    ``k = 1``, ``(px, py) = (x, y) = wps[0]``), the aircraft at ``(x, y)`` heading ``psi``
+    turning at ``rate`` (rad/s), flying the leg from ``(px, py)`` to waypoint ``k``. It
+    goes on until ``n - 1`` steps are flown in all, or the flight ends, or (``stop_k > 0``)
+    waypoint ``stop_k`` becomes the active one.
 
     ``acceptance[k] > 0`` is waypoint ``k``'s acceptance distance (ArduPlane's param2,
     which replaces its turn distance); ``<= 0`` leaves the turn distance. The flight
@@ -130,18 +146,21 @@ def fly(wps, acceptance, x0, y0, psi0, rate0, speed, accel_limit, l1, damping, w
     :data:`LOITER_CAPTURE_RADII` radii, then with :func:`loiter_accel` (L1 period
     ``period``) for ``loiter_steps`` steps, which end the flight; ``out_active`` is
     ``n_wp`` on those samples.
+
+    Returns ``(n, x, y, psi, rate, px, py, k)``: the samples written and the state after
+    the last one. Until waypoint ``k`` is switched past, the flight reads only ``wps[:k + 2]``
+    and ``acceptance[:k + 1]``; a state reached with ``stop_k`` is thus a start for any
+    mission sharing ``wps[:stop_k + 1]`` and ``acceptance[:stop_k]``.
     """
     n_wp = wps.shape[0]
-    x, y, psi, rate = x0, y0, psi0, rate0
-    px, py = x0, y0
-    k = 1
     blend = 1.0 - math.exp(-dt / roll_lag) if roll_lag > 0.0 else 1.0
-    out_xy[0, 0], out_xy[0, 1], out_active[0] = x, y, k
-    n = 1
     circling = False
     circled = 0
-    for _ in range(max_steps):
-        vx, vy = speed * math.sin(psi), speed * math.cos(psi)
+    # The leg's switching distance changes only with the leg: worked out once per leg.
+    reach = _switch_distance(wps, acceptance, px, py, k, l1, wp_radius)
+    s_psi, c_psi = math.sin(psi), math.cos(psi)
+    while n - 1 < max_steps:
+        vx, vy = speed * s_psi, speed * c_psi
         if loiter_radius > 0.0 and not circling and k == n_wp - 1:
             circling = math.hypot(x - wps[k, 0], y - wps[k, 1]) <= LOITER_CAPTURE_RADII * loiter_radius
         if circling:
@@ -152,8 +171,9 @@ def fly(wps, acceptance, x0, y0, psi0, rate0, speed, accel_limit, l1, damping, w
         a = min(max(a, -accel_limit), accel_limit)
         rate += (a / speed - rate) * blend
         psi += rate * dt
-        x += speed * math.sin(psi) * dt
-        y += speed * math.cos(psi) * dt
+        s_psi, c_psi = math.sin(psi), math.cos(psi)
+        x += speed * s_psi * dt
+        y += speed * c_psi * dt
         out_xy[n, 0], out_xy[n, 1], out_active[n] = x, y, n_wp if circling else k
         n += 1
         if circling:
@@ -169,11 +189,6 @@ def fly(wps, acceptance, x0, y0, psi0, rate0, speed, accel_limit, l1, damping, w
             if d <= goal_radius or passed(x, y, px, py, bx, by):
                 break
             continue
-        if acceptance[k] > 0.0:
-            reach = acceptance[k]
-        else:
-            frac = min(abs(turn_angle(px, py, bx, by, wps[k + 1, 0], wps[k + 1, 1])), 0.5 * math.pi) / (0.5 * math.pi)
-            reach = min(wp_radius, l1) * frac
         if d <= reach or passed(x, y, px, py, bx, by):
             px, py = bx, by
             k += 1
@@ -181,9 +196,35 @@ def fly(wps, acceptance, x0, y0, psi0, rate0, speed, accel_limit, l1, damping, w
             # starts where the aircraft is.
             if passed(x, y, px, py, wps[k, 0], wps[k, 1]):
                 px, py = x, y
-    return n
+            if k == stop_k:
+                break
+            reach = _switch_distance(wps, acceptance, px, py, k, l1, wp_radius)
+    return n, x, y, psi, rate, px, py, k
+
+
+@_jit
+def polyline_length(wps):
+    """Length (m) of the polyline ``wps`` (W, 2)."""
+    total = 0.0
+    for i in range(wps.shape[0] - 1):
+        total += math.hypot(wps[i + 1, 0] - wps[i, 0], wps[i + 1, 1] - wps[i, 1])
+    return total
+
+
+@_jit
+def starts_with(wps, acc, head_wps, head_acc):
+    """Whether ``wps`` (W, 2) begins with ``head_wps`` (U + 1, 2) and ``acc`` (W,) with ``head_acc`` (U,)."""
+    if wps.shape[0] < head_wps.shape[0]:
+        return False
+    for i in range(head_wps.shape[0]):
+        if wps[i, 0] != head_wps[i, 0] or wps[i, 1] != head_wps[i, 1]:
+            return False
+    for i in range(head_acc.shape[0]):
+        if acc[i] != head_acc[i]:
+            return False
+    return True
 
 
 def empty_outputs(max_steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """Output buffers for :func:`fly`."""
+    """Output buffers for :func:`fly_from`."""
     return np.empty((max_steps + 1, 2)), np.empty(max_steps + 1, dtype=np.int64)

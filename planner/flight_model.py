@@ -28,12 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _flight_kernel as k
-from . import _forward_search as fk
+from . import _track_check as checks
 from .grid import OccupancyGrid
 from .mission import G0
 
 __all__ = ["FittedPath", "FlownTrack", "FIT_MARGIN_M", "L1Model", "LOITER_CAPTURE_RADII", "entries", "fit_waypoints",
-           "fly_l1", "resample", "sight_keep"]
+           "FlightPrefix", "fly_l1", "fly_prefix", "resample", "sight_keep"]
 
 #: ArduPlane flies to a loiter point as to a waypoint until within this many radii of it.
 LOITER_CAPTURE_RADII = k.LOITER_CAPTURE_RADII
@@ -104,7 +104,7 @@ class FlownTrack:
 def fly_l1(waypoints, *, speed: float, bank_limit_deg: float, start_heading: float, acceptance_m=None,
            model: L1Model | None = None, goal_radius_m: float = 50.0, max_time_s: float | None = None,
            start_turn_rate: float = 0.0, loiter_radius_m: float | None = None, loiter_direction: int = 1,
-           loiter_time_s: float = 0.0) -> FlownTrack:
+           loiter_time_s: float = 0.0, prefix: "FlightPrefix | None" = None) -> FlownTrack:
     """Predict how ArduPlane's L1 flies ``waypoints[1:]`` from ``waypoints[0]``.
 
     Parameters
@@ -138,33 +138,155 @@ def fly_l1(waypoints, *, speed: float, bank_limit_deg: float, start_heading: flo
         +1 clockwise, -1 counter-clockwise.
     loiter_time_s : float
         How long the loiter is flown (s), > 0 with a loiter.
+    prefix : FlightPrefix, optional
+        The flight of this mission's first legs (:func:`fly_prefix`, with the same speed,
+        bank limit, start heading, start turn rate and model): the flight goes on from
+        its end, and is the one flown from the start (the waypoints and acceptance
+        distances it was flown on must be this mission's). A prefix that never reached
+        its waypoint is not used.
 
     Returns
     -------
     FlownTrack
     """
-    model = L1Model() if model is None else model
-    wps = np.ascontiguousarray(np.asarray(waypoints, dtype=float).reshape(-1, 2))
-    if len(wps) < 2:
-        raise ValueError("a flight needs at least two waypoints")
-    if not (speed > 0 and 0 < bank_limit_deg < 90):
-        raise ValueError("speed must be > 0 and bank_limit_deg in (0, 90)")
-    acc = np.zeros(len(wps)) if acceptance_m is None else np.asarray(acceptance_m, dtype=float).reshape(len(wps))
+    model = _DEFAULT_MODEL if model is None else model
+    wps, acc = _mission_arrays(waypoints, acceptance_m, speed, bank_limit_deg)
     loiter_steps = 0
     if loiter_radius_m is not None:
         if not (loiter_radius_m > 0 and loiter_time_s > 0 and loiter_direction in (1, -1)):
             raise ValueError("a loiter needs loiter_radius_m > 0, loiter_time_s > 0 and loiter_direction +1 or -1")
         loiter_steps = int(math.ceil(loiter_time_s / model.dt_s))
     if max_time_s is None:
-        max_time_s = 3.0 * float(np.sum(np.hypot(*np.diff(wps, axis=0).T))) / speed + 60.0 + loiter_time_s
+        max_time_s = 3.0 * _length_m(wps) / speed + 60.0 + loiter_time_s
     steps = int(math.ceil(max_time_s / model.dt_s))
     out_xy, out_active = k.empty_outputs(steps)
-    n = k.fly(wps, np.ascontiguousarray(acc), float(wps[0, 0]), float(wps[0, 1]), float(start_heading),
-              float(start_turn_rate), float(speed),
-              G0 * math.tan(math.radians(bank_limit_deg)), model.l1_distance_m(speed), model.damping,
-              model.wp_radius_m, model.roll_lag_s, model.dt_s, steps, float(goal_radius_m), out_xy, out_active,
-              float(loiter_radius_m or 0.0), float(loiter_direction), loiter_steps, model.period_s)
+    if prefix is not None and prefix.reached:
+        prefix.check(wps, acc, speed=speed, bank_limit_deg=bank_limit_deg, start_heading=start_heading,
+                     start_turn_rate=start_turn_rate, model=model)
+        n0 = len(prefix.xy)
+        if n0 - 1 >= steps:                      # this flight's budget ends inside the prefix
+            return FlownTrack(prefix.xy[:steps + 1].copy(), prefix.active[:steps + 1].copy(), model.dt_s)
+        out_xy[:n0], out_active[:n0] = prefix.xy, prefix.active
+        x, y, psi, rate, px, py, k0 = prefix.state
+    else:
+        x, y, psi, rate = float(wps[0, 0]), float(wps[0, 1]), float(start_heading), float(start_turn_rate)
+        px, py, k0, n0 = x, y, 1, 1
+        out_xy[0], out_active[0] = wps[0], 1
+    n = k.fly_from(wps, acc, x, y, psi, rate, px, py, k0, n0, float(speed),
+                   G0 * math.tan(math.radians(bank_limit_deg)), model.l1_distance_m(speed), model.damping,
+                   model.wp_radius_m, model.roll_lag_s, model.dt_s, steps, float(goal_radius_m), out_xy, out_active,
+                   float(loiter_radius_m or 0.0), float(loiter_direction), loiter_steps, model.period_s, -1)[0]
     return FlownTrack(out_xy[:n].copy(), out_active[:n].copy(), model.dt_s)
+
+
+@dataclass(frozen=True, eq=False)
+class FlightPrefix:
+    """The predicted flight of a mission's first legs, to go on from (:func:`fly_prefix`).
+
+    A flight reads a waypoint's successor and its acceptance distance only when it flies
+    toward it, so the flight up to the moment waypoint ``upto`` becomes the active one is
+    the same for every mission that shares ``waypoints[:upto + 1]`` and
+    ``acceptance_m[:upto]``: the repairs of a fit and the loiters tried at a mission's end
+    differ only after it.
+
+    Parameters
+    ----------
+    waypoints : ndarray of shape (upto + 1, 2)
+        The waypoints (ENU m) the prefix was flown on, the start first.
+    acceptance_m : ndarray of shape (upto,)
+    xy : ndarray of shape (K, 2)
+        Its samples (ENU m), the last one that of the step which switched to waypoint
+        ``upto`` (its ``active`` still names the waypoint before).
+    active : ndarray of int, shape (K,)
+    state : tuple of float
+        ``(x, y, heading, turn_rate, leg_x, leg_y, active)`` after the last sample.
+    reached : bool
+        Whether waypoint ``upto`` became active at all within the flight's time.
+    conditions : tuple
+        ``(speed, bank_limit_deg, start_heading, start_turn_rate, model)`` it was flown with.
+    """
+
+    waypoints: np.ndarray
+    acceptance_m: np.ndarray
+    xy: np.ndarray
+    active: np.ndarray
+    state: tuple
+    reached: bool
+    conditions: tuple
+
+    def check(self, wps: np.ndarray, acc: np.ndarray, **conditions) -> None:
+        """Raise ValueError unless a mission ``wps`` (W, 2) with acceptance ``acc`` (W,),
+        flown under ``conditions``, goes on from this prefix."""
+        same = k.starts_with(wps, acc, self.waypoints, self.acceptance_m)
+        if not same or _conditions(**conditions) != self.conditions:
+            raise ValueError("the flight prefix was flown on other waypoints, acceptance distances or conditions")
+
+
+def fly_prefix(waypoints, *, upto: int, speed: float, bank_limit_deg: float, start_heading: float,
+               acceptance_m=None, model: L1Model | None = None, start_turn_rate: float = 0.0,
+               max_time_s: float | None = None) -> FlightPrefix:
+    """Predict a flight until waypoint ``upto`` of ``waypoints`` becomes the active one.
+
+    Parameters
+    ----------
+    waypoints : array_like of shape (W, 2)
+        ENU m; only ``waypoints[:upto + 1]`` is read.
+    upto : int
+        In ``2 .. W - 1``.
+    speed, bank_limit_deg, start_heading, acceptance_m, model, start_turn_rate
+        As for :func:`fly_l1` (``acceptance_m[:upto]`` is read).
+    max_time_s : float, optional
+        Longest flight (s); default three times the first legs' length at ``speed``, plus
+        a minute.
+
+    Returns
+    -------
+    FlightPrefix
+    """
+    model = _DEFAULT_MODEL if model is None else model
+    wps, acc = _mission_arrays(waypoints, acceptance_m, speed, bank_limit_deg)
+    if not 2 <= upto < len(wps):
+        raise ValueError(f"upto must be in 2 .. {len(wps) - 1}, got {upto}")
+    wps, acc = wps[:upto + 1], acc[:upto + 1].copy()
+    acc[upto] = 0.0                             # never read: the prefix ends when it is flown toward
+    if max_time_s is None:
+        max_time_s = 3.0 * _length_m(wps) / speed + 60.0
+    steps = int(math.ceil(max_time_s / model.dt_s))
+    out_xy, out_active = k.empty_outputs(steps)
+    x, y = float(wps[0, 0]), float(wps[0, 1])
+    out_xy[0], out_active[0] = wps[0], 1
+    n, *state = k.fly_from(wps, acc, x, y, float(start_heading), float(start_turn_rate), x, y, 1, 1, float(speed),
+                           G0 * math.tan(math.radians(bank_limit_deg)), model.l1_distance_m(speed), model.damping,
+                           model.wp_radius_m, model.roll_lag_s, model.dt_s, steps, 0.0, out_xy, out_active,
+                           0.0, 1.0, 0, model.period_s, upto)
+    cond = _conditions(speed=speed, bank_limit_deg=bank_limit_deg, start_heading=start_heading,
+                       start_turn_rate=start_turn_rate, model=model)
+    return FlightPrefix(wps.copy(), acc[:upto].copy(), out_xy[:n].copy(), out_active[:n].copy(), tuple(state),
+                        int(state[-1]) == upto, cond)
+
+
+_DEFAULT_MODEL = L1Model()
+
+
+def _conditions(*, speed, bank_limit_deg, start_heading, start_turn_rate, model) -> tuple:
+    return (float(speed), float(bank_limit_deg), float(start_heading), float(start_turn_rate), model)
+
+
+def _mission_arrays(waypoints, acceptance_m, speed, bank_limit_deg):
+    """``(wps (W, 2), acc (W,))`` as contiguous floats, validated."""
+    wps = np.ascontiguousarray(np.asarray(waypoints, dtype=float).reshape(-1, 2))
+    if len(wps) < 2:
+        raise ValueError("a flight needs at least two waypoints")
+    if not (speed > 0 and 0 < bank_limit_deg < 90):
+        raise ValueError("speed must be > 0 and bank_limit_deg in (0, 90)")
+    acc = (np.zeros(len(wps)) if acceptance_m is None
+           else np.ascontiguousarray(np.asarray(acceptance_m, dtype=float).reshape(len(wps))))
+    return wps, acc
+
+
+def _length_m(wps: np.ndarray) -> float:
+    """Length (m) of the polyline ``wps`` (W, 2)."""
+    return float(k.polyline_length(wps))
 
 
 def entries(grid: OccupancyGrid, track: FlownTrack, *, goal_xy, goal_free_m: float,
@@ -179,14 +301,13 @@ def entries(grid: OccupancyGrid, track: FlownTrack, *, goal_xy, goal_free_m: flo
     """
     geom = grid.geometry
     xy = track.xy
-    ok_r, ok_c = (int(v) for v in geom.world_to_cell(xy[0]))
-    uv = np.ascontiguousarray(geom.to_grid_units(xy))
-    hit = fk.points_hit(grid.cells_u8, uv, 0.0, ok_r, ok_c)
-    if margin_m > 0:
-        away = np.hypot(*(xy - xy[0]).T) > 2.0 * margin_m
-        hit |= away & fk.points_hit(grid.cells_u8, uv, float(margin_m) / geom.cell_m, ok_r, ok_c)
-    hit &= np.hypot(*(xy - np.asarray(goal_xy, dtype=float)).T) > goal_free_m
-    return hit
+    # The start's cell as geom.world_to_cell finds it (clipped into the grid), without its array work.
+    ok_r = int(min(max(math.floor((float(xy[0, 1]) - geom.ymin) / geom.cell_m), 0), geom.n_rows - 1))
+    ok_c = int(min(max(math.floor((float(xy[0, 0]) - geom.xmin) / geom.cell_m), 0), geom.n_cols - 1))
+    gx, gy = (float(v) for v in np.asarray(goal_xy, dtype=float).reshape(2))
+    return checks.transit_hits(grid.cells_u8, np.ascontiguousarray(xy, dtype=float), float(geom.xmin),
+                               float(geom.ymin), float(geom.cell_m), float(max(margin_m, 0.0)), ok_r, ok_c, gx, gy,
+                               float(goal_free_m))
 
 
 @dataclass(frozen=True, eq=False)
@@ -290,8 +411,12 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
     pre = np.empty((0, 2)) if origin is None else np.asarray(origin, dtype=float).reshape(1, 2)
     shift = len(pre)
 
-    def score(ix, ac):
-        track = fly_l1(np.vstack([pre, chain[ix]]), acceptance_m=[0.0] * shift + [ac.get(i, 0.0) for i in ix], **fly)
+    def mission(ix, ac):
+        return np.vstack([pre, chain[ix]]), np.array([0.0] * shift + [ac.get(i, 0.0) for i in ix])
+
+    def score(ix, ac, prefix=None):
+        wps, acceptance = mission(ix, ac)
+        track = fly_l1(wps, acceptance_m=acceptance, prefix=prefix, **fly)
         if shift:
             track = FlownTrack(track.xy, track.active - shift, track.dt_s)
         hit = entries(grid, track, goal_xy=goal, goal_free_m=goal_free_m, margin_m=margin_m)
@@ -314,7 +439,10 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
         if w < 1:
             break                                # on the way to the lead point: nothing to fit
         candidates = _repairs(chain, idx, acc, w, track.xy[first], speed, model or L1Model())
-        trials = [(score(ix, ac), ix, ac) for ix, ac in candidates]
+        # A repair changes the mission from one of the entry leg's waypoints on: the flight
+        # up to the first waypoint any of them changes is predicted once for all.
+        prefix = _shared_prefix(mission(idx, acc), idx, acc, candidates, shift, fly)
+        trials = [(score(ix, ac, prefix), ix, ac) for ix, ac in candidates]
         if not trials:
             break
         (s, t, f), ix, ac = max(trials, key=lambda r: r[0][0])
@@ -338,6 +466,25 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
             missed = float(np.hypot(*(track.xy[first] - goal)))
     return FittedPath(chain[idx], acceptance, track, first < 0, leg, cell, rounds,
                       math.inf if first < 0 else first * track.dt_s, missed, float(margin_m))
+
+
+def _shared_prefix(current, idx, acc, candidates, shift: int, fly: dict) -> FlightPrefix | None:
+    """The flight of the mission ``current`` (waypoints, acceptance; chain indices ``idx``
+    and acceptance distances ``acc`` by chain index, after ``shift`` leading waypoints) up
+    to the last waypoint from which every candidate ``(indices, acceptance)`` flies as it
+    does (:class:`FlightPrefix`: the waypoints up to it and the acceptance distances before
+    it are the same), or None when that is the first leg."""
+    upto = len(idx) - 1
+    for ix, ac in candidates:
+        n = min(len(idx), len(ix))
+        q_wp = next((q for q in range(n) if ix[q] != idx[q]), n)
+        q_acc = next((q for q in range(n) if ac.get(ix[q], 0.0) != acc.get(idx[q], 0.0)), n)
+        upto = min(upto, q_wp - 1, q_acc)
+        if upto + shift < 2:
+            return None
+    wps, acceptance = current
+    kw = {k_: v for k_, v in fly.items() if k_ != "goal_radius_m"}
+    return fly_prefix(wps, upto=upto + shift, acceptance_m=acceptance, **kw)
 
 
 def sight_keep(grid: OccupancyGrid, chain) -> list[int]:

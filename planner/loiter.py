@@ -33,13 +33,15 @@ track does (the ``loiter_note``). Each circle is checked on its own first (its p
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import _forward_search as k
-from .flight_model import FlownTrack, L1Model, fly_l1
+from . import _track_check as checks
+from .flight_model import FlownTrack, L1Model, fly_l1, fly_prefix
 from .grid import OccupancyGrid
 
 __all__ = ["Approach", "LOITER_MARGIN_M", "LoiterPlan", "circles_separated", "plan_loiter", "plan_station"]
@@ -316,20 +318,9 @@ class _Circles:
 
     def __init__(self, grid: OccupancyGrid, aim, radii, reach_m, taken, separation_m, lead: float,
                  need_m: float | None = None) -> None:
-        ang = 2 * math.pi * np.arange(STATION_DIRECTIONS) / STATION_DIRECTIONS
-        r_l, s_l, a_l = [], [], []
-        for r in radii:
-            lo = 0.0 if reach_m is None else max(0.0, r - reach_m)
-            hi = r + (reach_m if reach_m is not None else 0.0)
-            n = int(math.floor((hi - lo) / OFFSET_STEP_M)) + 1
-            for s_ in np.unique(np.round(np.linspace(lo, hi, max(n, 1)), 6)):
-                a = ang[:1] if s_ == 0.0 else ang
-                r_l.append(np.full(len(a), r))
-                s_l.append(np.full(len(a), s_))
-                a_l.append(a)
-        rad, off, a = np.concatenate(r_l), np.concatenate(s_l), np.concatenate(a_l)
+        rad, off, a, unit = _lattice(tuple(float(r) for r in radii), None if reach_m is None else float(reach_m))
         aim = np.asarray(aim, dtype=float)
-        centres = aim[None, :] + off[:, None] * np.column_stack([np.sin(a), np.cos(a)])
+        centres = aim[None, :] + off[:, None] * unit
         if need_m is not None:
             dist, x0, y0, res = _clearance_map(grid)
             ci = np.clip(np.round((centres[:, 0] - x0) / res).astype(int), 0, dist.shape[1] - 1)
@@ -377,6 +368,11 @@ class _Circles:
     def __len__(self) -> int:
         return len(self.radii)
 
+    def clear(self, clearance_m: float) -> np.ndarray:
+        """(C,) bool: no sample within ``clearance_m`` of a blocked cell (or in one)."""
+        g = self.grid
+        return checks.rows_clear(g.cells_u8, self._uv, len(self), CIRCLE_POINTS, float(clearance_m) / g.geometry.cell_m)
+
     def hits(self, clearance_m: float) -> np.ndarray:
         """(C, CIRCLE_POINTS) bool: samples within ``clearance_m`` of a blocked cell (or in one)."""
         if not len(self):
@@ -384,6 +380,29 @@ class _Circles:
         g = self.grid
         return k.points_hit(g.cells_u8, self._uv, float(clearance_m) / g.geometry.cell_m, -1, -1).reshape(
             len(self), CIRCLE_POINTS)
+
+
+@functools.lru_cache(maxsize=32)
+def _lattice(radii: tuple, reach_m: float | None):
+    """``(radius, offset, bearing, unit (N, 2))`` of the polar lattice of candidate centres
+    around an aim (:class:`_Circles`), relative to it: the same for every aim, so made once
+    per radii and reach. Read-only arrays."""
+    ang = 2 * math.pi * np.arange(STATION_DIRECTIONS) / STATION_DIRECTIONS
+    r_l, s_l, a_l = [], [], []
+    for r in radii:
+        lo = 0.0 if reach_m is None else max(0.0, r - reach_m)
+        hi = r + (reach_m if reach_m is not None else 0.0)
+        n = int(math.floor((hi - lo) / OFFSET_STEP_M)) + 1
+        for s_ in np.unique(np.round(np.linspace(lo, hi, max(n, 1)), 6)):
+            a = ang[:1] if s_ == 0.0 else ang
+            r_l.append(np.full(len(a), r))
+            s_l.append(np.full(len(a), s_))
+            a_l.append(a)
+    rad, off, a = np.concatenate(r_l), np.concatenate(s_l), np.concatenate(a_l)
+    unit = np.column_stack([np.sin(a), np.cos(a)])
+    for arr in (rad, off, a, unit):
+        arr.setflags(write=False)
+    return rad, off, a, unit
 
 
 def _circle_points(centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -398,28 +417,25 @@ def _judge(grid: OccupancyGrid, track: FlownTrack, n_wp: int, aim, reach_m, marg
     (the part the loiter changes), and whether and when (s) it comes within ``reach_m`` of
     ``aim``."""
     geom = grid.geometry
-    xy = track.xy
-    part = track.active >= n_wp - 2
-    uv = np.ascontiguousarray(geom.to_grid_units(xy))
-    ok_r, ok_c = int(math.floor(uv[0, 1])), int(math.floor(uv[0, 0]))   # the start's own cell is exempt
-    inside = k.points_hit(grid.cells_u8, uv, 0.0, ok_r, ok_c) & part
-    away = np.hypot(*(xy - xy[0]).T) > 2.0 * margin_m
-    near = k.points_hit(grid.cells_u8, uv, float(margin_m) / geom.cell_m, ok_r, ok_c) & part & away
-    dist = np.hypot(*(xy - aim).T)
-    gap = float(np.min(dist))
+    xy = np.ascontiguousarray(track.xy, dtype=float)
+    ok_r = int(math.floor((xy[0, 1] - geom.ymin) / geom.cell_m))   # the start's own cell is exempt
+    ok_c = int(math.floor((xy[0, 0] - geom.xmin) / geom.cell_m))
+    n_inside, n_near, first_inside, gap, first_reach = checks.loiter_hits(
+        grid.cells_u8, xy, track.active, n_wp - 2, float(geom.xmin), float(geom.ymin), float(geom.cell_m),
+        float(margin_m), ok_r, ok_c, float(aim[0]), float(aim[1]), -1.0 if reach_m is None else float(reach_m))
     reached = reach_m is None or gap <= reach_m
-    t_reach = 0.0 if reach_m is None else (float(np.argmax(dist <= reach_m)) * track.dt_s if reached else math.inf)
+    t_reach = 0.0 if reach_m is None else (float(first_reach) * track.dt_s if reached else math.inf)
     note = ""
-    if inside.any():
-        i = int(np.argmax(inside))
+    if n_inside:
+        i = first_inside
         where = (f"blocked cell {tuple(int(v) for v in geom.world_to_cell(xy[i]))}"
                  if geom.contains(xy[i][None, :])[0] else "the outside of the area")
         note = f"its predicted entry and circle enter {where}"
-    elif near.any():
+    elif n_near:
         note = f"its predicted entry and circle come within {margin_m:.0f} m of a blocked cell"
     if not reached:
         note = (note + "; " if note else "") + f"its predicted track passes its target {gap:.0f} m off"
-    return int(inside.sum()), int(near.sum()), reached, note, t_reach
+    return n_inside, n_near, reached, note, t_reach
 
 
 def plan_station(grid: OccupancyGrid, approaches, *, turn_radius_m: float, radius_m: float,
@@ -481,7 +497,7 @@ def plan_station(grid: OccupancyGrid, approaches, *, turn_radius_m: float, radiu
     taken = [(np.asarray(c, dtype=float), float(r), int(d)) for c, r, d in taken]
     radii = sorted({round(float(radius_m), 6)} | {round(min(radius_m, turn_radius_m * f), 6)
                                                   for f in TURN_RADIUS_STEPS}, reverse=True)
-    prepared = []
+    prepared, prefixes = [], []
     for ap in approaches:
         wps = np.asarray(ap.waypoints, dtype=float).reshape(-1, 2)
         if len(wps) < 2:
@@ -497,6 +513,11 @@ def plan_station(grid: OccupancyGrid, approaches, *, turn_radius_m: float, radiu
         circles = _Circles(grid, wps[-1], radii, reach_m, taken, separation_m, lead,
                            need_m=min(margins) + ENTRY_SWING_M)
         prepared.append((ap, wps, acc, dirs, circles, over))
+        # Every mission tried ends this approach differently after its last but one
+        # waypoint: the flight up to there is predicted once.
+        prefixes.append(None if len(wps) < 4 else fly_prefix(
+            wps, upto=len(wps) - 2, speed=ap.speed, bank_limit_deg=ap.bank_limit_deg, start_heading=ap.heading,
+            acceptance_m=acc, model=ap.model, start_turn_rate=ap.turn_rate))
 
     best = None
     aim_of = [p[1][-1] for p in prepared]
@@ -516,7 +537,8 @@ def plan_station(grid: OccupancyGrid, approaches, *, turn_radius_m: float, radiu
             mission, m_acc = np.vstack([wps[:-1], c[None, :]]), acc
         track = fly_l1(mission, speed=ap.speed, bank_limit_deg=ap.bank_limit_deg, start_heading=ap.heading,
                        acceptance_m=m_acc, model=ap.model, start_turn_rate=ap.turn_rate, loiter_radius_m=float(r),
-                       loiter_direction=int(d), loiter_time_s=ENTRY_S + CHECK_LAPS * 2 * math.pi * r / ap.speed)
+                       loiter_direction=int(d), loiter_time_s=ENTRY_S + CHECK_LAPS * 2 * math.pi * r / ap.speed,
+                       prefix=prefixes[ai])
         hits, near, reached, note, t_reach = _judge(grid, track, len(mission) - int(keep_aim), aim_of[ai], reach_m,
                                                     margin)
         result = (c.copy(), float(r), int(d), mission, m_acc, ai, track, note)
@@ -529,22 +551,23 @@ def plan_station(grid: OccupancyGrid, approaches, *, turn_radius_m: float, radiu
     # When the mission would reach the aim without the loiter: a loiter that gets there more
     # than ON_TIME_S later is kept only if none is on time.
     due = []
-    for ap, wps, acc, *_ in prepared:
+    for (ap, wps, acc, *_), prefix in zip(prepared, prefixes):
         if reach_m is None:
             due.append(math.inf)
             continue
         plain = fly_l1(wps, speed=ap.speed, bank_limit_deg=ap.bank_limit_deg, start_heading=ap.heading,
-                       acceptance_m=acc, model=ap.model, start_turn_rate=ap.turn_rate, goal_radius_m=reach_m)
+                       acceptance_m=acc, model=ap.model, start_turn_rate=ap.turn_rate, goal_radius_m=reach_m,
+                       prefix=prefix)
         gap = np.hypot(*(plain.xy - wps[-1]).T)
         due.append(float(np.argmax(gap <= reach_m)) * plain.dt_s if (gap <= reach_m).any() else math.inf)
     late, budget = [], MAX_TRIALS
     for mi, margin in enumerate(margins):
         for ai, (ap, wps, acc, dirs, circles, over) in enumerate(prepared):
             swing = margin + ENTRY_SWING_M
-            fit = np.flatnonzero(~circles.hits(swing).any(axis=1))
+            fit = np.flatnonzero(circles.clear(swing))
             tangent = beyond = np.zeros(0, dtype=int)
             if over is not None:
-                tangent = np.flatnonzero(~over.hits(swing).any(axis=1))
+                tangent = np.flatnonzero(over.clear(swing))
                 rel = circles.centres[fit] - wps[-1]
                 side = np.abs(np.remainder(np.arctan2(rel[:, 0], rel[:, 1]) - lead_of[ai] + math.pi, 2 * math.pi)
                               - math.pi)

@@ -1,7 +1,7 @@
 """Compile the grid and forward-search kernels ahead of the first plan (``python -m lab.warmup`` runs this).
 
 The kernels (:mod:`planner._grid_search`, :mod:`planner._forward_search`,
-:mod:`planner._flight_kernel`) are compiled by numba on first use and cached on
+:mod:`planner._flight_kernel`, :mod:`planner._track_check`) are compiled by numba on first use and cached on
 disk (``cache=True``: beside the module, or under ``NUMBA_CACHE_DIR``). A cold cache costs
 several seconds on the first plan, which an operator would see as aircraft circling while
 the ground station compiles. ``make install`` runs it once (through :mod:`lab.warmup`), so
@@ -22,10 +22,12 @@ import numpy as np
 from . import _flight_kernel as flight_kernels
 from . import _forward_search as forward_kernels
 from . import _grid_search as kernels
+from . import _track_check as track_kernels
 from .astar import astar
 from .danger import DangerMeter
 from .flyable import forward_path, proximity_map
 from .grid import OccupancyGrid
+from .loiter import Approach, plan_station
 from .mission import DangerZone, PlannerConfig
 from .stat import StatPlanner
 from .waypoints import segment_clear
@@ -37,7 +39,7 @@ def compiled_kernels() -> dict[str, int]:
     """For each public kernel (``module.name``): how many signatures this process holds
     compiled or loaded."""
     out = {}
-    for module in (kernels, forward_kernels, flight_kernels):
+    for module in (kernels, forward_kernels, flight_kernels, track_kernels):
         for name in dir(module):
             f = getattr(module, name)
             if hasattr(f, "signatures") and not name.startswith("_"):
@@ -61,6 +63,11 @@ def warm_up() -> float:
     # The paths fitted to the L1 flight model (its kernel and the clearance test).
     StatPlanner(grid, PlannerConfig(path_model="fitted")).plan(agents, targets, headings=np.zeros(2),
                                                                turn_radius_m=np.full(2, 15.0), speeds=np.full(2, 10.0))
+    # A loiter joined from outside (its predicted entries, the flight resumed from a shared
+    # first part, the circles' clearance checks).
+    wps = np.vstack([agents[0], geo.cell_to_world(np.array([[1, 5], [10, 5], [10, 12]])), targets[0]])
+    plan_station(grid, [Approach(wps, speed=10.0, bank_limit_deg=30.0, heading=0.0)], turn_radius_m=15.0,
+                 radius_m=20.0, reach_m=10.0)
     forward_path(grid, agents[0], 0.0, targets[0], turn_radius_m=15.0, goal_radius_m=10.0,
                  proximity=proximity_map(grid, 15.0), proximity_cost=0.5)
     astar(grid, (1, 1), (5, 14))

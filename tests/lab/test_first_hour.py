@@ -74,7 +74,8 @@ def test_kernels_are_compiled_ahead_so_the_first_plan_and_scan_load_machine_code
     grid = {f"planner._grid_search.{n}" for n in ("astar", "distance_field", "field_path", "prune_path", "segment_clear")}
     assert grid <= set(stats), stats
     assert "planner._forward_search.forward_search" in stats, stats
-    assert "planner._flight_kernel.fly" in stats, stats
+    assert "planner._flight_kernel.fly_from" in stats, stats
+    assert "planner._track_check.loiter_hits" in stats, stats
     assert any(n.startswith("tracker.gibbs.") for n in stats), stats
     assert all(hits >= 1 and misses == 0 for hits, misses in stats.values()), stats
 

@@ -223,6 +223,7 @@ def write_report(run: RunRecord, out_dir: Path, *, seeds_summary: dict | None = 
              f"| real-time factor (whole loop / brain only) | {_fmt(m['real_time_factor'])} / {_fmt(m['brain_real_time_factor'])} |",
              f"| agents lost (brain) / killed (truth) | {m['lost_agents']} / {m['killed_agents']} |",
              ""]
+    lines += _found_section(m.get("found_targets") or [])
     if seeds_summary:
         s = seeds_summary["summary"]
         lines += ["## Over seeds", "", f"{s['n_runs']} runs, completion rate {s['completion_rate']:.0%}.", "",
@@ -231,7 +232,8 @@ def write_report(run: RunRecord, out_dir: Path, *, seeds_summary: dict | None = 
                     "obstacle_entries_station", "min_separation_3d_m", "time_below_separation_s",
                     "target_switches_per_agent_min", "uploads_per_vehicle_min", "path_flown_m", "targets_ospa_m",
                     "targets_ospa2_m", "targets_card_error", "targets_identity_switches", "agents_ospa_m",
-                    "agents_card_error", "agents_identity_switches", "brain_s_per_scan", "real_time_factor"):
+                    "agents_card_error", "agents_identity_switches", "found_targets", "found_false_assigned",
+                    "brain_s_per_scan", "real_time_factor"):
             if key not in s:
                 continue
             v = s[key]
@@ -318,6 +320,7 @@ def write_live_report(run: RunRecord, out_dir: Path) -> Path:
     if truth is not None:
         lines += _tracking_rows(truth)
     lines.append("")
+    lines += _found_section(m.get("found_targets") or [])
     ground = m.get("ground_start") or {}
     if ground:
         lines += ["Aircraft started from the ground (wall seconds from being found):", "",
@@ -333,6 +336,27 @@ def write_live_report(run: RunRecord, out_dir: Path) -> Path:
     live = m if truth is None else {**m, **truth.metrics()}
     (out_dir / "metrics.json").write_text(json.dumps({"live": live}, indent=1))
     return report
+
+
+def _found_section(found: list[dict]) -> list[str]:
+    """Report lines for the targets found during the mission (not in the scenario): one
+    row each, with the true target it was when confirmed where the run knows the truth
+    (offline), and whether it was given an agent."""
+    if not found:
+        return []
+    truth = any("true_target" in f for f in found)
+    false_assigned = sum(1 for f in found if f.get("true_target", 0) < 0 and f["assigned"])
+    lines = ["## Targets found during the mission", "",
+             f"{len(found)} target{'s' * (len(found) != 1)} the scenario did not list "
+             f"{'were' if len(found) != 1 else 'was'} confirmed by the target tracker"
+             + (f"; {false_assigned} with no true target behind it got an agent." if truth else "."), "",
+             "| id | confirmed at | where (E, N m) | true target | given an agent |",
+             "|---|---|---|---|---|"]
+    for f in found:
+        true = "-" if "true_target" not in f else ("none (clutter)" if f["true_target"] < 0 else f["true_target"])
+        lines.append(f"| {f['id']} | {_fmt(f['t_confirmed_s'], ' s')} | {f['x']:.0f}, {f['y']:.0f} | {true} | "
+                     f"{'yes' if f['assigned'] else 'no'} |")
+    return lines + [""]
 
 
 def _tracking_rows(truth) -> list[str]:

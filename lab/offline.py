@@ -435,6 +435,9 @@ def summarise_runs(runs: list[dict]) -> dict:
                                                if "identity_switches" in r["agents"]]),
         "targets_identity_switches": summarise([r["targets"]["identity_switches"] for r in runs
                                                 if "identity_switches" in r["targets"]]),
+        # Older per-seed files (resumed runs) have no found targets: left out.
+        "found_targets": summarise([r["found_targets_count"] for r in runs if "found_targets_count" in r]),
+        "found_false_assigned": summarise([r["found_false_assigned"] for r in runs if "found_false_assigned" in r]),
         "brain_s_per_scan": summarise([r["brain_s_per_scan_median"] for r in runs]),
         "real_time_factor": summarise([r["real_time_factor"] for r in runs]),
     }

@@ -825,7 +825,18 @@ class _Station:
             "ground_start": self.ground.summary(),
             "assignment": self._assignment(),
             "captured": {str(a + 1): round(t, 2) for a, t in sorted(brain.captured.items())},
+            "found_targets": found_targets(brain),
         }
+
+
+def found_targets(brain) -> list[dict]:
+    """The targets the scenario did not list that ``brain`` confirmed: ``id``,
+    ``t_confirmed_s`` (feed time), the estimate ``x``, ``y`` (ENU m) then, and ``assigned``
+    (whether any plan gave it an agent)."""
+    assigned = {tid for rec in brain.replans for _, tid in rec.assignments}
+    return [{"id": int(tid), "t_confirmed_s": round(float(t), 3), "x": round(float(xy[0]), 1),
+             "y": round(float(xy[1]), 1), "assigned": int(tid) in assigned}
+            for tid, t, xy in brain.found_targets()]
 
 
 def _fields(e) -> dict:

@@ -126,3 +126,41 @@ def test_a_found_target_is_assigned_by_its_priority(write_scenario, seed, unknow
     assert tid == 2 and 10.0 < t_conf <= 20.0
     assert (tid in brain.assignment.values()) == served, brain.assignment
     assert set(brain.assignment) == {0, 1}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_found_target_that_vanishes_releases_its_agent_to_a_listed_one(write_scenario, seed):
+    """The found target of the test above (priority 3, so an agent is sent to it) is seen
+    from t = 10 to t = 24 only, as a clutter track would be: once the registry drops it,
+    the agent sent to it is planned onto a listed target, and the plan says why."""
+    agents = ((300.0, 300.0), (300.0, 900.0))
+    sc = scenario(write_scenario, agents=agents, targets=TARGETS, objective="weighted-time", unknown=3.0,
+                  births=True)
+    brain = Brain(sc, rng=np.random.default_rng(seed))
+    brain.start(0.0)
+    hidden = np.array([[1950.0, 1150.0]])
+
+    def targets_at(t):
+        return np.vstack([TARGETS, hidden]) if 10.0 <= t < 25.0 else np.array(TARGETS)
+
+    fly(brain, 24, agents, targets_at)
+    (tid, _, _), = brain.found_targets()
+    sent = [a for a, t in brain.assignment.items() if t == tid]
+    assert len(sent) == 1, brain.assignment                   # it was served while it was seen
+    orders = []
+    for k in range(25, 55):
+        t = float(k)
+        xy = np.asarray(agents, float) + [25.0 * t, 0.0]
+        for i, p in enumerate(xy):
+            brain.on_vehicle_state(VehicleState(i, t, float(p[0]), float(p[1]), EAST))
+        orders += brain.on_scan(ScanInput(t, k, np.vstack([xy, targets_at(t)])))
+    ids, _, _ = brain.live_targets()
+    assert tid not in ids                                     # the registry let it go
+    assert tid not in brain.assignment.values()
+    assert set(brain.assignment) == {0, 1} and set(brain.assignment.values()) <= {0, 1}
+    agent = sent[0]
+    moved = [o for o in orders if o.agent == agent and o.target_id in (0, 1)]
+    assert moved, "the agent sent to the vanished target was never sent a listed one"
+    why = [r for r in brain.replans if r.t >= 25.0 and f"target {tid} vanished" in r.reasons]
+    assert why, [r.reasons for r in brain.replans if r.t >= 25.0]
+    assert dict(why[0].assignments)[agent] in (0, 1)

@@ -41,7 +41,7 @@ import numpy as np
 
 from . import _forward_search as k
 from . import _track_check as checks
-from .flight_model import FlownTrack, L1Model, fly_l1, fly_prefix
+from .flight_model import FlightPrefix, FlownTrack, L1Model, fly_l1, fly_prefix
 from .grid import OccupancyGrid
 
 __all__ = ["Approach", "LOITER_MARGIN_M", "LoiterPlan", "circles_separated", "plan_loiter", "plan_station"]
@@ -497,95 +497,21 @@ def plan_station(grid: OccupancyGrid, approaches, *, turn_radius_m: float, radiu
     taken = [(np.asarray(c, dtype=float), float(r), int(d)) for c, r, d in taken]
     radii = sorted({round(float(radius_m), 6)} | {round(min(radius_m, turn_radius_m * f), 6)
                                                   for f in TURN_RADIUS_STEPS}, reverse=True)
-    prepared, prefixes = [], []
-    for ap in approaches:
-        wps = np.asarray(ap.waypoints, dtype=float).reshape(-1, 2)
-        if len(wps) < 2:
-            raise ValueError("an approach needs at least two waypoints")
-        leg = wps[-1] - wps[-2]
-        lead = math.atan2(leg[0], leg[1]) if np.hypot(*leg) > 1e-6 else float(ap.heading)
-        acc = None if ap.acceptance_m is None else np.asarray(ap.acceptance_m, dtype=float).reshape(len(wps))
-        # The way the aircraft turns now first: reversing a turn in a street swings wide.
-        dirs = tuple(sorted({int(d) for d in directions}, key=lambda d: d != (-1 if ap.turn_rate < -0.02 else 1)))
-        if not dirs or any(d not in (1, -1) for d in dirs):
-            raise ValueError("directions must be +1 and/or -1")
-        over = _over_circles(grid, wps[-1], lead, radii, dirs, taken, separation_m) if reach_m is not None else None
-        circles = _Circles(grid, wps[-1], radii, reach_m, taken, separation_m, lead,
-                           need_m=min(margins) + ENTRY_SWING_M)
-        prepared.append((ap, wps, acc, dirs, circles, over))
-        # Every mission tried ends this approach differently after its last but one
-        # waypoint: the flight up to there is predicted once.
-        prefixes.append(None if len(wps) < 4 else fly_prefix(
-            wps, upto=len(wps) - 2, speed=ap.speed, bank_limit_deg=ap.bank_limit_deg, start_heading=ap.heading,
-            acceptance_m=acc, model=ap.model, start_turn_rate=ap.turn_rate))
-
-    best = None
-    aim_of = [p[1][-1] for p in prepared]
-    lead_of = []
-    for p_ in prepared:
-        leg = p_[1][-1] - p_[1][-2]
-        lead_of.append(math.atan2(leg[0], leg[1]) if np.hypot(*leg) > 1e-6 else float(p_[0].heading))
-
-    def trial(ai, c, r, d, margin, keep_aim):
-        nonlocal best
-        ap, wps, acc, *_ = prepared[ai]
-        if keep_aim:
-            mission = np.vstack([wps, c[None, :]])
-            base = np.zeros(len(wps)) if acc is None else acc
-            m_acc = np.concatenate([base[:-1], [float(max(1, round(OVER_LEAD_S * ap.speed))), 0.0]])
-        else:
-            mission, m_acc = np.vstack([wps[:-1], c[None, :]]), acc
-        track = fly_l1(mission, speed=ap.speed, bank_limit_deg=ap.bank_limit_deg, start_heading=ap.heading,
-                       acceptance_m=m_acc, model=ap.model, start_turn_rate=ap.turn_rate, loiter_radius_m=float(r),
-                       loiter_direction=int(d), loiter_time_s=ENTRY_S + CHECK_LAPS * 2 * math.pi * r / ap.speed,
-                       prefix=prefixes[ai])
-        hits, near, reached, note, t_reach = _judge(grid, track, len(mission) - int(keep_aim), aim_of[ai], reach_m,
-                                                    margin)
-        result = (c.copy(), float(r), int(d), mission, m_acc, ai, track, note)
-        # Where every circle enters cells, the soonest over the aim (in 2 s steps), then the fewest.
-        key = (hits == 0, reached, near == 0, -math.floor(t_reach / 2.0) if reached else 0, -hits, -near)
-        if best is None or key > best[0]:
-            best = (key, result)
-        return (not note), t_reach, result
-
+    prepared = [_prepare(grid, ap, radii=radii, reach_m=reach_m, taken=taken, separation_m=separation_m,
+                         need_m=min(margins) + ENTRY_SWING_M, directions=directions) for ap in approaches]
+    trials = _Trials(grid, prepared, reach_m)
     # When the mission would reach the aim without the loiter: a loiter that gets there more
     # than ON_TIME_S later is kept only if none is on time.
-    due = []
-    for (ap, wps, acc, *_), prefix in zip(prepared, prefixes):
-        if reach_m is None:
-            due.append(math.inf)
-            continue
-        plain = fly_l1(wps, speed=ap.speed, bank_limit_deg=ap.bank_limit_deg, start_heading=ap.heading,
-                       acceptance_m=acc, model=ap.model, start_turn_rate=ap.turn_rate, goal_radius_m=reach_m,
-                       prefix=prefix)
-        gap = np.hypot(*(plain.xy - wps[-1]).T)
-        due.append(float(np.argmax(gap <= reach_m)) * plain.dt_s if (gap <= reach_m).any() else math.inf)
+    due = [_due_s(p, reach_m) for p in prepared]
     late, budget = [], MAX_TRIALS
     for mi, margin in enumerate(margins):
-        for ai, (ap, wps, acc, dirs, circles, over) in enumerate(prepared):
-            swing = margin + ENTRY_SWING_M
-            fit = np.flatnonzero(circles.clear(swing))
-            tangent = beyond = np.zeros(0, dtype=int)
-            if over is not None:
-                tangent = np.flatnonzero(over.clear(swing))
-                rel = circles.centres[fit] - wps[-1]
-                side = np.abs(np.remainder(np.arctan2(rel[:, 0], rel[:, 1]) - lead_of[ai] + math.pi, 2 * math.pi)
-                              - math.pi)
-                beyond = fit[(np.hypot(rel[:, 0], rel[:, 1]) >= circles.radii[fit] + BEYOND_M) & (side >= BEYOND_SIDE)]
-            seq = []
-            for d in dirs:                     # the way the aircraft turns now first, every kind
-                # Over the aim and on along the circle tangent to the last leg there; then over the
-                # aim and onto a circle beyond it, off to the side, joined from outside (a street's
-                # turn into the loiter is then the path's, not the capture's); then joined.
-                seq += [(over.centres[j], over.radii[j], d, True) for j in tangent if over.dirs[j] == d][:PER_KIND]
-                seq += [(circles.centres[j], circles.radii[j], d, True) for j in beyond[:PER_KIND]]
-                seq += [(circles.centres[j], circles.radii[j], d, False) for j in fit[:2 * PER_KIND]]
+        for ai, p in enumerate(prepared):
             clear_here = 0
-            for c, r, d, keep in seq:
+            for c, r, d, keep in _candidates(p, margin):
                 if budget <= 0 or clear_here >= MAX_CLEAR:
                     break
                 budget -= 1
-                ok, t_reach, result = trial(ai, c, r, d, margin, keep)
+                ok, t_reach, result = trials.fly(ai, c, r, d, margin, keep)
                 if not ok:
                     continue
                 if t_reach <= due[ai] + ON_TIME_S:
@@ -596,24 +522,134 @@ def plan_station(grid: OccupancyGrid, approaches, *, turn_radius_m: float, radiu
         # Clear but later than the mission alone: the soonest (in ON_TIME_S steps), the wider
         # margin, the preferred.
         return _station_plan(grid, *min(late, key=lambda e: e[:3])[3], separated=True)
-    if best is None or not best[0][0]:
+    if trials.best is None or not trials.best[0][0]:
         # No circle fits anywhere: the few over the fewest blocked cells, reported.
-        for ai, (ap, wps, acc, dirs, circles, over) in enumerate(prepared):
-            for cs, keep in ((over, True), (circles, False)):
+        for ai, p in enumerate(prepared):
+            for cs, keep in ((p.over, True), (p.circles, False)):
                 if cs is None:
                     continue
                 frac = cs.hits(0.0).mean(axis=1)
                 for j in np.argsort(frac, kind="stable")[:MAX_FALLBACK]:
-                    d = int(cs.dirs[j]) if keep else dirs[0]
-                    trial(ai, cs.centres[j], cs.radii[j], d, margins[-1], keep)
-    if best is None:
+                    d = int(cs.dirs[j]) if keep else p.dirs[0]
+                    trials.fly(ai, cs.centres[j], cs.radii[j], d, margins[-1], keep)
+    if trials.best is None:
         # Every circle is too close to another aircraft's: the centred one, reported as such.
         ai = len(prepared) - 1
-        c, r, d = aim_of[ai].copy(), float(radius_m), prepared[ai][3][0]
-        trial(ai, c, r, d, margins[-1], False)
+        c, r, d = prepared[ai].wps[-1].copy(), float(radius_m), prepared[ai].dirs[0]
+        trials.fly(ai, c, r, d, margins[-1], False)
         sep = all(circles_separated(c, r, d, tc, tr, td, separation_m) for tc, tr, td in taken)
-        return _station_plan(grid, *best[1], separated=sep)
-    return _station_plan(grid, *best[1], separated=True)
+        return _station_plan(grid, *trials.best[1], separated=sep)
+    return _station_plan(grid, *trials.best[1], separated=True)
+
+
+@dataclass(frozen=True, eq=False)
+class _Prepared:
+    """One approach of :func:`plan_station`, ready for its trials: its waypoints (W, 2) and
+    acceptance distances (W,) or None, the directions to try (the aircraft's turn first),
+    the bearing ``lead`` of its last leg, the candidate circles (joined, and over the aim:
+    None on station), and the flight of its shared first legs (None when it has fewer
+    than four waypoints)."""
+
+    ap: Approach
+    wps: np.ndarray
+    acc: np.ndarray | None
+    dirs: tuple
+    lead: float
+    circles: "_Circles"
+    over: "_Circles | None"
+    prefix: FlightPrefix | None
+
+
+def _prepare(grid, ap: Approach, *, radii, reach_m, taken, separation_m, need_m, directions) -> _Prepared:
+    wps = np.asarray(ap.waypoints, dtype=float).reshape(-1, 2)
+    if len(wps) < 2:
+        raise ValueError("an approach needs at least two waypoints")
+    leg = wps[-1] - wps[-2]
+    lead = math.atan2(leg[0], leg[1]) if np.hypot(*leg) > 1e-6 else float(ap.heading)
+    acc = None if ap.acceptance_m is None else np.asarray(ap.acceptance_m, dtype=float).reshape(len(wps))
+    # The way the aircraft turns now first: reversing a turn in a street swings wide.
+    dirs = tuple(sorted({int(d) for d in directions}, key=lambda d: d != (-1 if ap.turn_rate < -0.02 else 1)))
+    if not dirs or any(d not in (1, -1) for d in dirs):
+        raise ValueError("directions must be +1 and/or -1")
+    over = _over_circles(grid, wps[-1], lead, radii, dirs, taken, separation_m) if reach_m is not None else None
+    circles = _Circles(grid, wps[-1], radii, reach_m, taken, separation_m, lead, need_m=need_m)
+    # Every mission tried ends this approach differently after its last but one waypoint:
+    # the flight up to there is predicted once.
+    prefix = None if len(wps) < 4 else fly_prefix(
+        wps, upto=len(wps) - 2, speed=ap.speed, bank_limit_deg=ap.bank_limit_deg, start_heading=ap.heading,
+        acceptance_m=acc, model=ap.model, start_turn_rate=ap.turn_rate)
+    return _Prepared(ap, wps, acc, dirs, lead, circles, over, prefix)
+
+
+def _due_s(p: _Prepared, reach_m) -> float:
+    """When (s) the approach's mission alone comes within ``reach_m`` of its aim (inf: never,
+    or on station)."""
+    if reach_m is None:
+        return math.inf
+    ap = p.ap
+    plain = fly_l1(p.wps, speed=ap.speed, bank_limit_deg=ap.bank_limit_deg, start_heading=ap.heading,
+                   acceptance_m=p.acc, model=ap.model, start_turn_rate=ap.turn_rate, goal_radius_m=reach_m,
+                   prefix=p.prefix)
+    gap = np.hypot(*(plain.xy - p.wps[-1]).T)
+    return float(np.argmax(gap <= reach_m)) * plain.dt_s if (gap <= reach_m).any() else math.inf
+
+
+def _candidates(p: _Prepared, margin: float) -> list:
+    """``(centre, radius, direction, keep_aim)`` to try at ``margin``, in order: for each
+    direction (the aircraft's turn first), over the aim and on along the circle tangent to
+    the last leg there; then over the aim and onto a circle beyond it, off to the side,
+    joined from outside (a street's turn into the loiter is then the path's, not the
+    capture's); then joined."""
+    swing = margin + ENTRY_SWING_M
+    circles, over = p.circles, p.over
+    fit = np.flatnonzero(circles.clear(swing))
+    tangent = beyond = np.zeros(0, dtype=int)
+    if over is not None:
+        tangent = np.flatnonzero(over.clear(swing))
+        rel = circles.centres[fit] - p.wps[-1]
+        side = np.abs(np.remainder(np.arctan2(rel[:, 0], rel[:, 1]) - p.lead + math.pi, 2 * math.pi) - math.pi)
+        beyond = fit[(np.hypot(rel[:, 0], rel[:, 1]) >= circles.radii[fit] + BEYOND_M) & (side >= BEYOND_SIDE)]
+    seq = []
+    for d in p.dirs:
+        seq += [(over.centres[j], over.radii[j], d, True) for j in tangent if over.dirs[j] == d][:PER_KIND]
+        seq += [(circles.centres[j], circles.radii[j], d, True) for j in beyond[:PER_KIND]]
+        seq += [(circles.centres[j], circles.radii[j], d, False) for j in fit[:2 * PER_KIND]]
+    return seq
+
+
+class _Trials:
+    """The predicted flights of candidate loiters of :func:`plan_station`, judged, and the
+    best so far (``best``: ``(key, result)``; apart from ``taken``, no entry, reaching the
+    aim, no sample within the margin, the soonest there in 2 s steps, then the fewest
+    samples in cells and near them)."""
+
+    def __init__(self, grid: OccupancyGrid, prepared: list[_Prepared], reach_m) -> None:
+        self.grid, self.prepared, self.reach_m = grid, prepared, reach_m
+        self.best = None
+
+    def fly(self, ai: int, c, r, d, margin: float, keep_aim: bool):
+        """``(clear, t_reach (s), result)`` of the loiter ``(c, r, d)`` ending approach ``ai``:
+        with the aim kept as a waypoint before it, or with its centre in the aim's place."""
+        p = self.prepared[ai]
+        ap, wps, acc = p.ap, p.wps, p.acc
+        if keep_aim:
+            mission = np.vstack([wps, c[None, :]])
+            base = np.zeros(len(wps)) if acc is None else acc
+            m_acc = np.concatenate([base[:-1], [float(max(1, round(OVER_LEAD_S * ap.speed))), 0.0]])
+        else:
+            mission, m_acc = np.vstack([wps[:-1], c[None, :]]), acc
+        track = fly_l1(mission, speed=ap.speed, bank_limit_deg=ap.bank_limit_deg, start_heading=ap.heading,
+                       acceptance_m=m_acc, model=ap.model, start_turn_rate=ap.turn_rate, loiter_radius_m=float(r),
+                       loiter_direction=int(d), loiter_time_s=ENTRY_S + CHECK_LAPS * 2 * math.pi * r / ap.speed,
+                       prefix=p.prefix)
+        hits, near, reached, note, t_reach = _judge(self.grid, track, len(mission) - int(keep_aim), wps[-1],
+                                                    self.reach_m, margin)
+        result = (c.copy(), float(r), int(d), mission, m_acc, ai, track, note)
+        # Where every circle enters cells, the soonest over the aim (in 2 s steps), then the fewest.
+        key = (hits == 0, reached, near == 0, -math.floor(t_reach / 2.0) if reached else 0, -hits, -near)
+        if self.best is None or key > self.best[0]:
+            self.best = (key, result)
+        return (not note), t_reach, result
 
 
 def _over_circles(grid, aim, lead, radii, dirs, taken, separation_m) -> "_Circles":

@@ -24,7 +24,7 @@ from scipy.stats import chi2
 
 from .estimate import TrackEstimate
 
-__all__ = ["unexplained_mask", "unexplained_by_estimates"]
+__all__ = ["unexplained_mask", "unexplained_by_estimates", "predicted_positions", "joint_claims"]
 
 
 def unexplained_mask(
@@ -122,3 +122,114 @@ def unexplained_by_estimates(
     return unexplained_mask(
         detections, pos, sigma_meas_m=sigma_meas_m, covariances=cov, gate_probability=gate_probability, one_to_one=one_to_one
     )
+
+
+def predicted_positions(
+    estimates: Sequence[TrackEstimate], dt: float, *, sigma_accel: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and position covariances of track estimates predicted ``dt`` ahead.
+
+    The nearly-constant-velocity prediction of the first four state entries
+    ``[x, vx, y, vy]`` (whatever the filter's own model), for gating only.
+
+    Parameters
+    ----------
+    estimates : sequence of TrackEstimate
+        Of ``K`` tracks.
+    dt : float
+        Seconds, >= 0.
+    sigma_accel : float
+        White acceleration standard deviation, m/s^2 per axis, > 0.
+
+    Returns
+    -------
+    positions : ndarray, shape (K, 2)
+        ENU metres.
+    covariances : ndarray, shape (K, 2, 2)
+        m^2.
+    """
+    if not (np.isfinite(dt) and dt >= 0):
+        raise ValueError("dt must be finite and >= 0")
+    if not (np.isfinite(sigma_accel) and sigma_accel > 0):
+        raise ValueError("sigma_accel must be finite and > 0")
+    if len(estimates) == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2, 2))
+    f = np.array([[1.0, dt, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, dt], [0, 0, 0, 1.0]])
+    q1 = sigma_accel**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
+    q = np.zeros((4, 4))
+    q[np.ix_([0, 1], [0, 1])] = q1
+    q[np.ix_([2, 3], [2, 3])] = q1
+    means = np.stack([e.mean[:4] for e in estimates])
+    covs = np.stack([e.cov[:4, :4] for e in estimates])
+    m = means @ f.T
+    p = f @ covs @ f.T + q
+    return m[:, [0, 2]], p[:, [0, 2]][:, :, [0, 2]]
+
+
+def joint_claims(
+    detections: np.ndarray,
+    groups: Sequence[tuple[np.ndarray, np.ndarray, float]],
+    *,
+    gate_probability: float = 0.99,
+) -> np.ndarray:
+    """Which group of tracks claims each detection: one global nearest-neighbour assignment.
+
+    The tracks of several filters (e.g. the agents' and the targets') compete for the
+    detections of one scan. Every track takes at most one detection and every detection
+    goes to at most one track, so that the total cost is least, the cost of a pair being
+    the Gaussian negative log-likelihood ``d^2 + log det S`` (``d^2`` the squared
+    Mahalanobis distance, ``S = P + sigma^2 I``) and that of a track left without a
+    detection the gate's ``chi2_2(gate_probability) + log det S``; a pair outside the
+    gate is never made. A detection near an agent circling its target then goes to
+    whichever of the two tracks explains it better jointly, not to the first filter that
+    asks.
+
+    Parameters
+    ----------
+    detections : ndarray, shape (N, 2)
+        ENU metres.
+    groups : sequence of (positions (K_g, 2), covariances (K_g, 2, 2), sigma_meas_m)
+        Per group (filter), its tracks' predicted positions (m), their covariances (m^2)
+        and the filter's measurement noise standard deviation (m, > 0).
+    gate_probability : float
+        Gate mass in (0, 1).
+
+    Returns
+    -------
+    ndarray of int, shape (N,)
+        The index of the group whose track takes each detection, -1 for none.
+    """
+    if not 0.0 < gate_probability < 1.0:
+        raise ValueError("gate_probability must be in (0, 1)")
+    z = np.asarray(detections, dtype=float).reshape(-1, 2)
+    owner = np.full(z.shape[0], -1, dtype=np.int64)
+    pos, cov, grp = [], [], []
+    for g, (p, c, sigma) in enumerate(groups):
+        if not (np.isfinite(sigma) and sigma > 0):
+            raise ValueError("sigma_meas_m must be finite and > 0")
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        c = np.asarray(c, dtype=float).reshape(-1, 2, 2)
+        if c.shape[0] != p.shape[0]:
+            raise ValueError("each group needs one covariance per position")
+        pos.append(p)
+        cov.append(c + np.eye(2) * sigma**2)
+        grp.append(np.full(p.shape[0], g, dtype=np.int64))
+    if z.shape[0] == 0 or not pos or sum(p.shape[0] for p in pos) == 0:
+        return owner
+    p, s, g = np.concatenate(pos), np.concatenate(cov), np.concatenate(grp)
+    chol = np.linalg.cholesky(s)
+    nu = z[None, :, :] - p[:, None, :]  # (K, N, 2)
+    white = np.linalg.solve(chol[:, None, :, :], nu[..., None])[..., 0]
+    d2 = np.sum(white**2, axis=-1)  # (K, N)
+    logdet = 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)  # (K,)
+    gate = chi2.ppf(gate_probability, 2)
+    k = p.shape[0]
+    miss = gate + logdet
+    big = float(np.max(miss) + gate) * 10.0 + 1e6
+    cost = np.full((k, z.shape[0] + k), big)
+    cost[:, : z.shape[0]] = np.where(d2 < gate, d2 + logdet[:, None], big)
+    cost[np.arange(k), z.shape[0] + np.arange(k)] = miss
+    rows, cols = linear_sum_assignment(cost)
+    taken = (cols < z.shape[0]) & (cost[rows, cols] < big)
+    owner[cols[taken]] = g[rows[taken]]
+    return owner

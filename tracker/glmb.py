@@ -277,7 +277,8 @@ class GLMBFilter:
         return self._gates[ndim]
 
     def step(self, t: float, detections: np.ndarray, *,
-             measurement: MeasurementModel | None = None) -> list[TrackEstimate]:
+             measurement: MeasurementModel | None = None, max_tracks: int | None = None,
+             births: BirthTerms | None = None) -> list[TrackEstimate]:
         """Process one scan: joint prediction to ``t`` and update with ``detections``.
 
         Parameters
@@ -290,6 +291,17 @@ class GLMBFilter:
         measurement : MeasurementModel, optional
             This scan's model (e.g. a radar's range-bearing model about its position);
             defaults to the filter's ``measurement``.
+        max_tracks : int, optional
+            A known bound on the number of objects (e.g. the agents the ground station
+            flies): hypotheses with more tracks are dropped after the update, the
+            cardinality prior truncated at ``max_tracks`` (kept all if every hypothesis has
+            more). None (default): no bound.
+        births : BirthTerms, optional
+            Further birth terms for this scan only, at the time of the previous scan (they
+            are predicted over the scan interval, as measurement-driven births are), after
+            the configured and adaptive ones; ``[x, vx, y, vy]`` terms are extended to the
+            model's state as configured births are. E.g. the ground station's re-acquisition
+            of an agent whose track was lost.
 
         Returns
         -------
@@ -305,13 +317,26 @@ class GLMBFilter:
         if self._time is not None and t < self._time:
             raise ValueError(f"scan time {t} is earlier than the previous scan's {self._time}")
         model = self.measurement if measurement is None else measurement
+        if max_tracks is not None and (isinstance(max_tracks, bool) or int(max_tracks) != max_tracks or max_tracks < 0):
+            raise ValueError(f"max_tracks must be an integer >= 0 or None, got {max_tracks!r}")
         z = _validate_detections(detections, model.ndim_meas)
         dt = 0.0 if self._time is None else t - self._time
         cfg = self.config
         n_meas = z.shape[0]
 
         # 1. Prediction of the components and this scan's birth terms.
-        rows_state, birth_r, n_surv = self._predict_rows(dt)
+        if births is not None and not isinstance(births, BirthTerms):
+            raise TypeError("births must be BirthTerms")
+        if births is not None and len(births):
+            pending = self._pending          # this scan's only: the adaptive ones stay as they are
+            extra = births.extended(self.motion.ndim_state, self._extra_std)
+            self._pending = BirthTerms.concatenate(pending, extra) if len(pending) else extra
+            try:
+                rows_state, birth_r, n_surv = self._predict_rows(dt)
+            finally:
+                self._pending = pending
+        else:
+            rows_state, birth_r, n_surv = self._predict_rows(dt)
         n_birth = birth_r.shape[0]
         birth_labels = np.stack([np.full(n_birth, self._scan), np.arange(n_birth)], axis=1).astype(np.int64)
         rows_labels = np.concatenate([self._labels, birth_labels])
@@ -356,6 +381,9 @@ class GLMBFilter:
             self._reset_empty(t)
             return []
 
+        if max_tracks is not None:
+            log_w, groups = _truncate_cardinality(log_w, groups, int(max_tracks))
+
         # 4. Pruning and capping.
         log_w, groups = _prune(log_w, groups, threshold=cfg.hypothesis_threshold, cap=cfg.max_hypotheses)
 
@@ -387,6 +415,146 @@ class GLMBFilter:
         self._estimates = extract_estimates(w, self._hyp_ptr, self._hyp_idx, self._means, self._covs, self._labels,
                                             model_probabilities=self._probs)
         return list(self._estimates)
+
+    def condition(self, fixes: dict[tuple[int, int], np.ndarray], *, sigma_m: float) -> list[TrackEstimate]:
+        """Update given tracks with direct position measurements, after a scan.
+
+        Extra information on the tracks of the last scan: e.g. an agent's own telemetry
+        position, matched to the agent's track. Every component of a listed label, in
+        every hypothesis, takes the Kalman (or per-mode IMM) update with its position
+        ``z`` and noise ``sigma_m^2 I``; every hypothesis's weight is multiplied by the
+        likelihoods of its components of the listed labels, and, for a listed label it
+        does not hold, by the likelihood at the edge of the gate
+        (``chi2_2(gate_probability)``), so hypotheses in which the track took another
+        object's detections lose weight against those in which it follows ``z``.
+
+        Parameters
+        ----------
+        fixes : dict of (int, int) -> array_like of shape (2,)
+            Label to position (ENU m) at the last scan's time; labels the filter does not
+            hold are ignored.
+        sigma_m : float
+            Noise standard deviation of the positions, m per axis, > 0.
+
+        Returns
+        -------
+        list of TrackEstimate
+            The estimates after the update, sorted by label (also :attr:`estimates`).
+        """
+        if not (isinstance(sigma_m, (int, float)) and math.isfinite(sigma_m) and sigma_m > 0):
+            raise ValueError(f"sigma_m must be finite and > 0, got {sigma_m!r}")
+        keys = [(int(k[0]), int(k[1])) for k in fixes]
+        if not keys or self._means.shape[0] == 0:
+            return list(self._estimates)
+        z = np.array([np.asarray(fixes[k], dtype=float).reshape(2) for k in fixes])
+        if not np.all(np.isfinite(z)):
+            raise ValueError("fix positions must be finite")
+        index = {k: i for i, k in enumerate(keys)}
+        comp_fix = np.array([index.get((int(a), int(b)), -1) for a, b in self._labels], dtype=np.int64)
+        rows = np.flatnonzero(comp_fix >= 0)
+        if rows.shape[0] == 0:
+            return list(self._estimates)
+        meas = comp_fix[rows]
+        local = np.arange(rows.shape[0])
+        model = PositionMeasurement(float(sigma_m))
+        if self._jmm is None:
+            innov = kalman.innovate(model, self._means[rows], self._covs[rows])
+            _, loglik = kalman.pair_statistics(model, innov, z)
+            self._means[rows] = kalman.updated_means(model, self._means[rows], innov, z, local, meas)
+            self._covs[rows] = innov.cov_post
+            log_norm = innov.log_norm
+        else:
+            mi = imm.mixture_innovate(model, self._mix_means[rows], self._mix_covs[rows], self._probs[rows])
+            _, loglik, mode_ll = imm.mixture_pair_statistics(model, mi, z)
+            post = imm.mixture_posteriors(model, self._mix_means[rows], mi, mode_ll, z, local, meas)
+            self._mix_means[rows], self._mix_covs[rows], self._probs[rows] = post
+            self._means[rows], self._covs[rows] = imm.combine(*post)
+            log_norm = np.min(mi.innovation.log_norm.reshape(rows.shape[0], -1), axis=1)
+        comp_ll = np.zeros(self._means.shape[0])
+        comp_ll[rows] = loglik[local, meas]
+        floor = np.full(len(keys), np.inf)
+        np.minimum.at(floor, meas, log_norm - 0.5 * self._gate(2))
+        floor[~np.isfinite(floor)] = 0.0       # a label no component holds: no information
+        counts = np.diff(self._hyp_ptr)
+        hyp_of_entry = np.repeat(np.arange(counts.shape[0]), counts)
+        present = np.zeros((counts.shape[0], len(keys)), dtype=bool)
+        entry_fix = comp_fix[self._hyp_idx]
+        held = entry_fix >= 0
+        present[hyp_of_entry[held], entry_fix[held]] = True
+        self._reweight(comp_ll, present, floor)
+        return list(self._estimates)
+
+    def constrain_speed(self, speed_mps: float, *, sigma_mps: float, min_speed_mps: float) -> list[TrackEstimate]:
+        """Tell every track, after a scan, that its object flies at a known speed.
+
+        For objects of known constant speed (fixed-wing aircraft at cruise, no wind): each
+        component's density ``p(x)`` becomes ``p(x) g(x)`` normalised, with
+        ``g(x) = exp(-(|v| - speed)^2 / (2 sigma^2))``, by the extended Kalman update of
+        the pseudo-measurement ``|v| = speed`` (``|v| = sqrt(vx^2 + vy^2)`` linearised at the
+        component's mean; ``S = H P H^T + sigma^2``). Each hypothesis's weight is multiplied,
+        per component, by ``exp(-(|v_mean| - speed)^2 / (2 S))``: the likelihood of the
+        component's speed relative to that of a component at exactly ``speed``, so a
+        hypothesis in which an aircraft's track slowed down to follow a slow object's
+        detections loses weight against one in which it keeps flying. A component slower
+        than ``min_speed_mps`` (a newborn track, whose heading is unknown) is left as it is.
+
+        Parameters
+        ----------
+        speed_mps : float
+            The objects' speed, m/s, > 0.
+        sigma_mps : float
+            Its spread (wind, speed changes), m/s, > 0.
+        min_speed_mps : float
+            Components with a slower mean velocity are not constrained, m/s, >= 0.
+
+        Returns
+        -------
+        list of TrackEstimate
+            The estimates after the update, sorted by label (also :attr:`estimates`).
+        """
+        for name, value in (("speed_mps", speed_mps), ("sigma_mps", sigma_mps)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        if not (isinstance(min_speed_mps, (int, float)) and math.isfinite(min_speed_mps) and min_speed_mps >= 0):
+            raise ValueError(f"min_speed_mps must be finite and >= 0, got {min_speed_mps!r}")
+        if self._means.shape[0] == 0:
+            return list(self._estimates)
+        if self._jmm is None:
+            self._means, self._covs, comp_log = _speed_update(self._means, self._covs, float(speed_mps),
+                                                             float(sigma_mps), float(min_speed_mps))
+        else:
+            c, m, n = self._mix_means.shape
+            mm, mc, mode_log = _speed_update(self._mix_means.reshape(c * m, n), self._mix_covs.reshape(c * m, n, n),
+                                             float(speed_mps), float(sigma_mps), float(min_speed_mps))
+            with np.errstate(divide="ignore"):
+                log_p = np.log(self._probs) + mode_log.reshape(c, m)
+            comp_log = logsumexp(log_p, axis=1)
+            self._mix_means, self._mix_covs = mm.reshape(c, m, n), mc.reshape(c, m, n, n)
+            self._probs = np.exp(log_p - comp_log[:, None])
+            self._means, self._covs = imm.combine(self._mix_means, self._mix_covs, self._probs)
+        self._reweight(comp_log, np.zeros((self.num_hypotheses, 0), dtype=bool), np.zeros(0))
+        return list(self._estimates)
+
+    def _reweight(self, comp_log: np.ndarray, present: np.ndarray, absent_log: np.ndarray) -> None:
+        """Multiply every hypothesis's weight by its components' factors ``comp_log`` (C,),
+        and by ``absent_log[f]`` for each ``f`` where ``present[h, f]`` is False; sort the
+        hypotheses heaviest first again and refresh the estimates."""
+        counts = np.diff(self._hyp_ptr)
+        n_hyp = counts.shape[0]
+        hyp_of_entry = np.repeat(np.arange(n_hyp), counts)
+        log_w = self._log_w + np.bincount(hyp_of_entry, weights=comp_log[self._hyp_idx], minlength=n_hyp)
+        if absent_log.shape[0]:
+            log_w = log_w + (~present).astype(float) @ absent_log
+        order = np.argsort(-log_w, kind="stable")
+        sizes = counts[order]
+        new_ptr = np.zeros(n_hyp + 1, dtype=np.int64)
+        np.cumsum(sizes, out=new_ptr[1:])
+        entries = np.arange(new_ptr[-1]) - np.repeat(new_ptr[:-1], sizes) + np.repeat(self._hyp_ptr[order], sizes)
+        self._hyp_idx = self._hyp_idx[entries]
+        self._hyp_ptr = new_ptr
+        self._log_w = log_w[order] - logsumexp(log_w)
+        self._estimates = extract_estimates(np.exp(self._log_w), self._hyp_ptr, self._hyp_idx, self._means, self._covs,
+                                            self._labels, model_probabilities=self._probs)
 
     def _predict_rows(self, dt: float):
         """Stage 1 of :meth:`step`: the surviving components predicted over ``dt`` and this
@@ -469,6 +637,45 @@ class GLMBFilter:
 
 
 # -- stages of GLMBFilter.step ------------------------------------------------------------
+def _speed_update(means, covs, speed: float, sigma: float, min_speed: float):
+    """The pseudo-measurement ``|v| = speed`` (noise ``sigma``) on ``C`` Gaussians over
+    ``[x, vx, y, vy, ...]``: ``(means (C, n), covs (C, n, n), log factors (C,))``, the
+    factor ``-(|v_mean| - speed)^2 / (2 S)`` (0 for components slower than ``min_speed``)."""
+    means = np.array(means, dtype=float)
+    covs = np.array(covs, dtype=float)
+    c, n = means.shape
+    vel = means[:, [1, 3]]
+    r = np.hypot(vel[:, 0], vel[:, 1])
+    on = r >= max(min_speed, 1e-6)
+    log_f = np.zeros(c)
+    if not np.any(on):
+        return means, covs, log_f
+    h = np.zeros((int(np.sum(on)), n))
+    h[:, 1] = vel[on, 0] / r[on]
+    h[:, 3] = vel[on, 1] / r[on]
+    p = covs[on]
+    ph = np.einsum("cij,cj->ci", p, h)                       # P H^T, (C', n)
+    s = np.einsum("ci,ci->c", h, ph) + sigma**2              # (C',)
+    k = ph / s[:, None]
+    resid = speed - r[on]
+    means[on] = means[on] + k * resid[:, None]
+    i_kh = np.eye(n)[None] - k[:, :, None] * h[:, None, :]
+    post = i_kh @ p @ np.swapaxes(i_kh, -1, -2) + sigma**2 * k[:, :, None] * k[:, None, :]
+    covs[on] = 0.5 * (post + np.swapaxes(post, -1, -2))
+    log_f[on] = -0.5 * resid**2 / s
+    return means, covs, log_f
+
+
+def _truncate_cardinality(log_w, groups, max_tracks: int) -> tuple[np.ndarray, np.ndarray]:
+    """The hypotheses holding at most ``max_tracks`` components, renormalised; all of
+    them if none does. Returns ``(log_w, groups)``."""
+    keep = np.sum(groups != _SENTINEL, axis=1) <= max_tracks
+    if np.all(keep) or not np.any(keep):
+        return log_w, groups
+    log_w = log_w[keep]
+    return log_w - logsumexp(log_w), groups[keep]
+
+
 def _chain_rows(hyp_ptr, hyp_idx, n_surv: int, n_rows: int) -> tuple[np.ndarray, np.ndarray]:
     """Rows of each Gibbs chain in compressed-row layout: every prior hypothesis's
     surviving rows followed by all birth rows ``n_surv .. n_rows - 1``.

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 __all__ = [
+    "CrossSwapCounter",
     "OSPAComponents",
     "TrackingScore",
     "ospa",
@@ -304,3 +305,75 @@ class TrackingScore:
             "cardinality_error_mean": float(np.mean(card)) if len(card) else None,
             "identity_switches": int(self.identity_switches),
         }
+
+
+class CrossSwapCounter:
+    """Swaps between two classes of objects: a track of one filter taking over an object of the other.
+
+    With two filters on the same scans (agents and targets), a track *follows* a true
+    object at a scan when that object is the nearest to it of both classes' live objects
+    and within ``gate_m``. A *cross swap* is a track that follows an object of the other
+    class (an agent track on a target, a target track on an agent) on ``min_scans``
+    scans in a row; each such episode of a label counts once, and a label that returns
+    to its own class and swaps again counts again. Momentary closeness (an agent flying
+    over its target for a scan or two) is not a swap.
+
+    Parameters
+    ----------
+    gate_m : float
+        Largest distance (m, > 0) at which a track follows an object.
+    min_scans : int
+        Scans in a row (>= 1) on the other class that make a swap.
+
+    Attributes
+    ----------
+    swaps : dict of str -> int
+        ``"first"`` (tracks of the first filter on objects of the second class) and
+        ``"second"`` (the other way round).
+    """
+
+    def __init__(self, *, gate_m: float = 40.0, min_scans: int = 3) -> None:
+        if not (np.isfinite(gate_m) and gate_m > 0):
+            raise ValueError("gate_m must be finite and > 0")
+        if isinstance(min_scans, bool) or int(min_scans) != min_scans or min_scans < 1:
+            raise ValueError("min_scans must be an integer >= 1")
+        self.gate_m = float(gate_m)
+        self.min_scans = int(min_scans)
+        self.swaps = {"first": 0, "second": 0}
+        self._run: dict[tuple[str, tuple], int] = {}
+
+    @property
+    def total(self) -> int:
+        """Both directions' swaps."""
+        return self.swaps["first"] + self.swaps["second"]
+
+    def update(self, first_tracks: dict, second_tracks: dict, first_truth: np.ndarray,
+               second_truth: np.ndarray) -> None:
+        """One scan.
+
+        Parameters
+        ----------
+        first_tracks, second_tracks : dict of label -> ndarray of shape (2,)
+            Each filter's estimated positions (ENU m) by label.
+        first_truth, second_truth : ndarray of shape (N1, 2), (N2, 2)
+            The live true objects of each class (ENU m).
+        """
+        a = np.asarray(first_truth, dtype=float).reshape(-1, 2)
+        b = np.asarray(second_truth, dtype=float).reshape(-1, 2)
+        for side, tracks, own, other in (("first", first_tracks, a, b), ("second", second_tracks, b, a)):
+            seen = set()
+            for label, pos in tracks.items():
+                key = (side, tuple(label))
+                seen.add(key)
+                p = np.asarray(pos, dtype=float).reshape(2)
+                d_own = float(np.min(np.hypot(*(own - p).T))) if own.shape[0] else np.inf
+                d_other = float(np.min(np.hypot(*(other - p).T))) if other.shape[0] else np.inf
+                if d_other <= self.gate_m and d_other < d_own:
+                    run = self._run.get(key, 0) + 1
+                    if run == self.min_scans:
+                        self.swaps[side] += 1
+                    self._run[key] = run
+                else:
+                    self._run[key] = 0
+            for key in [k for k in self._run if k[0] == side and k not in seen]:
+                del self._run[key]

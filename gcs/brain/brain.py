@@ -382,15 +382,19 @@ class Brain:
         self.t = t
         # Agents' positions as known before this scan explain their detections; in the
         # measurement-only mode the agent filter's own estimates do.
-        known = None
+        known = fresh = None
         if cfg.position_source != "tracker":
-            known = np.array([self.agents.state(i, t, source="telemetry", fresh_s=cfg.telemetry_fresh_s)[0]
-                              for i in range(self._n) if i not in self.lost]).reshape(-1, 2)
-        agent_est, target_est = self.trackers.step(t, scan.detections, agent_positions=known, polar=scan.polar)
+            states = [self.agents.state(i, t, source="telemetry", fresh_s=cfg.telemetry_fresh_s)
+                      for i in range(self._n) if i not in self.lost]
+            known = np.array([s[0] for s in states]).reshape(-1, 2)
+            fresh = np.array([t - s[2] <= cfg.telemetry_fresh_s for s in states], dtype=bool)
+        agent_est, target_est = self.trackers.step(t, scan.detections, agent_positions=known, polar=scan.polar,
+                                                   pairing=cfg.pairing, agent_fresh=fresh, agent_speeds=self.speeds)
         self.agent_estimates = agent_est
         self.target_estimates = target_est
         self.agents.update(t, [e.label for e in agent_est], [e.position for e in agent_est],
-                           [e.velocity for e in agent_est], fresh_s=cfg.telemetry_fresh_s)
+                           [e.velocity for e in agent_est], fresh_s=cfg.telemetry_fresh_s,
+                           reach=cfg.pairing.registry_reach)
         self.targets.update(t, [e.label for e in target_est], [e.position for e in target_est],
                             [e.velocity for e in target_est])
         self._update_lost(t)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .trackers import PAIRING_DEFAULT, PairingConfig
+
 __all__ = ["BrainConfig", "POSITION_SOURCES"]
 
 POSITION_SOURCES = ("both", "tracker", "telemetry")
@@ -90,6 +92,13 @@ class BrainConfig:
         outage costs nothing; after that its target goes to a vehicle that can be
         commanded. It rejoins the plan when its link is back and its mission has been
         downloaded and compared with the plan.
+    pairing : PairingConfig
+        What the two filters share and what the agent filter is told beyond the scans
+        (issue 17 part 2: joint exclusion, the agents' known count and speed,
+        re-acquisition, telemetry updates; :class:`gcs.brain.trackers.PairingConfig`).
+        Default :data:`gcs.brain.trackers.PAIRING_DEFAULT`; ``PairingConfig()`` (every
+        part off) is the brain as before issue 17 part 2, bit for bit. A dict of its
+        fields (a journal's record) is accepted and converted.
     """
 
     position_source: str = "both"
@@ -110,8 +119,16 @@ class BrainConfig:
     intercept_horizon_s: float = 30.0
     drop_agent_detections: bool = True
     link_grace_s: float = 20.0
+    pairing: PairingConfig = PAIRING_DEFAULT
 
     def __post_init__(self) -> None:
+        if isinstance(self.pairing, dict):       # as a journal records it (dataclasses.asdict)
+            try:
+                object.__setattr__(self, "pairing", PairingConfig(**self.pairing))
+            except TypeError as exc:
+                raise ValueError(f"pairing: {exc}") from None
+        if not isinstance(self.pairing, PairingConfig):
+            raise ValueError("pairing must be a PairingConfig")
         if self.position_source not in POSITION_SOURCES:
             raise ValueError(f"position_source must be one of {POSITION_SOURCES}, got {self.position_source!r}")
         for name in ("telemetry_fresh_s", "agent_timeout_s", "agent_gate_m", "target_gate_m", "link_grace_s"):

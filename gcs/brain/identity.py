@@ -240,8 +240,25 @@ class AgentRegistry:
             return a.tel_xy
         return a.xy
 
-    def update(self, t: float, labels, positions, velocities, *, fresh_s: float) -> None:
-        """Take one scan's agent estimates and match new tracks to vehicles."""
+    def update(self, t: float, labels, positions, velocities, *, fresh_s: float, reach: bool = False) -> None:
+        """Take one scan's agent estimates and match new tracks to vehicles.
+
+        Parameters
+        ----------
+        t : float
+        labels : sequence of (int, int)
+        positions, velocities : ndarray of shape (K, 2)
+            ENU m and m/s.
+        fresh_s : float
+            Telemetry older than this (s) is not a vehicle's position.
+        reach : bool
+            A vehicle without a track and without fresh telemetry is matched within
+            ``gate_m`` plus the distance it can have flown (its speed times the time
+            since its last track), about its last track's position carried forward at
+            most 2 s, instead of within ``gate_m`` of its last track carried forward
+            all that time: an agent whose track was lost in a turn did not fly on
+            straight, and with the sensor alone its new track is its only sign of life.
+        """
         positions = np.asarray(positions, float).reshape(-1, 2)
         velocities = np.asarray(velocities, float).reshape(-1, 2)
         labels = [tuple(lb) for lb in labels]
@@ -264,15 +281,32 @@ class AgentRegistry:
             a.track_xy, a.track_v, a.track_t = positions[k].copy(), velocities[k].copy(), t
         free = [i for i, a in enumerate(self._agents) if a.label is None]
         if unbound and free:
-            refs = np.array([self._reference(self._agents[i], t, fresh_s) for i in free])
             pos = positions[unbound]
-            cost = np.hypot(*(pos[:, None, :] - refs[None, :, :]).transpose(2, 0, 1))
-            for r, c in _gated_matching(cost, self.gate_m):
+            if reach:
+                refs, gates = zip(*(self._reach(self._agents[i], t, fresh_s) for i in free))
+                refs, gates = np.array(refs), np.array(gates)
+                dist = np.hypot(*(pos[:, None, :] - refs[None, :, :]).transpose(2, 0, 1))
+                cost = dist / gates[None, :]          # in gates: 1 is the edge of every one
+                gate = 1.0
+            else:
+                refs = np.array([self._reference(self._agents[i], t, fresh_s) for i in free])
+                cost = np.hypot(*(pos[:, None, :] - refs[None, :, :]).transpose(2, 0, 1))
+                gate = self.gate_m
+            for r, c in _gated_matching(cost, gate):
                 k, i = unbound[r], free[c]
                 a = self._agents[i]
                 a.label = labels[k]
                 self._by_label[a.label] = i
                 a.track_xy, a.track_v, a.track_t = positions[k].copy(), velocities[k].copy(), t
+
+    def _reach(self, a: _Agent, t: float, fresh_s: float) -> tuple[np.ndarray, float]:
+        """Where a vehicle without a track can be matched: ``(centre (2,), radius m)``."""
+        if a.tel_xy is not None and t - a.tel_t <= fresh_s:
+            return a.tel_xy, self.gate_m
+        if a.track_xy is not None:
+            dt = max(0.0, t - a.track_t)
+            return a.track_xy + a.track_v * min(dt, 2.0), self.gate_m + a.speed * dt
+        return self._reference(a, t, fresh_s), self.gate_m
 
     def state(self, agent: int, t: float, *, source: str, fresh_s: float) -> tuple[np.ndarray, float, float]:
         """``(position (2,), heading (rad), last seen (s))`` of one agent under a position source.

@@ -325,24 +325,64 @@ class GLMBFilter:
         n_meas = z.shape[0]
 
         # 1. Prediction of the components and this scan's birth terms.
-        if births is not None and not isinstance(births, BirthTerms):
-            raise TypeError("births must be BirthTerms")
-        if births is not None and len(births):
-            pending = self._pending          # this scan's only: the adaptive ones stay as they are
-            extra = births.extended(self.motion.ndim_state, self._extra_std)
-            self._pending = BirthTerms.concatenate(pending, extra) if len(pending) else extra
-            try:
-                rows_state, birth_r, n_surv = self._predict_rows(dt)
-            finally:
-                self._pending = pending
-        else:
-            rows_state, birth_r, n_surv = self._predict_rows(dt)
+        rows_state, birth_r, n_surv = self._predict_with(dt, births)
         n_birth = birth_r.shape[0]
         birth_labels = np.stack([np.full(n_birth, self._scan), np.arange(n_birth)], axis=1).astype(np.int64)
         rows_labels = np.concatenate([self._labels, birth_labels])
         n_rows = n_surv + n_birth
 
         # 2. Per-row innovations, per-pair likelihoods, gating and costs.
+        innov, mode_loglik, problem = self._gated_problem(model, rows_state, birth_r, n_surv, z)
+
+        # 3. Gibbs chains: each prior hypothesis's rows plus all birth rows.
+        new_ptr, hyp_rows = _chain_rows(self._hyp_ptr, self._hyp_idx, n_surv, n_rows)
+        sqrt_w = np.exp(0.5 * (self._log_w - np.max(self._log_w)))
+        budgets = np.maximum(1, np.rint(cfg.gibbs_samples * sqrt_w / np.sum(sqrt_w))).astype(np.int64)
+        assign, sample_hyp, sample_ptr, cost = sample(problem, new_ptr, hyp_rows, budgets, rng=self._rng)
+
+        keys = _sample_keys(assign, sample_hyp, sample_ptr, hyp_rows, new_ptr, n_meas)
+
+        log_w, groups = _merge_children(self._log_w, sample_hyp, cost, keys)
+        if log_w.shape[0] == 0:
+            self._reset_empty(t)
+            return []
+
+        if max_tracks is not None:
+            log_w, groups = _truncate_cardinality(log_w, groups, int(max_tracks))
+
+        # 4. Pruning and capping.
+        log_w, groups = _prune(log_w, groups, threshold=cfg.hypothesis_threshold, cap=cfg.max_hypotheses)
+
+        # 5. Rebuild the component table from the components in use, and the detections'
+        # association probabilities (for adaptive birth and two-filter use).
+        w = self._rebuild(model, rows_state, innov, mode_loglik, z, rows_labels, log_w, groups)
+
+        self._time = t
+        self._scan += 1
+        self._estimates = extract_estimates(w, self._hyp_ptr, self._hyp_idx, self._means, self._covs, self._labels,
+                                            model_probabilities=self._probs)
+        return list(self._estimates)
+
+    def _predict_with(self, dt: float, births: BirthTerms | None):
+        """:meth:`_predict_rows` with ``births`` added to this scan's pending birth terms only."""
+        if births is not None and not isinstance(births, BirthTerms):
+            raise TypeError("births must be BirthTerms")
+        if births is None or not len(births):
+            return self._predict_rows(dt)
+        pending = self._pending          # this scan's only: the adaptive ones stay as they are
+        extra = births.extended(self.motion.ndim_state, self._extra_std)
+        self._pending = BirthTerms.concatenate(pending, extra) if len(pending) else extra
+        try:
+            return self._predict_rows(dt)
+        finally:
+            self._pending = pending
+
+    def _gated_problem(self, model, rows_state, birth_r, n_surv: int, z):
+        """``(innovations, per-mode log-likelihoods or None, GibbsProblem)`` of the predicted
+        rows (``n_surv`` surviving, then the births of existence ``birth_r``) against the
+        scan ``z``: the pairs inside the gate and their costs."""
+        cfg = self.config
+        n_meas, n_rows = z.shape[0], n_surv + birth_r.shape[0]
         mode_loglik = None
         if self._jmm is None:
             innov = kalman.innovate(model, *rows_state)
@@ -366,28 +406,14 @@ class GLMBFilter:
             g_val = np.zeros(0)
         gate_ptr = np.zeros(n_rows + 1, dtype=np.int64)
         np.cumsum(np.bincount(g_rows, minlength=n_rows), out=gate_ptr[1:])
-        problem = GibbsProblem(log_absent, log_miss, gate_ptr, g_meas, g_val, n_meas)
+        return innov, mode_loglik, GibbsProblem(log_absent, log_miss, gate_ptr, g_meas, g_val, n_meas)
 
-        # 3. Gibbs chains: each prior hypothesis's rows plus all birth rows.
-        new_ptr, hyp_rows = _chain_rows(self._hyp_ptr, self._hyp_idx, n_surv, n_rows)
-        sqrt_w = np.exp(0.5 * (self._log_w - np.max(self._log_w)))
-        budgets = np.maximum(1, np.rint(cfg.gibbs_samples * sqrt_w / np.sum(sqrt_w))).astype(np.int64)
-        assign, sample_hyp, sample_ptr, cost = sample(problem, new_ptr, hyp_rows, budgets, rng=self._rng)
-
-        keys = _sample_keys(assign, sample_hyp, sample_ptr, hyp_rows, new_ptr, n_meas)
-
-        log_w, groups = _merge_children(self._log_w, sample_hyp, cost, keys)
-        if log_w.shape[0] == 0:
-            self._reset_empty(t)
-            return []
-
-        if max_tracks is not None:
-            log_w, groups = _truncate_cardinality(log_w, groups, int(max_tracks))
-
-        # 4. Pruning and capping.
-        log_w, groups = _prune(log_w, groups, threshold=cfg.hypothesis_threshold, cap=cfg.max_hypotheses)
-
-        # 5. Rebuild the component table from the components in use.
+    def _rebuild(self, model, rows_state, innov, mode_loglik, z, rows_labels, log_w, groups) -> np.ndarray:
+        """Keep the hypotheses ``log_w`` (H,) with their ``groups`` (H, max tracks) of
+        (row, measurement) ids: the component table of the components in use, the labels,
+        the compressed-row hypotheses, each detection's association probability, and the
+        next scan's adaptive birth terms. Returns the weights ``exp(log_w)``."""
+        n_meas = z.shape[0]
         held = groups != _SENTINEL
         counts = np.sum(held, axis=1)
         flat = groups[held]  # row-major: hypothesis by hypothesis, ascending ids
@@ -401,20 +427,13 @@ class GLMBFilter:
         self._hyp_ptr = np.zeros(log_w.shape[0] + 1, dtype=np.int64)
         np.cumsum(counts, out=self._hyp_ptr[1:])
         self._hyp_idx = new_idx
-
-        # Association probability of each detection (for adaptive birth and two-filter use).
         w = np.exp(log_w)
         self._assoc_prob = _association_probability(w, counts, meas[new_idx], n_meas)
         if self._adaptive is not None:
             birth_xy, birth_cov = model.birth_positions(z)
             self._pending = self._adaptive.propose(birth_xy, self._assoc_prob, covariances=birth_cov).extended(
                 self.motion.ndim_state, self._extra_std)
-
-        self._time = t
-        self._scan += 1
-        self._estimates = extract_estimates(w, self._hyp_ptr, self._hyp_idx, self._means, self._covs, self._labels,
-                                            model_probabilities=self._probs)
-        return list(self._estimates)
+        return w
 
     def condition(self, fixes: dict[tuple[int, int], np.ndarray], *, sigma_m: float) -> list[TrackEstimate]:
         """Update given tracks with direct position measurements, after a scan.

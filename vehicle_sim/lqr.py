@@ -17,25 +17,31 @@ offered:
     as its input) is discretised exactly (ZOH of the reference, matrix exponential), so
     the fast pole maps to ``exp(-6.92) ~ 1e-3``.
 ``"dlqr"``
-    A discrete LQR (``control.dlqr``, same ``Q``, ``R``) designed on the ZOH plant, the
-    controller a real 100 Hz autopilot would run.
+    A discrete LQR (same ``Q``, ``R``) designed on the ZOH plant, the controller a real
+    100 Hz autopilot would run.
 
 Both give the heading loop ``x[k+1] = Phi x_e[k]`` on the *error* state
 ``x_e = [v, p, r, phi, wrap(psi - psi_des)]``: the heading integrator has no feedback
 from the other states, so ``[0, 0, 0, 0, c]`` is an equilibrium for any ``c`` and the
 reference can be subtracted from ``psi`` before the step (which is what makes wrapping
 the heading error, i.e. turning the short way, exact).
+
+The gains come from SciPy's Riccati solvers, not python-control: the simulator needs two
+constant gains, and importing python-control costs about 1.5 s per process start (every
+simulated vehicle process, every test that starts one). The tests check these gains
+against ``control.lqr`` and ``control.dlqr``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 import scipy.linalg
 
-__all__ = ["A_LAT", "B_LAT", "HeadingLoop", "continuous_lqr_gain", "naive_sampled_loop"]
+__all__ = [
+    "A_LAT", "B_LAT", "HeadingLoop", "continuous_lqr_gain", "discrete_lqr_gain", "naive_sampled_loop", "zoh_plant",
+]
 
 A_LAT = np.array([
     [-2.382, 0.0, -30.1, 65.49, 0.0],
@@ -58,15 +64,38 @@ DESIGNS = ("paper", "dlqr")
 
 
 def continuous_lqr_gain() -> tuple[np.ndarray, np.ndarray]:
-    """Continuous LQR gain ``K`` (2, 5) and closed-loop poles (5,) for ``Q = I5, R = I2``."""
-    K, _, poles = control.lqr(A_LAT, B_LAT, np.eye(5), np.eye(2))
-    return np.asarray(K, dtype=float), np.asarray(poles)
+    """Continuous LQR gain ``K`` (2, 5) and closed-loop poles (5,) for ``Q = I5, R = I2``.
+
+    ``K = R^-1 B^T P`` with ``P`` the stabilising solution of the continuous algebraic
+    Riccati equation (what ``control.lqr`` returns).
+    """
+    P = scipy.linalg.solve_continuous_are(A_LAT, B_LAT, np.eye(5), np.eye(2))
+    K = B_LAT.T @ P
+    return K, np.linalg.eigvals(A_LAT - B_LAT @ K)
+
+
+def discrete_lqr_gain(Ad: np.ndarray, Bd: np.ndarray) -> np.ndarray:
+    """Discrete LQR gain ``K`` (2, 5) of the sampled plant for ``Q = I5, R = I2``.
+
+    ``K = (R + Bd^T P Bd)^-1 Bd^T P Ad`` with ``P`` the stabilising solution of the
+    discrete algebraic Riccati equation (what ``control.dlqr`` returns).
+    """
+    P = scipy.linalg.solve_discrete_are(Ad, Bd, np.eye(5), np.eye(2))
+    return np.linalg.solve(np.eye(2) + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
 
 
 def zoh_plant(dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH discretisation ``(Ad (5, 5), Bd (5, 2))`` of the open-loop plant at step ``dt`` (s)."""
-    d = control.c2d(control.ss(A_LAT, B_LAT, np.eye(5), np.zeros((5, 2))), dt, "zoh")
-    return np.asarray(d.A), np.asarray(d.B)
+    """ZOH discretisation ``(Ad (5, 5), Bd (5, 2))`` of the open-loop plant at step ``dt`` (s).
+
+    One matrix exponential of the augmented ``[[A, B], [0, 0]] dt`` (Van Loan): its top
+    row of blocks is ``[Ad, Bd]``.
+    """
+    n, m = B_LAT.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = A_LAT
+    aug[:n, n:] = B_LAT
+    e = scipy.linalg.expm(aug * dt)
+    return e[:n, :n], e[:n, n:]
 
 
 def naive_sampled_loop(dt: float = 0.01) -> np.ndarray:
@@ -110,8 +139,7 @@ class HeadingLoop:
             phi = scipy.linalg.expm((A_LAT - B_LAT @ K) * self.dt)
         else:
             Ad, Bd = zoh_plant(self.dt)
-            K, _, _ = control.dlqr(Ad, Bd, np.eye(5), np.eye(2))
-            K = np.asarray(K, dtype=float)
+            K = discrete_lqr_gain(Ad, Bd)
             phi = Ad - Bd @ K
         phi = np.ascontiguousarray(phi)
         phi.setflags(write=False)

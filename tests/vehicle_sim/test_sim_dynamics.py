@@ -12,8 +12,16 @@ import scipy.linalg
 from planner.frames import bearing, wrap_pi
 from vehicle_sim.aircraft import Fleet
 from vehicle_sim.guidance import loiter_heading
-from vehicle_sim.lqr import A_LAT, B_LAT, HeadingLoop, continuous_lqr_gain, naive_sampled_loop, zoh_plant
-from vehicle_sim.navigator import NavPoint, Navigator
+from vehicle_sim.lqr import (
+    A_LAT,
+    B_LAT,
+    HeadingLoop,
+    continuous_lqr_gain,
+    discrete_lqr_gain,
+    naive_sampled_loop,
+    zoh_plant,
+)
+from vehicle_sim.navigator import Navigator, NavPoint
 
 
 def test_matrices_are_the_papers():
@@ -33,6 +41,31 @@ def test_continuous_lqr_satisfies_riccati_and_has_fast_pole():
     fastest = poles[np.argmin(poles.real)]
     assert fastest.real == pytest.approx(-692.3, abs=1.0)
     assert np.all(poles.real < 0)
+
+
+def test_gains_and_plant_equal_python_controls():
+    # The simulator designs with SciPy's Riccati solvers (python-control costs 1.5 s to
+    # import per process); python-control is the reference they must reproduce.
+    K, poles = continuous_lqr_gain()
+    Kc, _, poles_c = control.lqr(A_LAT, B_LAT, np.eye(5), np.eye(2))
+    np.testing.assert_allclose(K, np.asarray(Kc), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(np.asarray(poles_c)), rtol=1e-8)
+    for dt in (0.01, 0.05):
+        Ad, Bd = zoh_plant(dt)
+        ref = control.c2d(control.ss(A_LAT, B_LAT, np.eye(5), np.zeros((5, 2))), dt, "zoh")
+        np.testing.assert_allclose(Ad, ref.A, rtol=1e-10, atol=1e-13)
+        np.testing.assert_allclose(Bd, ref.B, rtol=1e-10, atol=1e-13)
+        Kd, _, _ = control.dlqr(Ad, Bd, np.eye(5), np.eye(2))
+        np.testing.assert_allclose(discrete_lqr_gain(Ad, Bd), np.asarray(Kd), rtol=1e-8, atol=1e-12)
+
+
+def test_simulator_does_not_import_python_control():
+    import subprocess
+    import sys
+
+    code = "import sys, vehicle_sim.runtime, vehicle_sim.lqr; print('control' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
+    assert out.stdout.strip() == "False"
 
 
 def test_trap_naive_sampled_continuous_gain_is_unstable():

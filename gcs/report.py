@@ -317,6 +317,8 @@ def write_live_report(run: RunRecord, out_dir: Path) -> Path:
         lines.append(f"| fences (sysid: result) | {m['fences']} |")
     if m.get("released"):
         lines.append(f"| left their mission (sysid: why) | {m['released']} |")
+    if m.get("landing"):   # [run] on_complete = "land"
+        lines.append(f"| landing (sysid: result) | {({s: v['result'] for s, v in m['landing'].items()})} |")
     if truth is not None:
         lines += _tracking_rows(truth)
     lines.append("")
@@ -329,6 +331,7 @@ def write_live_report(run: RunRecord, out_dir: Path) -> Path:
             lines.append(f"| {s} | {g['state']} | {_fmt(g['ready_s'], ' s')} | {_fmt(g['armed_s'], ' s')} | "
                          f"{_fmt(g['airborne_s'], ' s')} | {g['arm_attempts']} | {g['why'] or '-'} |")
         lines.append("")
+    lines += _landing_section(m.get("landing") or {})
     for name in figures:
         lines += [f"![{name}]({name}.png)", ""]
     report = out_dir / "report.md"
@@ -336,6 +339,22 @@ def write_live_report(run: RunRecord, out_dir: Path) -> Path:
     live = m if truth is None else {**m, **truth.metrics()}
     (out_dir / "metrics.json").write_text(json.dumps({"live": live}, indent=1))
     return report
+
+
+def _landing_section(landing: dict) -> list[str]:
+    """Report lines for the landings of ``[run] on_complete = "land"``: per vehicle its result,
+    the wall seconds from its landing mission to touchdown and to the disarm, and how far from
+    its landing site it was heard then."""
+    if not landing:
+        return []
+    lines = ["Landings (wall seconds from the landing mission; distance from the landing site):", "",
+             "| sysid | result | site | touchdown | disarmed | at touchdown | stopped | note |",
+             "|---|---|---|---|---|---|---|---|"]
+    for s, v in landing.items():
+        lines.append(f"| {s} | {v['result']} | {v['site']} | {_fmt(v['touchdown_s'], ' s')} | "
+                     f"{_fmt(v['disarmed_s'], ' s')} | {_fmt(v['touchdown_error_m'], ' m')} | "
+                     f"{_fmt(v['stop_error_m'], ' m')} | {v['detail'] or '-'} |")
+    return lines + [""]
 
 
 def _found_section(found: list[dict]) -> list[str]:

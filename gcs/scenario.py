@@ -2,7 +2,9 @@
 
 The whole file is validated before anything runs, so nothing is half-applied:
 
-* the mission definition, ``[planner]`` and ``[run]`` by :mod:`planner.mission`;
+* the mission definition, ``[planner]`` and ``[run]`` by :mod:`planner.mission`; the
+  ``[[targets]]`` with ``known = false`` are the simulator's alone, and the mission the
+  ground station gets leaves them out;
 * ``[tracker.agents]`` and ``[tracker.targets]`` here, into :mod:`tracker.config` types;
 * ``[sensor]``, ``[faults]`` and ``[sim]`` belong to the simulator; the ground station
   never acts on them (a real sensor, real faults and a real autopilot's guidance are not
@@ -17,7 +19,7 @@ command line turns it into one message and exit code 2.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +38,8 @@ class Scenario:
     Parameters
     ----------
     mission : Mission
+        The mission as the ground station knows it: without the ``[[targets]]`` that have
+        ``known = false`` (the simulator's alone).
     planner : PlannerConfig
     run : RunConfig
     tracker_agents, tracker_targets : GLMBConfig
@@ -67,7 +71,7 @@ def parse_scenario(doc: dict[str, Any]) -> Scenario:
     for name in doc:
         if name not in SECTIONS:
             raise ScenarioError(name, f"unknown section (schema v1 has: {', '.join(SECTIONS)})")
-    mission = parse_mission(root)
+    mission = _ground_view(parse_mission(root))
     planner = parse_planner_config(root)
     run = parse_run_config(root)
     tracker = root.table("tracker")
@@ -84,6 +88,20 @@ def parse_scenario(doc: dict[str, Any]) -> Scenario:
     root.table("sim")
     root.done()
     return Scenario(mission, planner, run, tracker_agents, tracker_targets, doc, radar)
+
+
+def _ground_view(mission: Mission) -> Mission:
+    """The mission as the ground station is told it: ``[[targets]]`` with ``known = false``
+    left out, as if the file had not listed them.
+
+    This is the one place the ground station's view of the targets is made: the brain, its
+    target registry, the trackers' default births, the plan preview and the report all read
+    ``Scenario.mission``. The simulator reads the file itself and flies every target. The
+    schema lists the unknown targets last, so the known ones keep their ids.
+    """
+    if all(t.known for t in mission.targets):
+        return mission
+    return replace(mission, targets=tuple(t for t in mission.targets if t.known))
 
 
 def _parse_glmb(t: Table, *, default_births: tuple[BirthComponent, ...]) -> GLMBConfig:

@@ -34,7 +34,7 @@ from vehicle_sim.scenario import load_sim_scenario
 from vehicle_sim.sensor import ObstacleMessage
 from vehicle_sim.world import World
 
-from .evaluation import MissionJudge, TrackingScore, summarise
+from .evaluation import MissionJudge, TrackingScore, UnknownTargetJudge, summarise
 
 __all__ = ["OfflineRun", "run_offline", "run_seeds"]
 
@@ -119,6 +119,11 @@ class _Lockstep:
         self.truth_planning, self.keep_history = truth_planning, keep_history
         world = self.world = World(self.sim_sc, seed=self.seed)
         self.n = world.n_agents
+        # The world flies every target, the brain knows the listed ones ([[targets]] known):
+        # the schema lists the unknown ones last, so the brain's ids 0..n_listed-1 are the
+        # world's too, and the world's ids from n_listed on are targets only the feed shows.
+        self.n_listed = len(sc.mission.targets)
+        listed = np.array([t.known for t in self.sim_sc.mission.targets], dtype=bool)
         self.altitudes = agent_altitudes(sc.mission, sc.planner)
         # A radar's scans reach the brain as its plots (range, azimuth), as the live ground
         # station's ASTERIX feed hands them over.
@@ -130,7 +135,9 @@ class _Lockstep:
         self.brain = Brain(sc, rng=np.random.default_rng([self.seed, 0x6C4D]), config=brain_config, grid=world.grid,
                            truth_oracle=self._oracle if truth_planning else None,
                            loiter_entry="capture" if self.sim_sc.sim.guidance == "l1" else "centre")
-        self.judge = MissionJudge(self.n, world.n_targets, radius_m=sc.planner.acceptance_radius_m)
+        self.judge = MissionJudge(self.n, world.n_targets, radius_m=sc.planner.acceptance_radius_m, listed=listed)
+        self.unknown = UnknownTargetJudge(np.flatnonzero(~listed), n_listed=self.n_listed,
+                                          radius_m=sc.planner.acceptance_radius_m)
         self.score_agents, self.score_targets = TrackingScore(), TrackingScore()
         self.run = OfflineRun(metrics={}, grid=world.grid, scenario=sc)
         self.flown = np.zeros(self.n)
@@ -164,7 +171,8 @@ class _Lockstep:
 
     def _oracle(self, t):
         world = self.world
-        alive = world.target_alive
+        # Truth of the listed targets only: an unknown target is for the feed to reveal.
+        alive = world.target_alive & (np.arange(world.n_targets) < self.n_listed)
         ids = tuple(int(j) for j in np.flatnonzero(alive))
         return (ids, world.target_xy[alive].copy(), world.target_velocity[alive].copy(),
                 world.agent_xy.copy(), world.agent_heading.copy(), world.agent_alive.copy())
@@ -314,6 +322,9 @@ class _Lockstep:
                                                        world.target_xy, world.target_alive)
                              if i in brain.assignment else -1 for i in range(self.n)])
         self.judge.update(t, assigned, world.agent_xy, world.agent_alive, world.target_xy, world.target_alive)
+        if self.unknown.unknown:
+            self.unknown.update(t, [brain.assignment.get(i, -1) for i in range(self.n)], assigned, world.agent_xy,
+                                world.agent_alive, world.target_xy, world.target_alive)
         for tid, t_conf, xy in brain.found_targets():
             if tid not in self.found:
                 # What it was when confirmed (this tick, within 0.25 s): the true target within
@@ -321,7 +332,10 @@ class _Lockstep:
                 self.found[tid] = {"id": tid, "t_confirmed_s": round(t_conf, 3), "x": round(float(xy[0]), 1),
                                    "y": round(float(xy[1]), 1), "true_target": self.judge.true_target_of(
                                        tid, xy, world.target_xy, world.target_alive)}
-        return self.judge.complete
+                self.unknown.on_found(tid, t_conf, self.found[tid]["true_target"])
+        # With unknown targets the run goes on after completion (of the listed targets) until
+        # each is reached or gone: whether the found ones get reached is what is measured.
+        return self.judge.complete and self.unknown.settled(t, world.targets.t_death)
 
     def result(self) -> OfflineRun:
         wall = time.perf_counter() - self.t_wall0
@@ -339,6 +353,7 @@ class _Lockstep:
             "t_complete_s": None if not judge.complete else round(judge.t_complete, 3),
             "capture_t_s": [None if np.isnan(v) else round(float(v), 3) for v in judge.capture_t],
             **_found_metrics(self.found, brain.replans),
+            **(_unknown_metrics(self.unknown, world.targets.t_birth) if self.unknown.unknown else {}),
             "path_flown_m": [round(float(v), 1) for v in self.flown],
             **({"danger": self.danger.metrics()} if self.danger is not None else {}),
             "obstacle_entries": int(len(safety.get("obstacle_entries", []))),
@@ -385,6 +400,15 @@ def _found_metrics(found: dict[int, dict], replans) -> dict:
             "found_false_assigned": sum(1 for r in rows if r["true_target"] < 0 and r["assigned"])}
 
 
+def _unknown_metrics(judge: UnknownTargetJudge, t_birth) -> dict:
+    """``unknown_targets``: per target the scenario did not give the ground station
+    (``[[targets]] known = false``), :meth:`UnknownTargetJudge.metrics`; and
+    ``unknown_found_reached``: how many of them were found and reached. Only in runs that
+    have such targets."""
+    rows = judge.metrics(t_birth)
+    return {"unknown_targets": rows, "unknown_found_reached": sum(1 for r in rows if r["found_reached"])}
+
+
 def _scan_input(s, radar: RadarGeometry | None) -> ScanInput:
     """The brain's input of a simulated scan; with the radar's polar plots for a radar."""
     if radar is None:
@@ -411,7 +435,7 @@ def run_seeds(scenario_path, *, seeds, truth_planning: bool = False, brain_confi
 
 def summarise_runs(runs: list[dict]) -> dict:
     done = [r for r in runs if r["completed"]]
-    return {
+    out = {
         "n_runs": len(runs),
         "completion_rate": len(done) / len(runs) if runs else None,
         "t_complete_s": summarise([r["t_complete_s"] for r in done]),
@@ -441,6 +465,14 @@ def summarise_runs(runs: list[dict]) -> dict:
         "brain_s_per_scan": summarise([r["brain_s_per_scan_median"] for r in runs]),
         "real_time_factor": summarise([r["real_time_factor"] for r in runs]),
     }
+    # Runs with targets the ground station was not told of: the share of those found and
+    # reached (absent otherwise, so the summaries of other scenarios stay as they were).
+    unknown = [u for r in runs for u in r.get("unknown_targets", ())]
+    if unknown:
+        out["unknown_targets"] = len(unknown)
+        out["unknown_found_share"] = sum(u["found"] for u in unknown) / len(unknown)
+        out["unknown_found_reached_share"] = sum(u["found_reached"] for u in unknown) / len(unknown)
+    return out
 
 
 def write_run_folder(run: OfflineRun, out_dir: Path, scenario_path) -> None:

@@ -229,6 +229,11 @@ class TargetSpec:
     priority : float
         Importance of the target, a positive weight (1 by default). It counts only under
         ``[planner] objective = "weighted-time"`` (:func:`planner.assignment.assign_targets`).
+    known : bool
+        Whether the mission initiator tells the ground station about the target (True by
+        default). The simulator flies and senses every target; the ground station's view
+        of the scenario (:func:`gcs.scenario.parse_scenario`) leaves the unknown ones out,
+        as if the file had not listed them, so it can only find them on the feed.
     """
 
     x: float
@@ -240,8 +245,11 @@ class TargetSpec:
     sigma_pos_m: float = 0.0
     sigma_vel: float = 0.0
     priority: float = 1.0
+    known: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.known, bool):
+            raise ValueError("known must be a boolean")
         if not self.t_birth < self.t_death:
             raise ValueError("t_birth must be < t_death")
         if self.sigma_pos_m < 0 or self.sigma_vel < 0:
@@ -300,6 +308,18 @@ class PlannerConfig:
     unknown_target_priority : float
         The priority of a target the sensor finds during the mission that the scenario
         did not list (confirmed by the ground station's target registry), > 0.
+    priority_order : {"parallel", "strict"}
+        ``"parallel"`` (the default): every agent flies to its target at once.
+        ``"strict"`` (needs ``objective = "weighted-time"``): an agent whose target is of
+        lower priority than a target not yet reached (served by another agent) holds short
+        of its target, on a loiter ``priority_hold_m`` before it on its path, and is
+        released once every such target is reached, or when the higher one loses its
+        agent or vanishes, or at the latest ``priority_hold_max_s`` after its first hold
+        (docs/planner.md "Target priorities").
+    priority_hold_m : float
+        ``"strict"``: how far short of its target (m of path) a held agent circles, > 0.
+    priority_hold_max_s : float
+        ``"strict"``: the longest an agent is held (s of feed time from its first hold), > 0.
     prune_waypoints : bool
         Line-of-sight pruning of the A* cell path (few waypoints per mission).
     path_model : {"grid", "fitted", "flyable"}
@@ -342,6 +362,9 @@ class PlannerConfig:
     extra_targets: str = "optimal"
     objective: str = "time"
     unknown_target_priority: float = 1.0
+    priority_order: str = "parallel"
+    priority_hold_m: float = 400.0
+    priority_hold_max_s: float = 300.0
     prune_waypoints: bool = True
     path_model: str = "grid"
     path_clearance_m: float = 10.0
@@ -361,6 +384,7 @@ class PlannerConfig:
             raise ValueError(f"objective must be one of {OBJECTIVES}")
         if not (math.isfinite(self.unknown_target_priority) and 0 < self.unknown_target_priority <= MAX_PRIORITY):
             raise ValueError(f"unknown_target_priority must be in (0, {MAX_PRIORITY:g}]")
+        self._check_priority_order()
         if not (self.replan_period_s > 0 and self.move_threshold_m > 0 and self.acceptance_radius_m > 0):
             raise ValueError("replan_period_s, move_threshold_m and acceptance_radius_m must be > 0")
         if self.waypoint_radius_m is not None and not 1.0 <= self.waypoint_radius_m <= 255.0:
@@ -374,6 +398,15 @@ class PlannerConfig:
         if not 0 <= self.danger_weight <= 1000:
             raise ValueError("danger_weight must be in [0, 1000]")
 
+    def _check_priority_order(self) -> None:
+        if self.priority_order not in PRIORITY_ORDERS:
+            raise ValueError(f"priority_order must be one of {PRIORITY_ORDERS}")
+        if self.priority_order == "strict" and self.objective != "weighted-time":
+            raise ValueError(PRIORITY_ORDER_NEEDS)
+        if not (0 < self.priority_hold_m <= MAX_HOLD_M and 0 < self.priority_hold_max_s <= MAX_HOLD_S):
+            raise ValueError(f"priority_hold_m must be in (0, {MAX_HOLD_M:g}] and priority_hold_max_s in "
+                             f"(0, {MAX_HOLD_S:g}]")
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -385,10 +418,11 @@ class RunConfig:
         Mission time limit (s of simulated/feed time).
     seed : int
         Seed of the run's random streams (target draws, sensor noise, clutter, faults).
-    on_complete : {"loiter", "rtl"}
+    on_complete : {"loiter", "rtl", "land"}
         What the ground station has the vehicles do when the mission is complete:
         ``"loiter"`` leaves each circling its target (its mission's last item);
-        ``"rtl"`` switches every vehicle it heard to RTL.
+        ``"rtl"`` switches every vehicle it heard to RTL; ``"land"`` sends each a landing
+        mission to its launch point (``gcs.live.landing``).
     fence : {"area", "area+obstacles", "none"}
         The geofence the ground station gives each vehicle: the area only (the default),
         the area and the obstacles as exclusion zones (for obstacles that are no-fly zones,
@@ -436,9 +470,18 @@ SPARE_AGENT_POLICIES = ("closest", "loiter")
 EXTRA_TARGET_POLICIES = ("optimal", "drop-farthest")
 #: ``[planner] objective``: what the assignment minimises (:mod:`planner.assignment`).
 OBJECTIVES = ("time", "weighted-time")
+#: ``[planner] priority_order``: whether lower-priority agents wait for the important targets.
+PRIORITY_ORDERS = ("parallel", "strict")
+#: Under ``"time"`` priorities count for nothing, so there is no order to keep: refused
+#: rather than silently ignored.
+PRIORITY_ORDER_NEEDS = ('priority_order = "strict" needs objective = "weighted-time" '
+                        '(under "time" priorities count for nothing)')
+#: Largest ``[planner] priority_hold_m`` (m) and ``priority_hold_max_s`` (s).
+MAX_HOLD_M = 10000.0
+MAX_HOLD_S = 86400.0
 PATH_MODELS = ("fitted", "flyable", "grid")
 #: ``[run] on_complete``: what the vehicles do once the mission is complete.
-ON_COMPLETE = ("loiter", "rtl")
+ON_COMPLETE = ("loiter", "rtl", "land")
 #: ``[run] fence``: what the ground station fences.
 FENCE_CHOICES = ("area", "area+obstacles", "none")
 
@@ -464,6 +507,7 @@ def parse_mission(root: Table) -> Mission:
     targets = tuple(_parse_target(t, area) for t in root.tables("targets", required=True))
     if not targets:
         raise ScenarioError("targets", "at least one [[targets]] table is required")
+    _check_unknown_targets(targets)
     danger = parse_danger(root, area)
     return Mission(area=area, obstacles=obstacles, agents=agents, targets=targets, danger=danger)
 
@@ -491,6 +535,7 @@ def parse_planner_config(root: Table) -> PlannerConfig:
         objective=t.string("objective", defaults.objective, choices=OBJECTIVES),
         unknown_target_priority=t.number("unknown_target_priority", defaults.unknown_target_priority, gt=0.0,
                                          max=MAX_PRIORITY),
+        **_priority_order(t, defaults),
         prune_waypoints=t.boolean("prune_waypoints", defaults.prune_waypoints),
         path_model=t.string("path_model", defaults.path_model, choices=PATH_MODELS),
         path_clearance_m=t.number("path_clearance_m", defaults.path_clearance_m, min=0.0, max=1000.0),
@@ -501,6 +546,18 @@ def parse_planner_config(root: Table) -> PlannerConfig:
     )
     t.done()
     return cfg
+
+
+def _priority_order(t: Table, defaults: PlannerConfig) -> dict:
+    """``priority_order`` and its hold's keys; ``"strict"`` only with ``objective = "weighted-time"``."""
+    order = t.string("priority_order", defaults.priority_order, choices=PRIORITY_ORDERS)
+    if order == "strict" and t.string("objective", defaults.objective, choices=OBJECTIVES) != "weighted-time":
+        raise ScenarioError(t.key("priority_order"), f'"strict" needs {t.key("objective")} = "weighted-time" '
+                            '(under "time" priorities count for nothing)')
+    return dict(priority_order=order,
+                priority_hold_m=t.number("priority_hold_m", defaults.priority_hold_m, gt=0.0, max=MAX_HOLD_M),
+                priority_hold_max_s=t.number("priority_hold_max_s", defaults.priority_hold_max_s, gt=0.0,
+                                             max=MAX_HOLD_S))
 
 
 def _waypoint_radius(t: Table) -> float | None:
@@ -630,6 +687,23 @@ def _parse_agent(t: Table, area: Area) -> AgentSpec:
     return spec
 
 
+def _check_unknown_targets(targets: tuple[TargetSpec, ...]) -> None:
+    """``known = false`` targets come after every known one, and one target at least is known.
+
+    Target ids are positions in ``[[targets]]``. The ground station numbers the known
+    targets only, the simulator every target: with the unknown ones last, both give each
+    known target the same id, and the unknown ones the ids after them in the truth.
+    """
+    if not any(tg.known for tg in targets):
+        raise ScenarioError("targets", "at least one [[targets]] table must be known (the ground station plans on "
+                                       "them from the start)")
+    first = next((j for j, tg in enumerate(targets) if not tg.known), len(targets))
+    late = next((j for j in range(first, len(targets)) if targets[j].known), None)
+    if late is not None:
+        raise ScenarioError(f"targets[{late}].known", f"a known target must come before every unknown one "
+                                                      f"(targets[{first}] has known = false)")
+
+
 def _parse_target(t: Table, area: Area) -> TargetSpec:
     x, y = _parse_position(t, area)
     vx = t.number("vx", 0.0, min=-150.0, max=150.0)
@@ -643,6 +717,7 @@ def _parse_target(t: Table, area: Area) -> TargetSpec:
         sigma_pos_m=t.number("sigma_pos_m", 0.0, min=0.0),
         sigma_vel=t.number("sigma_vel", 0.0, min=0.0),
         priority=t.number("priority", 1.0, gt=0.0, max=MAX_PRIORITY),
+        known=t.boolean("known", True),
     )
     t.done()
     return spec

@@ -269,6 +269,14 @@ class GroundState:
         self.moving = sorted(set(self.moving) | {i})
         return True
 
+    def touch_down(self, i: int) -> None:
+        """Aircraft ``i`` touched down at the end of a landing (:mod:`vehicle_sim.landing`): on
+        the ground from now on, armed as it was; the landing rolls it out and parks it, and it
+        may arm (if it disarmed) and take off again as after a ground start."""
+        self.phase[i] = PARKED
+        self.airborne[i] = False
+        self.all_airborne = False
+
     def on_reboot(self, i: int) -> None:
         """The autopilot of aircraft ``i`` is back from a restart: on the ground it boots
         disarmed (a takeoff under way goes on: the world keeps flying it)."""

@@ -103,6 +103,9 @@ class NavPoint:
     alt_m : float, optional
         Altitude to fly toward this point and while circling it (m above the origin);
         None keeps the altitude commanded before.
+    land : bool
+        A ``NAV_LAND`` point: flown as the leg to it, never reached or circled here; the
+        world lands the aircraft on it (:mod:`vehicle_sim.landing`) once it is active.
     """
 
     x: float
@@ -114,6 +117,7 @@ class NavPoint:
     loiter_radius_m: float | None = None
     direction: int = 1
     alt_m: float | None = None
+    land: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.x) and math.isfinite(self.y)):
@@ -126,6 +130,8 @@ class NavPoint:
             raise ValueError("loiter_radius_m must be > 0")
         if self.direction not in (1, -1):
             raise ValueError("direction must be +1 or -1")
+        if self.land and self.loiter:
+            raise ValueError("a point is either a land point or a loiter point")
 
 
 @dataclass(frozen=True)
@@ -187,6 +193,8 @@ class Navigator:
         self.alt_cmd = np.full(n, np.nan)         # commanded altitude; NaN: none yet
         self.complete = np.zeros(n, dtype=bool)   # the route's last point was reached
         self._last_xy = start_xy.copy()           # positions at the last update
+        #: Aircraft whose active point became a land point, in order, for the world to land.
+        self.land_pending: list[int] = []
         self.speed = None if speed is None else np.broadcast_to(np.asarray(speed, dtype=float), (n,)).copy()
         self.accel_limit = None if bank_limit_deg is None else lateral_accel_limit(
             np.broadcast_to(np.asarray(bank_limit_deg, dtype=float), (n,)))
@@ -372,7 +380,10 @@ class Navigator:
         self.prev[i] = prev
         self.accept[i] = p.acceptance_m
         self._set_circle(i, p.loiter_radius_m, p.direction)
-        self._circle_next[i] = p.loiter or k == len(self.routes[i]) - 1
+        # A land point is flown as a leg to the end, never joined as a circle.
+        self._circle_next[i] = (p.loiter or k == len(self.routes[i]) - 1) and not p.land
+        if p.land:
+            self.land_pending.append(i)
         if self.config.l1:
             self._start_leg(i, p, k)
 

@@ -192,6 +192,12 @@ PARAMS: tuple[ParamSpec, ...] = tuple(sorted((
     _spec("FS_LONG_TIMEOUT", REAL32, 5, 1, 300, "s", "long failsafe timeout (stored only)"),
     _spec("FS_SHORT_ACTN", INT8, 0, 0, 4, "", "short failsafe action (stored only)"),
     _spec("FS_SHORT_TIMEOUT", REAL32, 1.5, 1, 100, "s", "short failsafe timeout (stored only)"),
+    # Landing on a NAV_LAND item (vehicle_sim.landing), ArduPlane 4.5's names and defaults.
+    _spec("LAND_DISARMDELAY", INT8, 20, 0, 127, "s",
+          "disarm this long after a NAV_LAND touchdown (once stopped); 0 stays armed"),
+    _spec("LAND_FLARE_ALT", REAL32, 3, 0, 30, "m", "height above the ground a NAV_LAND landing flares at"),
+    _spec("LAND_FLARE_SEC", REAL32, 2, 0, 10, "s",
+          "time constant of the flare's height decay (and ArduPlane's time-to-ground flare trigger)"),
     _spec("NAVL1_DAMPING", REAL32, 0.75, 0.6, 1.0, "", "L1 damping ratio (L1 guidance)",
           scenario="[sim] l1_damping"),
     _spec("NAVL1_PERIOD", REAL32, 17, 1, 60, "s", "L1 period (L1 guidance)", scenario="[sim] l1_period_s"),

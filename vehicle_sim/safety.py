@@ -13,7 +13,9 @@ listed apart (``popup_inside``: agent, time, cell, obstacle, how long and how de
 its next entry into a blocked cell after it has left counts as usual. Per agent the
 autopilot's own decisions (:mod:`vehicle_sim.autopilot`): each
 fence breach, battery failsafe and pilot mode switch, with the number of fence breaches and
-the time of the first.
+the time of the first. Per landing on a NAV_LAND item (:mod:`vehicle_sim.landing`): when and
+where it touched down, how far from its land point, whether inside a blocked cell, where it
+stopped and when it disarmed.
 
 An agent's *assigned* target is not known to the simulator; ``World.safety_summary``
 reports, per agent, the target closest to the last point of its route (what the GCS sent
@@ -114,6 +116,8 @@ class SafetyMonitor:
         self.fence_breaches = np.zeros(n_agents, dtype=np.int64)
         self.t_first_breach = np.full(n_agents, np.nan)
         self._autopilot: list[dict] = []
+        #: Touchdowns on NAV_LAND items, in order (:meth:`touchdown`).
+        self.landings: list[dict] = []
 
     # -- per step ---------------------------------------------------------------------
     def update(self, t: float, agent_xy: np.ndarray, agent_alive: np.ndarray, target_xy: np.ndarray,
@@ -236,6 +240,39 @@ class SafetyMonitor:
             self.fence_breaches[i] += breaches
             if np.isnan(self.t_first_breach[i]):
                 self.t_first_breach[i] = float(record["t"])
+
+    def touchdown(self, agent: int, t: float, xy, land_xy, *, seq: int) -> None:
+        """Aircraft ``agent`` touched down at ``xy`` (ENU m) at ``t`` (s), landing on NAV_LAND
+        item ``seq`` at ``land_xy`` (ENU m): recorded with its distance from the land point and
+        whether the cell it touched down in is blocked (the grid now, pop-ups included)."""
+        geom = self.grid.geometry
+        p = np.asarray(xy, dtype=float).reshape(1, 2)
+        rc = geom.world_to_cell(p)[0]   # clipped into the grid: outside it, the edge cell
+        blocked = bool(self.grid.is_blocked(rc))
+        land = np.asarray(land_xy, dtype=float)
+        self.landings.append({
+            "agent": int(agent), "seq": int(seq), "t_touchdown_s": round(float(t), 3),
+            "x": round(float(p[0, 0]), 3), "y": round(float(p[0, 1]), 3),
+            "land_x": round(float(land[0]), 3), "land_y": round(float(land[1]), 3),
+            "error_m": round(float(np.hypot(*(p[0] - land))), 3),
+            "cell": [int(rc[0]), int(rc[1])], "blocked": blocked,
+            "t_stopped_s": None, "stop_x": None, "stop_y": None, "t_disarmed_s": None,
+        })
+
+    def _landing_of(self, agent: int) -> dict | None:
+        return next((r for r in reversed(self.landings) if r["agent"] == agent), None)
+
+    def landing_stopped(self, agent: int, t: float, xy) -> None:
+        """The roll-out of ``agent``'s last touchdown ended at ``xy`` (ENU m) at ``t`` (s)."""
+        r = self._landing_of(agent)
+        if r is not None:
+            r.update(t_stopped_s=round(float(t), 3), stop_x=round(float(xy[0]), 3), stop_y=round(float(xy[1]), 3))
+
+    def landing_disarmed(self, agent: int, t: float) -> None:
+        """``agent`` disarmed at ``t`` (s) after its last touchdown (``LAND_DISARMDELAY``)."""
+        r = self._landing_of(agent)
+        if r is not None:
+            r["t_disarmed_s"] = round(float(t), 3)
 
     # -- records ----------------------------------------------------------------------
     @property

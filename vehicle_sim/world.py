@@ -48,8 +48,9 @@ from planner.radar import RadarGeometry
 from .aircraft import Fleet
 from .autopilot import AUTOPILOT_PARAMS, AutopilotEvent, AutopilotMonitor
 from .fence import FenceZones
-from .ground import CLIMB, GroundState, TakeoffDone
+from .ground import CLIMB, ROLL, GroundState, TakeoffDone
 from .guidance import heading_rate_gain
+from .landing import APPROACH, FLARE, LandingEvent, LandingState
 from .lqr import HeadingLoop
 from .navigator import HOLD, LOITER, ROUTE, Navigator, NavPoint, Reached
 from .params import ParameterStore, SetResult, effective_airspeed
@@ -145,6 +146,8 @@ class World:
                                   self.fleet.speed.copy())
         self.fleet.parked[:] = on_ground
         self.fleet.speed[on_ground] = 0.0
+        # Landings on NAV_LAND items (vehicle_sim.landing): idle until a land point is flown.
+        self.landing = LandingState(len(agents))
         self.grid = build_occupancy(m)
         self.acceptance_m = scenario.planner.acceptance_radius_m
         self.safety = SafetyMonitor(self.grid, len(agents), len(m.targets),
@@ -233,21 +236,31 @@ class World:
             g = self.ground
             if g.moving:   # a takeoff holds its heading and flies its own speed and climb
                 g.before_step(f, psi_des, BASE_DT)
+            land = self.landing
+            if land.active:   # a landing flies its glide slope, flare and roll-out
+                land.before_step(f, psi_des, BASE_DT)
             f.step(psi_des)
             # The step just flown drew its current: alive and not parked (idle draw neglected).
             self.autopilot.tick(f.alive if g.all_airborne else f.alive & ~f.parked)
             self.n_steps += 1
             t = self.t
+            # The navigator never reaches a land point: the landing flies it to the ground.
+            flying = f.alive if not land.active else f.alive & ~land.landing
             if g.all_airborne:
-                events.extend(nav.update(f.xy, t, active=f.alive))
+                events.extend(nav.update(f.xy, t, active=flying))
                 self.safety.update(t, f.xy, f.alive, self.targets.xy, self.targets.alive(t), agent_alt=f.alt)
             else:
                 # Guidance reaches nothing before the takeoff is over; separation is kept in the air.
-                events.extend(nav.update(f.xy, t, active=f.alive & g.airborne))
+                events.extend(nav.update(f.xy, t, active=flying & g.airborne))
                 self.safety.update(t, f.xy, f.alive, self.targets.xy, self.targets.alive(t), agent_alt=f.alt,
                                    flying=g.phase >= CLIMB)
                 if g.moving:
                     events.extend(self._takeoffs_done(g.after_step(f, t)))
+            if nav.land_pending:
+                self._start_landings()
+            if land.active:
+                for ev in land.after_step(f, t):
+                    events.extend(self._landing_event(ev))
             if self._kills:
                 self._apply_kills()
             if self._reboots:
@@ -344,6 +357,7 @@ class World:
         route = tuple(route)
         self._auto_route[i] = route
         self.navigator.set_route(i, route, index=index, from_xy=self.fleet.xy[i])
+        self._guidance_changed(i)
 
     def set_mission(self, i: int, waypoints, *, acceptance_m: float | None = None,
                     loiter_radius_m: float | None = None, alt_m: float | None = None,
@@ -372,12 +386,14 @@ class World:
         """Circle ``centre`` (ENU m; default: where the aircraft is), at ``radius_m``
         (clockwise) or by default the aircraft's ``WP_LOITER_RAD`` (followed when it changes)."""
         self.navigator.loiter(i, self.fleet.xy[i].copy() if centre is None else centre, radius_m=radius_m)
+        self._guidance_changed(i)
 
     def return_to_launch(self, i: int, *, home=None) -> None:
         """Fly to ``home`` (default the launch point) and circle it (:meth:`rtl_point`)."""
         home = self.start_xy[i] if home is None else home
         # Not set_route: RTL is not a mission for AUTO to resume.
         self.navigator.set_route(i, (self.rtl_point(i, home),), from_xy=self.fleet.xy[i])
+        self._guidance_changed(i)
 
     def rtl_point(self, i: int, home, *, seq: int = -1) -> NavPoint:
         """Where RTL takes aircraft ``i``: circling ``home`` (ENU m) at ``RTL_RADIUS`` (0: at
@@ -439,6 +455,7 @@ class World:
     def hold_heading(self, i: int) -> None:
         """Keep the current heading (MANUAL)."""
         self.navigator.hold(i, float(self.fleet.heading[i]))
+        self._guidance_changed(i)
 
     # -- what the autopilots decide by themselves (vehicle_sim.autopilot) ------------------
     def attach_autopilot(self, i: int, autopilot) -> None:
@@ -519,7 +536,10 @@ class World:
         home), when :class:`Reached` ``(i, seq, takeoff=True)`` is reported (``seq`` >= 0)
         and the aircraft holds its heading until it is given a route. False (nothing done)
         if it is not parked and armed."""
-        return self.ground.start_takeoff(i, self.fleet, self.t, alt_m=alt_m, pitch_deg=pitch_deg, seq=seq)
+        started = self.ground.start_takeoff(i, self.fleet, self.t, alt_m=alt_m, pitch_deg=pitch_deg, seq=seq)
+        if started:
+            self.landing.finish(i)   # landed and still armed: this takeoff ends that landing
+        return started
 
     def _takeoffs_done(self, done: list[TakeoffDone]) -> list[Reached]:
         out = []
@@ -531,6 +551,75 @@ class World:
             if d.seq >= 0:
                 out.append(Reached(agent=d.agent, seq=d.seq, t=d.t, takeoff=True))
         return out
+
+    # -- landing on NAV_LAND items (vehicle_sim.landing) ---------------------------------
+    def _flying_land_point(self, i: int) -> bool:
+        nav = self.navigator
+        return bool(nav.mode[i] == ROUTE and nav.routes[i] and nav.routes[i][int(nav.index[i])].land)
+
+    def _guidance_changed(self, i: int) -> None:
+        """Aircraft ``i`` has a new route or mode: a land point made active starts its landing;
+        an approach left for anything else ends (a flare or roll-out goes on: committed)."""
+        if self.navigator.land_pending:
+            self._start_landings()
+        if self.landing.phase[i] == APPROACH and not self._flying_land_point(i):
+            self.landing.cancel(i, self.fleet)
+
+    def _start_landings(self) -> None:
+        """Start the landing of each aircraft whose active point became a land point: on the
+        leg from the navigator's leg start, from the altitude commanded there (the previous
+        item's), with its ``LAND_*`` parameters read now."""
+        nav, f, land = self.navigator, self.fleet, self.landing
+        pending, nav.land_pending = nav.land_pending, []
+        for i in pending:
+            # Moved on already, on the ground, or committed to a landing under way.
+            if not self._flying_land_point(i) or not self.ground.flying(i) or land.phase[i] >= FLARE:
+                continue
+            p = nav.routes[i][int(nav.index[i])]
+            h0 = float(nav.alt_cmd[i]) if np.isfinite(nav.alt_cmd[i]) else float(f.alt[i])
+            par = self.params[i]
+            land.start(i, from_xy=nav.prev[i].copy(), land_xy=(p.x, p.y), h0_m=h0, speed_mps=float(f.speed[i]),
+                       heading=float(f.heading[i]), seq=p.seq, flare_alt_m=par.get("LAND_FLARE_ALT"),
+                       flare_s=par.get("LAND_FLARE_SEC"), disarm_delay_s=par.get("LAND_DISARMDELAY"))
+
+    def _landing_event(self, ev: LandingEvent) -> list[Reached]:
+        """A landing's phase change: the ground state, the safety record, the aircraft's MAVLink
+        vehicle (which reports it); the NAV_LAND item is reached at touchdown."""
+        i, f = ev.agent, self.fleet
+        out: list[Reached] = []
+        if ev.kind == "touchdown":
+            self.ground.touch_down(i)
+            self.safety.touchdown(ev.agent, ev.t, (ev.x, ev.y), self.landing.land_xy[i], seq=ev.seq)
+            nav = self.navigator
+            if self._flying_land_point(i) and int(nav.index[i]) == len(nav.routes[i]) - 1:
+                nav.complete[i] = True
+            if ev.seq >= 0:
+                out.append(Reached(agent=i, seq=ev.seq, t=ev.t))
+        elif ev.kind == "stopped":
+            f.parked[i] = True
+            f.speed[i] = 0.0
+            f.lat[i, :4] = 0.0   # stopped, wings level: no sideslip, rates or bank left
+            f.alt_cmd[i] = f.alt[i]
+            self.safety.landing_stopped(i, ev.t, (ev.x, ev.y))
+        elif ev.kind == "disarm":
+            self.ground.disarm(i, f)
+            self.landing.finish(i)
+            self.safety.landing_disarmed(i, ev.t)
+        ap = self._autopilots[i]
+        if ap is not None and hasattr(ap, "on_landing_event"):
+            ap.on_landing_event(ev)
+        return out
+
+    def landed_state(self, i: int) -> str:
+        """Aircraft ``i`` as ``EXTENDED_SYS_STATE`` says it: ``"on_ground"`` (parked, or rolling
+        out after a landing), ``"takeoff"`` (its ground roll and climb), ``"landing"`` (approach
+        and flare) or ``"in_air"``."""
+        lp = int(self.landing.phase[i])
+        if lp in (APPROACH, FLARE):
+            return "landing"
+        if self.ground.parked(i):
+            return "on_ground"
+        return "takeoff" if self.ground.phase[i] in (ROLL, CLIMB) else "in_air"
 
     def kill(self, i: int) -> None:
         """Agent ``i`` dies: frozen, no longer seen by the sensor or checked for safety."""
@@ -649,6 +738,8 @@ class World:
         out["ground"] = self.ground.summary(self.t)
         # Pop-up obstacles that have appeared (the aircraft inside one then: popup_inside).
         out["popup_obstacles"] = [dict(p) for p in self.popups]
+        if self.safety.landings:   # only after a landing: the record is otherwise as it was
+            out["landings"] = [dict(r) for r in self.safety.landings]
         return out
 
 

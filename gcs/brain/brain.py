@@ -18,7 +18,9 @@ that reached its target stays on it (a captured target is no longer reassigned);
 whose link is lost keeps its target for ``link_grace_s`` and is never sent a mission while
 offline; a vehicle that left its mission by itself (a failsafe, a fence breach, its pilot)
 is released at once: its target goes to another agent at the next check, and it is sent
-nothing until it flies its mission again.
+nothing until it flies its mission again. Under ``[planner] priority_order = "strict"`` an
+agent whose target is less important than one not yet reached holds short of its own
+target until released (:mod:`gcs.brain.hold`).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from planner.assignment import InfeasibleAssignmentError, assign_targets, object
 from planner.flight_model import L1Model
 from planner.frames import heading_vector
 from planner.grid import OccupancyGrid, build_occupancy, with_blocked_rect
+from planner.hold import hold_point
 from planner.loiter import Approach, plan_loiter, plan_station
 from planner.mission import G0, agent_altitudes, turn_radius_m
 from planner.replan import PlanBasis, replan_decision
@@ -42,6 +45,7 @@ from planner.waypoints import segment_clear
 from ..missions.items import waypoint_param2
 from ..scenario import Scenario
 from .config import BrainConfig
+from .hold import PriorityHolds
 from .identity import AgentRegistry, TargetRegistry
 from .intercept import intercept_points
 from .records import MissionOrder, ObstacleReport, ReplanRecord, ScanInput, VehicleState
@@ -144,6 +148,10 @@ class Brain:
         self._flown: dict[int, np.ndarray] = {}    # agent -> waypoints of the last mission sent to it
         self._station_aims: dict[int, np.ndarray] = {}   # agent -> the aim its last planned loiter is over
         self._flown_clear: dict[int, bool] = {}   # agent -> its last mission sent was predicted clear of cells
+        pc = scenario.planner
+        # [planner] priority_order = "strict": agents of less important targets wait (gcs.brain.hold).
+        self._holds = (PriorityHolds(hold_m=pc.priority_hold_m, max_s=pc.priority_hold_max_s)
+                       if pc.priority_order == "strict" else None)
 
     # -- inputs --------------------------------------------------------------------------
     def start(self, t0: float = 0.0) -> list[MissionOrder]:
@@ -412,7 +420,8 @@ class Brain:
         # A released vehicle is sent nothing; it is planned again when it is back.
         redo = {i: why for i, why in self._redo.items() if i not in self.offline and i not in self.released}
         self._redo = {i: why for i, why in self._redo.items() if i in self.offline and i not in self.released}
-        if decision is None and not missed and not redo:
+        holds_due = self._holds is not None and self._holds.changing(t, self.assignment, **self._hold_state(t))
+        if decision is None and not missed and not redo and not holds_due:
             return []
         reasons = tuple(decision.reasons) if decision is not None else ()
         reasons += tuple(f"agent {i} at its aim point, target {self.assignment[i]} {d:.0f} m away"
@@ -514,7 +523,7 @@ class Brain:
             if d <= radius:
                 self.captured[i] = t
                 self._missed.pop(i, None)
-            elif i in self._aims and np.hypot(*(pos - self._aims[i])) <= radius:
+            elif i in self._aims and not self.holding(i) and np.hypot(*(pos - self._aims[i])) <= radius:
                 # At its aim point and the target is not there: the intercept was aimed on a
                 # velocity estimate that did not hold. Without this, an agent would circle
                 # the wrong point for as long as its target stays within the move threshold.
@@ -570,9 +579,14 @@ class Brain:
                 agent = free_agents[a]
                 new_assignment[agent] = f_ids[k]
                 aims[agent] = aim[a, k]
+        if self._holds is not None:
+            reasons, redo = self._apply_holds(t, new_assignment, aims, states, reasons, redo, initial=initial)
         self._plan_index += 0 if initial else 1
         orders, planned = self._issue(t, new_assignment, aims, states, reasons, initial=initial, decision=decision,
                                       redo=redo)
+        if self._holds is not None:
+            orders = [replace(o, reason=f"{o.reason}; {self._hold_note(o.agent)}") if self.holding(o.agent) else o
+                      for o in orders]
         self.assignment = new_assignment
         # The basis of a target is where it was when its agents' missions were last planned
         # (sent, or found equal to the one flown), or when a plan left it unassigned: a
@@ -591,6 +605,54 @@ class Brain:
                                          assignments=tuple(sorted(new_assignment.items())), kept_previous=kept,
                                          compute_s=time.perf_counter() - t_start))
         return orders
+
+    # -- priority_order = "strict" (gcs.brain.hold) ---------------------------------------
+    def holding(self, agent: int) -> bool:
+        """Whether ``agent`` holds short of its target (``[planner] priority_order = "strict"``)."""
+        return self._holds is not None and agent in self._holds.held
+
+    def _hold_state(self, t: float) -> dict:
+        ids, _, _ = self.live_targets(t)
+        return dict(captured=set(self.captured), live_ids=set(ids),
+                    priority_of=lambda tid: float(self.priorities([tid])[0]))
+
+    def _apply_holds(self, t, new_assignment, aims, states, reasons, redo, *, initial: bool):
+        """Take the holds ``new_assignment`` calls for: every agent that starts or stops
+        holding is planned again (``redo``) with the reason, and a held agent's aim is its
+        hold point (:meth:`_hold_aim`). Returns the reasons and ``redo``, extended."""
+        why = self._holds.update(t, new_assignment, **self._hold_state(t))
+        ids, txy, _ = self.live_targets(t)
+        where = dict(zip(ids, txy))
+        for agent, hold in self._holds.held.items():
+            if agent in states and hold.target in where:
+                aims[agent] = self._hold_aim(agent, where[hold.target], states[agent], lead=not initial)
+        return tuple(reasons) + tuple(why[a] for a in sorted(why)), set(redo) | set(why)
+
+    def _hold_aim(self, agent: int, target_xy: np.ndarray, state, *, lead: bool) -> np.ndarray:
+        """Where ``agent`` holds: ``priority_hold_m`` of its path short of ``target_xy``
+        (where the target is now, not an intercept: the agent waits), at a point whose
+        loiter keeps clear of the cells and of the others' circles (:func:`planner.hold.hold_point`)."""
+        xy, heading, _ = state
+        pc = self.scenario.planner
+        # A target's estimate may stray outside the area (an edge target): plan to the edge.
+        xmin, ymin, xmax, ymax = self.bounds
+        target_xy = np.clip(target_xy, [xmin + 1e-6, ymin + 1e-6], [xmax - 1e-6, ymax - 1e-6])
+        lead = lead or agent in self._takeoff_m
+        start = self._lead_point(xy, heading, self.speeds[agent], at_least_m=self._takeoff_m.get(agent, 0.0)) \
+            if lead else np.asarray(xy, dtype=float)
+        plans = self.planner.paths(np.array([start]), np.array([target_xy]), [(0, 0)])
+        wps = plans[0].waypoints if plans else np.vstack([start, target_xy])
+        sep = pc.min_separation_m
+        taken = [c for a, c in self._loiters.items()
+                 if a != agent and a not in self.lost and abs(self.altitudes[a] - self.altitudes[agent]) < sep]
+        point, _ = hold_point(self.grid, wps, short_m=pc.priority_hold_m, radius_m=float(self.loiter_radii[agent]),
+                              step_m=self.grid.geometry.cell_m, bounds=self.bounds, taken=taken, separation_m=sep)
+        return point
+
+    def _hold_note(self, agent: int) -> str:
+        hold = self._holds.held[agent]
+        return (f"holding {self._holds.hold_m:.0f} m short of target {hold.target}: waits for "
+                + ", ".join(f"target {j}" for j in hold.waits_for))
 
     def _assign(self, free_agents, f_xy, f_v, f_ids, states, *, initial: bool):
         """Targets for the free agents: ``(pairs (agent row, target column), aim (N, M, 2), kept)``.

@@ -48,6 +48,7 @@ from .commands import flies_mission, start_mission
 from .control import ControlWatch
 from .fence_setup import FenceOutcome, set_up_fence
 from .ground_start import GroundStart
+from .landing import LANDING_WAIT_S, LandingWatch, land_vehicles, landing_mission
 from .options import LiveOptions
 from .resume import rebuild_brain
 from .status import process_health, status_line
@@ -69,11 +70,12 @@ PARAMS_WAIT_S = 10.0
 FENCE_WAIT_S = 60.0
 #: Wall seconds the end's mode changes may take, all vehicles together.
 END_ACTION_S = 5.0
-#: The mode each end choice switches the vehicles to (None: nothing is sent).
+#: The mode each end choice switches the vehicles to (None: nothing is sent); ``land`` sends
+#: a landing mission instead (:mod:`.landing`).
 END_MODES = {"leave": None, "loiter": "LOITER", "rtl": "RTL"}
 #: How the start line says each choice.
 END_WORDS = {"leave": "vehicles left in their missions", "loiter": "vehicles switched to LOITER",
-             "rtl": "vehicles switched to RTL"}
+             "rtl": "vehicles switched to RTL", "land": "vehicles landed at their launch points"}
 
 
 @dataclass
@@ -227,6 +229,7 @@ class _Station:
         self.replans_written = len(self.brain.replans)   # a resumed brain's are in the events already
         self.view: StationView | None = None
         self._scenario_name = scenario_path.stem
+        self.landing: dict | None = None   # each vehicle's landing (on_complete = "land"), once sent
 
     # -- small helpers --------------------------------------------------------------------
     def say(self, text: str) -> None:
@@ -765,17 +768,21 @@ class _Station:
     def end_action(self) -> None:
         """Switch every vehicle heard to the mode the run's end asks for: ``[run]
         on_complete`` after a complete mission, ``--on-exit`` after any other end; nothing
-        for ``loiter`` on completion (each circles its target) or ``leave``."""
+        for ``loiter`` on completion (each circles its target) or ``leave``; ``land`` on
+        completion lands each at its launch point (:meth:`land`)."""
         complete = self.run.ended_by == "mission complete"
         choice = self.scenario.run.on_complete if complete else self.options.on_exit
-        mode = END_MODES[choice] if not (complete and choice == "loiter") else None
+        mode = None if complete and choice in ("loiter", "land") else END_MODES[choice]
         # A vehicle that left its mission (its pilot, a failsafe) is never overridden.
         sysids = sorted(s for s in self.heard_ever if s not in self.released)
-        if mode is None or not sysids or not self.hub.running:
+        if not sysids or not self.hub.running or (mode is None and not (complete and choice == "land")):
             return
         why = f"[run] on_complete = {choice}" if complete else f"--on-exit {choice}"
         if self.released:
             why += f"; left alone: {', '.join(f'v{s}' for s in sorted(self.released))} (off their mission)"
+        if mode is None:
+            self.land(sysids, why)
+            return
         futures = {s: self.hub.set_mode(s, mode) for s in sysids}
         results = {}
         deadline = self.clock() + END_ACTION_S
@@ -790,6 +797,65 @@ class _Station:
         failed = [f"v{s}: {v}" for s, v in results.items() if v != "ok"]
         self.say(f"end ({why}): {mode} accepted by {', '.join(done) or 'none'}"
                  + (f"; not by {'; '.join(failed)}" if failed else ""))
+
+    def land(self, sysids: list[int], why: str) -> None:
+        """``[run] on_complete = "land"``: a landing mission to each vehicle, AUTO and mission
+        start (each checked), then each followed until it is heard disarmed on the ground or
+        the wait ends (:mod:`.landing`); recorded, said, and kept for ``metrics.json``."""
+        watch = LandingWatch(self.frame, self.clock())
+        plans, approaches, pc = {}, {}, self.scenario.planner
+        for s in sysids:
+            agent = self.scenario.mission.agents[s - 1]
+            site = (float(agent.x), float(agent.y))     # the landing site: its launch point
+            v = self.hub.vehicle(s)
+            if v is None or v.lat is None:
+                watch.add(s, site, result="failed", detail="no position heard")
+                continue
+            got, why_not = landing_mission(
+                self.frame, self.brain.planner, self.brain.grid, here_xy=self.frame.latlon_to_xy(np.array([v.lat, v.lon])),
+                site_xy=site, alt_m=float(self.altitudes[s - 1]), heading_deg=float(np.degrees(agent.heading_rad)),
+                bounds=self.scenario.mission.area.bounds_m, home_item=self.first_seq(s) == 1,
+                acceptance_m=0.0 if s - 1 in self.wp_radius_known else min(float(pc.acceptance_radius_m), 255.0))
+            if got is None:
+                watch.add(s, site, result="no approach", detail=why_not)
+                continue
+            plans[s], approaches[s] = got
+            watch.add(s, site)
+        results = land_vehicles(self.hub, sorted(plans), plans, first_seq=self.first_seq, verify=self.options.verify,
+                                clock=self.clock)
+        for s, r in results.items():
+            if r != "ok":
+                watch.vehicles[s].result, watch.vehicles[s].detail = "failed", r
+        said = {str(s): results.get(s) or watch.vehicles[s].detail for s in sysids}
+        self.rec.event("end_action", mode="LAND", why=why, results=said,
+                       approaches={str(s): {"bearing_deg": round(a.bearing_deg, 1), "final_m": round(a.final_m, 1),
+                                            "items": len(plans[s])} for s, a in approaches.items()})
+        done = [f"v{s}" for s, r in results.items() if r == "ok"]
+        failed = [f"v{s}: {r}" for s, r in said.items() if r != "ok"]
+        self.say(f"end ({why}): landing missions flown by {', '.join(done) or 'none'}"
+                 + (f"; not by {'; '.join(failed)}" if failed else ""))
+        self.watch_landings(watch)
+
+    def watch_landings(self, watch: LandingWatch) -> None:
+        """Follow the landings until every vehicle is disarmed on the ground, the wait
+        (:data:`.landing.LANDING_WAIT_S`, at most what ``--wall-timeout`` leaves) ends, or the
+        run is asked to stop; each touchdown and disarm said and recorded."""
+        deadline = self.clock() + min(LANDING_WAIT_S, max(self.wall_left(), 0.0))
+        why = "timed out"
+        while watch.pending() and self.clock() < deadline:
+            if self._stop is not None and self._stop.is_set():
+                why = "interrupted"
+                break
+            for e in self.hub.events():
+                self.rec.event("vehicle", event=type(e).__name__, **_fields(e))
+            for s, result, text in watch.update(self.hub.vehicles(), self.clock()):
+                self.rec.event("landing", sysid=s, result=result, text=text)
+                self.say(f"vehicle {s}: {text} ({self.clock() - watch.t0:.1f} s after its landing was sent)")
+            time.sleep(0.1)
+        watch.finish(why)
+        self.landing = watch.summary()
+        self.rec.event("landing", result="end", vehicles=self.landing)
+        self.say("landing: " + ", ".join(f"v{s} {v['result']}" for s, v in self.landing.items()))
 
     def metrics(self) -> dict:
         """The run's ``metrics.json`` (``live``)."""
@@ -826,6 +892,7 @@ class _Station:
             "assignment": self._assignment(),
             "captured": {str(a + 1): round(t, 2) for a, t in sorted(brain.captured.items())},
             "found_targets": found_targets(brain),
+            **({"landing": self.landing} if self.landing is not None else {}),
         }
 
 

@@ -57,12 +57,14 @@ def test_a_run_stopped_early_with_on_exit_rtl_switches_its_vehicles_to_rtl(write
         sim.wait(timeout=10)
 
 
-def test_on_complete_is_checked_with_the_key_named(write_scenario):
+def test_on_complete_is_checked_with_the_key_named_and_land_is_accepted(write_scenario):
     path = write_scenario(agents=((100.0, 300.0),), targets=((1800.0, 350.0, 0.0, 0.0),))
     data = load_toml(path)
     data["run"]["on_complete"] = "rtl"
     assert parse_scenario(data).run.on_complete == "rtl"
     data["run"]["on_complete"] = "land"
+    assert parse_scenario(data).run.on_complete == "land"
+    data["run"]["on_complete"] = "crash"
     with pytest.raises(ScenarioError, match="on_complete"):
         parse_scenario(data)
     assert json.dumps(parse_scenario({**data, "run": {"duration_s": 10.0}}).run.on_complete) == '"loiter"'

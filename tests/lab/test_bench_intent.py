@@ -1,4 +1,4 @@
-"""``swarm-gcs bench intent``: both halves registered on the command line and wired to
+"""``swarm-gcs bench intent``: its three parts registered on the command line and wired to
 their benchmarks (a short smoke run of the danger half; the figures themselves are the
 benchmarks' own tests)."""
 
@@ -24,4 +24,4 @@ def test_bench_intent_is_listed_and_has_its_help(capsys):
         main(["bench", "intent", "--help"])
     except SystemExit as exc:
         assert exc.code == 0
-    assert "--only {priority,danger}" in capsys.readouterr().out
+    assert "--only {priority,danger,unknown}" in capsys.readouterr().out

@@ -6,7 +6,7 @@ import pytest
 
 from gcs.brain.records import ReplanRecord
 from gcs.scenario import parse_scenario
-from lab.bench.intent_priority import important_first, scenario_with_priorities, summarise_row
+from lab.bench.intent_priority import _configs, important_first, scenario_with_priorities, summarise_row
 from lab.offline import _found_metrics
 from planner.schema import load_toml
 
@@ -32,6 +32,26 @@ def test_scenario_with_priorities_sets_the_keys_and_validates():
     assert "priority" not in BASE["targets"][1] and "objective" not in BASE["planner"]    # the input is untouched
     with pytest.raises(ValueError, match="important target 7"):
         scenario_with_priorities(BASE, objective="time", important=(0, 7), ratio=3.0)
+
+
+def test_the_strict_configuration_sets_its_keys_and_validates():
+    doc = scenario_with_priorities(BASE, objective="weighted-time", important=(0, 4), ratio=3.0,
+                                   priority_order="strict", hold={"priority_hold_m": 300.0})
+    sc = parse_scenario(doc)
+    assert (sc.planner.priority_order, sc.planner.priority_hold_m) == ("strict", 300.0)
+    assert "priority_order" not in BASE["planner"]
+    plain = parse_scenario(scenario_with_priorities(BASE, objective="weighted-time", important=(0, 4), ratio=3.0))
+    assert plain.planner.priority_order == "parallel"
+
+
+def test_configurations_flown():
+    assert _configs([(0, 4), (1, 3)], ("parallel", "strict")) == [
+        ("off", "time", (0, 4), None),
+        ("on-0-4", "weighted-time", (0, 4), "parallel"), ("strict-0-4", "weighted-time", (0, 4), "strict"),
+        ("on-1-3", "weighted-time", (1, 3), "parallel"), ("strict-1-3", "weighted-time", (1, 3), "strict")]
+    assert _configs([(0, 4)], ("strict",), baseline=False) == [("strict-0-4", "weighted-time", (0, 4), "strict")]
+    with pytest.raises(ValueError, match="'serial'"):
+        _configs([(0, 4)], ("serial",))
 
 
 def test_summarise_row():

@@ -127,7 +127,8 @@ def test_unsupported_command_in_mission_and_bad_position(world):
     frame = world.scenario.mission.area.origin
     v.handle(peer.msg("mission_count", 1, 1, 2, 0))
     v.handle(item(peer, frame, 0, 33.2, -87.5))
-    v.handle(item(peer, frame, 1, 33.2, -87.5, cmd=ml.MAV_CMD_NAV_LAND))
+    # a plane's autopilot flies NAV_LAND, not a VTOL landing
+    v.handle(item(peer, frame, 1, 33.2, -87.5, cmd=ml.MAV_CMD_NAV_VTOL_LAND))
     assert last(out).type == ml.MAV_MISSION_UNSUPPORTED
     v.handle(peer.msg("mission_count", 1, 1, 2, 0))
     v.handle(item(peer, frame, 0, 33.2, -87.5))

@@ -215,9 +215,12 @@ PX4_PARAMS: tuple[Px4Param, ...] = tuple(sorted((
     # 0 warning, 2 land (flown as RTL), 3 return; ArduPlane's 2 is its land too.
     _p("COM_LOW_BAT_ACT", INT32, "BATT_FS_CRT_ACT", "battery failsafe action at the critical level",
        values=((0, 0), (2, 2), (3, 1))),
+    _p("COM_DISARM_LAND", REAL32, "LAND_DISARMDELAY", "auto-disarm delay after a landing (stored whole), 0 off",
+       0, 127),
     _p("FW_AIRSPD_MAX", REAL32, "AIRSPEED_MAX", "largest airspeed (stored whole, as AIRSPEED_MAX)"),
     _p("FW_AIRSPD_MIN", REAL32, "AIRSPEED_MIN", "smallest airspeed (stored whole, as AIRSPEED_MIN)"),
     _p("FW_AIRSPD_TRIM", REAL32, "AIRSPEED_CRUISE", "cruise airspeed: the forward speed"),
+    _p("FW_LND_FLALT", REAL32, "LAND_FLARE_ALT", "landing flare altitude above the ground"),
     _p("FW_L1_DAMPING", REAL32, "NAVL1_DAMPING", "L1 damping (L1 guidance)"),
     _p("FW_L1_PERIOD", REAL32, "NAVL1_PERIOD", "L1 period (L1 guidance)"),
     _p("FW_R_LIM", REAL32, "ROLL_LIMIT_DEG", "bank limit"),

@@ -29,6 +29,15 @@ Ground start (:mod:`vehicle_sim.ground`, the world's state)
     aircraft takes off (:meth:`Vehicle._maybe_take_off`); the item is reached at its
     altitude and AUTO goes on to the next one. Disarming on the ground is accepted.
 
+Landing (:mod:`vehicle_sim.landing`, the world's state)
+    A ``MAV_CMD_NAV_LAND`` item is flown as ArduPlane flies it: the leg to it on the glide
+    slope from the previous item's altitude, the flare at ``LAND_FLARE_ALT``, touchdown
+    (the item is reached), roll-out, and the disarm ``LAND_DISARMDELAY`` s after touchdown.
+    ``MAV_CMD_DO_LAND_START`` is a marker item: setting the current item to it (or
+    ``MISSION_START`` from it) flies the items after it, and the ``MAV_CMD_DO_LAND_START``
+    command jumps to the nearest marker in AUTO. Each phase is said
+    (:mod:`vehicle_sim.mav.landing_report`) with an ``EXTENDED_SYS_STATE``.
+
 Telemetry (:mod:`vehicle_sim.mav.telemetry`)
     Per-message schedules, streaming from the start or only on request (``[sim]
     telemetry``), changed by ``MAV_CMD_SET_MESSAGE_INTERVAL`` and ``REQUEST_DATA_STREAM``.
@@ -79,10 +88,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from planner.geodesy import LocalFrame
 
 from .. import ground as _ground
+from .. import landing as _landing
 from ..fence import BREACH_NONE, FenceError, parse_fence_items
 from ..modes import AUTO, CIRCLE, LOITER, MANUAL, MODES, RTL  # ArduPlane's custom modes (FBWA flies as MANUAL)
 from ..navigator import NavPoint
 from . import px4 as _px4
+from .landing_report import LANDED_STATES, landing_texts
 from .mission_server import FENCE, MISSION, MissionServer, StoredItem
 from .param_server import ParamServer
 from .signing import LinkSigner
@@ -310,11 +321,16 @@ class Vehicle:
                 continue
             if cmd not in (mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_UNLIM,
                            mavlink.MAV_CMD_NAV_LOITER_TURNS, mavlink.MAV_CMD_NAV_LOITER_TIME,
-                           mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LOITER_TO_ALT):
+                           mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LOITER_TO_ALT,
+                           mavlink.MAV_CMD_NAV_LAND):
                 continue
             if it.x == 0 and it.y == 0:
                 continue  # "no position" (e.g. a takeoff at the current location)
             xy = self.frame.latlon_to_xy(np.array([it.lat, it.lon]))
+            if cmd == mavlink.MAV_CMD_NAV_LAND:
+                # On the ground at the origin's height, whatever the item's altitude says.
+                pts.append(NavPoint(float(xy[0]), float(xy[1]), seq=it.seq, acceptance_m=acc_default, land=True))
+                continue
             acc = acc_default
             given = cmd == mavlink.MAV_CMD_NAV_WAYPOINT and math.isfinite(it.param2) and it.param2 > 0
             if given:
@@ -331,9 +347,9 @@ class Vehicle:
         """An item's altitude above the origin (m), or None to keep the current one.
 
         Relative and terrain frames are taken above home (flat ground at the origin);
-        absolute frames less the origin's altitude. This aircraft does not land, so an
-        altitude at or below the ground (a 0 some ground stations send for "unchanged")
-        keeps the altitude it has.
+        absolute frames less the origin's altitude. Only a NAV_LAND item goes to the ground,
+        so an altitude at or below it (a 0 some ground stations send for "unchanged") keeps
+        the altitude it has.
         """
         absolute = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
         alt = float(it.z) - (self.frame.alt0 if it.frame in absolute else 0.0)
@@ -393,6 +409,25 @@ class Vehicle:
             self.world.hold_heading(self.index)
         self.send_heartbeat()
         return True
+
+    def _land_start(self) -> bool:
+        """``MAV_CMD_DO_LAND_START`` as a command: fly the mission from its ``DO_LAND_START``
+        marker nearest the aircraft (ArduPlane's choice among several), in AUTO. False when
+        the mission has none."""
+        items = self.missions.items(MISSION)
+        marks = [it for it in items[self.first_seq:] if it.command == mavlink.MAV_CMD_DO_LAND_START]
+        if not marks:
+            return False
+        here = self.world.fleet.xy[self.index]
+
+        def dist(it) -> float:
+            if it.x == 0 and it.y == 0:
+                return 0.0   # a marker without a position: as near as can be (the first wins)
+            xy = self.frame.latlon_to_xy(np.array([it.lat, it.lon]))
+            return float(np.hypot(*(xy - here)))
+
+        self.current = min(marks, key=dist).seq
+        return self._set_mode(AUTO)
 
     def _set_current(self, seq: int) -> bool:
         if not 0 <= seq < self.missions.count(MISSION):
@@ -522,6 +557,8 @@ class Vehicle:
             return ok if self._set_mode(AUTO) else no
         if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
             return ok if self._set_current(int(p[0])) else no
+        if cmd == mavlink.MAV_CMD_DO_LAND_START:
+            return ok if self._land_start() else mavlink.MAV_RESULT_FAILED
         if cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return ok if self._set_mode(RTL) else no
         if cmd == mavlink.MAV_CMD_NAV_LOITER_UNLIM:
@@ -563,6 +600,7 @@ class Vehicle:
                 mavlink.MAVLINK_MSG_ID_VFR_HUD: self.send_vfr_hud,
                 mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: self.send_battery_status,
                 mavlink.MAVLINK_MSG_ID_FENCE_STATUS: self.send_fence_status,
+                mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.send_extended_sys_state,
             }
             fn = senders.get(int(p[0]))
             if fn is None:
@@ -626,6 +664,27 @@ class Vehicle:
         if cur >= 0:
             self.current = cur
         self.send_mission_current()
+
+    def on_landing_event(self, ev) -> None:
+        """The world's :class:`vehicle_sim.landing.LandingEvent` for this aircraft, at the step
+        it happens: its texts and EXTENDED_SYS_STATE; at the disarm, disarmed, said in a
+        HEARTBEAT at once (armed bit cleared, STANDBY). The NAV_LAND item's MISSION_ITEM_REACHED
+        at touchdown comes with the world's other reached items (:meth:`on_reached`)."""
+        if ev.kind == "disarm":
+            self.armed = False
+        texts = landing_texts(ev.kind, px4=self.px4, flare_alt_m=ev.alt_m)
+        for severity, text in texts:
+            self.send_statustext(severity, text)
+        if ev.kind != "stopped":
+            self.send_extended_sys_state()
+        if ev.kind == "disarm":
+            self.send_heartbeat()
+
+    def send_extended_sys_state(self) -> None:
+        """EXTENDED_SYS_STATE: no VTOL state, the landed state (on the ground, taking off,
+        landing, in the air). Sent at each landing phase and on request (not streamed)."""
+        state = LANDED_STATES[self.world.landed_state(self.index)]
+        self._send_msg(self.mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, state))
 
     # -- telemetry -----------------------------------------------------------------------
     def send_heartbeat(self) -> None:
@@ -706,8 +765,8 @@ class Vehicle:
         f, g = w.fleet, w.ground
         vel = w.agent_velocity[i]
         phase = int(g.phase[i])
-        if phase == _ground.PARKED:
-            throttle = 0
+        if phase == _ground.PARKED or w.landing.phase[i] >= _landing.FLARE:
+            throttle = 0   # parked, rolling out, or flaring (the throttle is cut in the flare)
         elif phase in (_ground.ROLL, _ground.CLIMB):
             throttle = THROTTLE_TAKEOFF_PCT
         else:

@@ -60,6 +60,12 @@ def _loiter_near_cells(note: str) -> bool:
     return "enter" in note or "come within" in note
 
 
+def _predicted_into_cells(order) -> bool:
+    """Whether ``order``'s path, or its loiter's entry and circle, is predicted into a
+    blocked cell (not only near one)."""
+    return order.flyable is False or "enter" in order.loiter_note
+
+
 class Brain:
     """Decisions of the ground station.
 
@@ -144,6 +150,7 @@ class Brain:
         self._flown: dict[int, np.ndarray] = {}    # agent -> waypoints of the last mission sent to it
         self._station_aims: dict[int, np.ndarray] = {}   # agent -> the aim its last planned loiter is over
         self._flown_clear: dict[int, bool] = {}   # agent -> its last mission sent was predicted clear of cells
+        self._flown_into: dict[int, bool] = {}    # agent -> ... was predicted into a cell
 
     # -- inputs --------------------------------------------------------------------------
     def start(self, t0: float = 0.0) -> list[MissionOrder]:
@@ -244,6 +251,22 @@ class Brain:
         reports at most 2 s apart; 0 without them. The fitted path's flight prediction
         starts from it (``path_model = "fitted"``)."""
         return self._turn_rate.get(agent, 0.0)
+
+    def _heading_now(self, agent: int, state, t: float) -> float:
+        """The heading of ``state`` (``agent_state``'s) carried forward from when it was
+        reported to ``t`` at the agent's turn rate, as its position is carried forward.
+
+        The flight prediction starts from it. A scan is planned on before the telemetry of
+        its tick arrives (and live, a report is latency old), so the heading is up to a
+        report period old; at the bank limit that is 5 degrees, and an aircraft joining a
+        loiter from inside the circle is that sensitive to it (measured on the street grid:
+        predicted 10 m clear of a building, flown 12 m into it from a heading 4.8 degrees
+        behind). Not carried beyond ``telemetry_fresh_s``."""
+        _, heading, seen = state
+        lag = t - seen
+        if not 0.0 < lag <= self.config.telemetry_fresh_s:
+            return float(heading)
+        return float(math.remainder(heading + self.turn_rate(agent) * lag, 2.0 * math.pi))
 
     def on_link(self, agent: int, *, ok: bool, t: float | None = None, mission_intact: bool = True) -> None:
         """The MAVLink layer's view of a vehicle's link.
@@ -677,7 +700,7 @@ class Brain:
                 continue
             planned.add(tid)
             if keeping and (not self._path_changed(agent, order, states[agent][0])
-                            or self._keeps_clear_flight(agent, order)):
+                            or self._keeps_clear_flight(agent, order, states[agent][0], flown_loiter)):
                 # Not sent: the vehicle still flies its old mission and circles its old loiter,
                 # which the other agents' loiters must go on avoiding.
                 if flown_loiter is not None:
@@ -688,6 +711,7 @@ class Brain:
             self._aims[agent] = self._station_aims.pop(agent, order.waypoints[-1]).copy()
             self._flown[agent] = order.waypoints.copy()
             self._flown_clear[agent] = order.flyable is not False and not _loiter_near_cells(order.loiter_note)
+            self._flown_into[agent] = _predicted_into_cells(order)
         return orders, planned
 
     def _path_changed(self, agent: int, order: MissionOrder, xy) -> bool:
@@ -718,6 +742,8 @@ class Brain:
         return bool(saving_s > cfg.path_gain_s)
 
     def _order(self, agent, tid, aim, state, t, why, *, lead: bool) -> MissionOrder | None:
+        if self.scenario.planner.path_model == "fitted":
+            state = (state[0], self._heading_now(agent, state, t), state[2])
         xy, heading, _ = state
         lead = lead or agent in self._takeoff_m
         start = self._lead_point(xy, heading, self.speeds[agent], at_least_m=self._takeoff_m.get(agent, 0.0)) \
@@ -761,20 +787,35 @@ class Brain:
                             loiter_radius_m=loiter.radius_m, loiter_note="" if loiter.clear else loiter.summary(),
                             acceptance_m=acceptance, loiter_direction=loiter.direction)
 
-    def _keeps_clear_flight(self, agent: int, order: MissionOrder) -> bool:
-        """Whether ``agent``, on station over its target, should go on with the mission it
-        flies rather than ``order``: loiters joined from outside only, when the flown mission
-        was predicted clear of blocked cells and ``order`` (its path, or its loiter's entry)
-        is predicted into one or within the loiter's margin of one (the prediction's error is
-        about that margin: such circles were flown into cells). An aircraft circling a target that moved on is then left on
-        its circle until a check finds a way onto the next one that keeps out of the
-        buildings (one replan period later, from another point of its circle). An agent
-        still on its way is always sent the new mission (held back, it flies on to where
-        its target no longer is: measured, missions on the paper's maps 20 % slower)."""
-        if (self.loiter_entry != "capture" or agent not in self.captured
-                or not self._flown_clear.get(agent, False)):
+    def _keeps_clear_flight(self, agent: int, order: MissionOrder, xy, flown_loiter) -> bool:
+        """Whether ``agent``, circling, should go on with the mission it flies rather than
+        ``order``: loiters joined from outside only. An aircraft circling a target that
+        moved on is then left on its circle until a check finds a way onto the next one
+        that keeps out of the buildings (one replan period later, from another point of its
+        circle).
+
+        On station over its target: when the flown mission was predicted clear of blocked
+        cells and ``order`` (its path, or its loiter's entry) is predicted into one or
+        within the loiter's margin of one (the prediction's error is about that margin:
+        such circles were flown into cells).
+
+        Also on station, and on the circle of the loiter it was sent (within a quarter
+        radius of it) while its target, moving, is not yet reached: when ``order`` is
+        predicted *into* a cell and the flown mission was not (measured on the street grid: aircraft circling in a
+        150 m street, sent loiters after a target 20 m/s away whose entries crossed the
+        street's edge, breached a fence and flew 112 m into a building). An agent still on
+        its way is always sent the new mission (held back, it flies on to where its target
+        no longer is: measured, missions on the paper's maps 20 % slower)."""
+        if self.loiter_entry != "capture":
             return False
-        return order.flyable is False or _loiter_near_cells(order.loiter_note)
+        into = _predicted_into_cells(order)
+        if agent in self.captured:
+            if self._flown_clear.get(agent, False) and (into or _loiter_near_cells(order.loiter_note)):
+                return True
+        elif flown_loiter is None or abs(float(np.hypot(*(np.asarray(xy, dtype=float) - flown_loiter[0])))
+                                         - flown_loiter[1]) > 0.25 * flown_loiter[1]:
+            return False
+        return into and not self._flown_into.get(agent, True)
 
     def _station_for(self, agent: int, aim: np.ndarray, state, wps: np.ndarray, acceptance):
         """The loiter over ``aim`` for an aircraft that joins it from outside

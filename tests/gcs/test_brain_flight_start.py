@@ -1,0 +1,136 @@
+"""Where the flight prediction of a fitted mission starts: the heading carried forward to the
+scan's time, and the circling aircraft left on a clear circle rather than sent into a wall."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from gcs.brain import Brain, BrainConfig, ScanInput, VehicleState
+from gcs.scenario import load_scenario
+
+STREET_TOML = """
+[area]
+origin = {{ lat = 33.2140, lon = -87.5440, alt = 0.0 }}
+bounds_m = [0.0, 0.0, 2000.0, 1050.0]
+cell_m = 25.0
+
+[obstacles]
+random_density = 0.0
+# An east-west street y = 450..600 (150 m, two turn radii).
+rects_m = [[0.0, 0.0, 2000.0, 450.0], [0.0, 600.0, 2000.0, 1050.0]]
+
+[[agents]]
+x = 100.0
+y = 525.0
+heading_deg = 90.0
+speed = 25.0
+alt = 100.0
+
+[[targets]]
+x = 1500.0
+y = 525.0
+
+[sensor]
+clutter_rate = 0.0
+
+[planner]
+path_model = "{model}"
+acceptance_radius_m = 50.0
+replan_period_s = 5.0
+"""
+
+RATE = 0.3                      # rad/s, clockwise: the aircraft turns right
+
+
+def street_brain(tmp_path, model: str) -> Brain:
+    path = tmp_path / f"street-{model}.toml"
+    path.write_text(STREET_TOML.format(model=model))
+    return Brain(load_scenario(path), rng=np.random.default_rng(0), config=BrainConfig())
+
+
+def headings_planned_from(brain: Brain) -> list[tuple[float, float]]:
+    """Fly telemetry of a turning aircraft at 4 Hz and scans at 1 Hz (the target drives west
+    at 20 m/s, so a check plans again once it moved 50 m); return ``(heading reported last, heading the
+    planner was given)`` of each plan after the start."""
+    seen = []
+    paths = brain.planner.paths
+
+    def spy(*args, headings=None, **kw):
+        seen.append(float(headings[0]))
+        return paths(*args, headings=headings, **kw)
+
+    brain.start(0.0)
+    brain.planner.paths = spy
+    out, last = [], None
+    for k in range(1, 49):                       # bounded: 12 s of telemetry ticks
+        t = 0.25 * k
+        if k % 4 == 0:
+            target = [1500.0 - 20.0 * t, 525.0]
+            agent = [100.0 + 25.0 * t, 525.0]
+            n = len(seen)
+            brain.on_scan(ScanInput(t, k // 4, np.array([agent, target])))
+            out += [(last, h) for h in seen[n:]]
+        # Telemetry after the tick's scan (the offline runner's order; live, latency).
+        last = math.pi / 2 + RATE * t
+        brain.on_vehicle_state(VehicleState(0, t, 100.0 + 25.0 * t, 525.0, last))
+    return out
+
+
+def test_a_fitted_mission_is_predicted_from_the_heading_carried_to_the_scan(tmp_path):
+    planned = headings_planned_from(street_brain(tmp_path, "fitted"))
+    assert planned, "the moving target must plan the agent again"
+    for reported, given in planned:
+        # The report is one telemetry period (0.25 s) older than the scan: carried forward
+        # at the turn rate the two last reports give.
+        assert math.remainder(given - reported - RATE * 0.25, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_grid_model_plans_from_the_reported_heading(tmp_path):
+    # The paper's path model does not predict the flight: its plans are unchanged.
+    planned = headings_planned_from(street_brain(tmp_path, "grid"))
+    assert planned
+    assert all(math.remainder(given - reported, 2.0 * math.pi) == pytest.approx(0.0, abs=1e-12)
+               for reported, given in planned)
+
+
+def test_a_heading_is_not_carried_past_the_freshness_limit(tmp_path):
+    brain = street_brain(tmp_path, "fitted")
+    brain._turn_rate[0] = RATE
+    fresh = brain.config.telemetry_fresh_s
+    state = (np.array([500.0, 525.0]), 1.0, 10.0)
+    assert brain._heading_now(0, state, 10.0 + fresh) == pytest.approx(1.0 + RATE * fresh)
+    assert brain._heading_now(0, state, 10.0 + fresh + 0.5) == 1.0      # stale: as reported
+    assert brain._heading_now(0, state, 9.0) == 1.0                     # a report from the future
+
+
+def test_a_circling_aircraft_is_not_sent_into_a_wall_from_a_circle_that_is_not(tmp_path):
+    # On its loiter's circle, chasing a target it has not reached: a new mission predicted
+    # into a building is not sent when the circle it flies was not predicted into one; a
+    # mission predicted only near a building is sent, and so is any mission to an aircraft
+    # off its circle, or one whose own circle was predicted into a building.
+    brain = street_brain(tmp_path, "fitted")
+    (order,) = brain.start(0.0)
+    circle = (np.array([800.0, 525.0]), 64.0, 1)
+    on, off = np.array([800.0, 525.0 + 66.0]), np.array([600.0, 525.0])
+    into = replace(order, flyable=False, not_flyable="leg 0: its predicted entry and circle enter blocked cell (23, 56)")
+    near = replace(order, flyable=True, loiter_note="its predicted entry and circle come within 10 m of a blocked cell")
+    entering_loiter = replace(order, flyable=True, loiter_note="its predicted entry and circle enter blocked cell (2, 3)")
+    brain._flown_clear[0], brain._flown_into[0] = False, False      # flown: near a cell, not into one
+    assert 0 not in brain.captured
+    assert brain._keeps_clear_flight(0, into, on, circle)
+    assert brain._keeps_clear_flight(0, entering_loiter, on, circle)
+    assert not brain._keeps_clear_flight(0, near, on, circle)
+    assert not brain._keeps_clear_flight(0, into, off, circle)
+    assert not brain._keeps_clear_flight(0, into, on, None)
+    brain._flown_into[0] = True                                     # what it flies enters one too
+    assert not brain._keeps_clear_flight(0, into, on, circle)
+    # On station over its target, wherever it is: a flown mission predicted clear is kept
+    # against one predicted near a cell too; one predicted near, against one predicted into.
+    brain.captured[0] = 0.0
+    brain._flown_clear[0], brain._flown_into[0] = True, False
+    assert brain._keeps_clear_flight(0, near, off, circle)
+    brain._flown_clear[0] = False
+    assert not brain._keeps_clear_flight(0, near, off, circle)
+    assert brain._keeps_clear_flight(0, into, off, circle)

@@ -245,6 +245,22 @@ class Brain:
         starts from it (``path_model = "fitted"``)."""
         return self._turn_rate.get(agent, 0.0)
 
+    def _heading_now(self, agent: int, state, t: float) -> float:
+        """The heading of ``state`` (``agent_state``'s) carried forward from when it was
+        reported to ``t`` at the agent's turn rate, as its position is carried forward.
+
+        The flight prediction starts from it. A scan is planned on before the telemetry of
+        its tick arrives (and live, a report is latency old), so the heading is up to a
+        report period old; at the bank limit that is 5 degrees, and an aircraft joining a
+        loiter from inside the circle is that sensitive to it (measured on the street grid:
+        predicted 10 m clear of a building, flown 12 m into it from a heading 4.8 degrees
+        behind). Not carried beyond ``telemetry_fresh_s``."""
+        _, heading, seen = state
+        lag = t - seen
+        if not 0.0 < lag <= self.config.telemetry_fresh_s:
+            return float(heading)
+        return float(math.remainder(heading + self.turn_rate(agent) * lag, 2.0 * math.pi))
+
     def on_link(self, agent: int, *, ok: bool, t: float | None = None, mission_intact: bool = True) -> None:
         """The MAVLink layer's view of a vehicle's link.
 
@@ -491,8 +507,13 @@ class Brain:
             return
         src = self.config.position_source
         for i in range(self._n):
-            if i not in self.lost and t - self.agents.last_seen(i, source=src) > self.config.agent_timeout_s:
+            fresh = t - self.agents.last_seen(i, source=src) <= self.config.agent_timeout_s
+            if i not in self.lost and not fresh:
                 self.lost.add(i)
+            elif i in self.lost and fresh and src == "tracker":
+                # From the sensor alone nothing else brings it back: the agent registry
+                # bound a track to it again (re-acquisition). The next check plans it in.
+                self.lost.discard(i)
 
     def _expire_offline(self, t: float) -> None:
         """An agent offline past the grace period gives up its target and its capture:
@@ -677,7 +698,7 @@ class Brain:
                 continue
             planned.add(tid)
             if keeping and (not self._path_changed(agent, order, states[agent][0])
-                            or self._keeps_clear_flight(agent, order)):
+                            or self._keeps_clear_flight(agent, order, states[agent][0], flown_loiter)):
                 # Not sent: the vehicle still flies its old mission and circles its old loiter,
                 # which the other agents' loiters must go on avoiding.
                 if flown_loiter is not None:
@@ -718,6 +739,8 @@ class Brain:
         return bool(saving_s > cfg.path_gain_s)
 
     def _order(self, agent, tid, aim, state, t, why, *, lead: bool) -> MissionOrder | None:
+        if self.scenario.planner.path_model == "fitted":
+            state = (state[0], self._heading_now(agent, state, t), state[2])
         xy, heading, _ = state
         lead = lead or agent in self._takeoff_m
         start = self._lead_point(xy, heading, self.speeds[agent], at_least_m=self._takeoff_m.get(agent, 0.0)) \
@@ -761,20 +784,32 @@ class Brain:
                             loiter_radius_m=loiter.radius_m, loiter_note="" if loiter.clear else loiter.summary(),
                             acceptance_m=acceptance, loiter_direction=loiter.direction)
 
-    def _keeps_clear_flight(self, agent: int, order: MissionOrder) -> bool:
-        """Whether ``agent``, on station over its target, should go on with the mission it
-        flies rather than ``order``: loiters joined from outside only, when the flown mission
-        was predicted clear of blocked cells and ``order`` (its path, or its loiter's entry)
-        is predicted into one or within the loiter's margin of one (the prediction's error is
-        about that margin: such circles were flown into cells). An aircraft circling a target that moved on is then left on
-        its circle until a check finds a way onto the next one that keeps out of the
-        buildings (one replan period later, from another point of its circle). An agent
+    def _keeps_clear_flight(self, agent: int, order: MissionOrder, xy, flown_loiter) -> bool:
+        """Whether ``agent``, circling, should go on with the mission it flies rather than
+        ``order``: loiters joined from outside only, when the flown mission was predicted
+        clear of blocked cells and ``order`` (its path, or its loiter's entry) is predicted
+        into one or within the loiter's margin of one (the prediction's error is about that
+        margin: such circles were flown into cells). An aircraft circling a target that
+        moved on is then left on its circle until a check finds a way onto the next one that
+        keeps out of the buildings (one replan period later, from another point of its
+        circle).
+
+        Circling is on station over its target, or on the circle of the loiter it was sent
+        (within a quarter radius of it) while its target, moving, is not yet reached: the
+        new loiter must then be predicted *into* a cell, not only near one (measured on the
+        street grid: an aircraft circling in a 150 m street, sent a loiter after a target
+        20 m/s away whose entry crossed the street's edge, breached its fence). An agent
         still on its way is always sent the new mission (held back, it flies on to where
         its target no longer is: measured, missions on the paper's maps 20 % slower)."""
-        if (self.loiter_entry != "capture" or agent not in self.captured
-                or not self._flown_clear.get(agent, False)):
+        if self.loiter_entry != "capture" or not self._flown_clear.get(agent, False):
             return False
-        return order.flyable is False or _loiter_near_cells(order.loiter_note)
+        if agent in self.captured:
+            return order.flyable is False or _loiter_near_cells(order.loiter_note)
+        if flown_loiter is None:
+            return False
+        centre, radius, _ = flown_loiter
+        on_circle = abs(float(np.hypot(*(np.asarray(xy, dtype=float) - centre))) - radius) <= 0.25 * radius
+        return on_circle and order.flyable is False
 
     def _station_for(self, agent: int, aim: np.ndarray, state, wps: np.ndarray, acceptance):
         """The loiter over ``aim`` for an aircraft that joins it from outside

@@ -104,3 +104,32 @@ def test_offline_tracker_mode_is_unchanged_when_telemetry_lies(write_scenario, m
     monkeypatch.setattr(Brain, "on_vehicle_state", lambda self, state: true_on_vehicle_state(self, lying(state)))
     assert decisions() == honest
     assert len(honest) > 2
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_an_agent_lost_from_the_sensor_rejoins_when_its_track_is_found_again(write_scenario, seed):
+    # From the sensor alone: agent 1 is not detected for 14 scans (over agent_timeout_s, so
+    # lost) and then is again, where it flies on. The agent filter re-acquires it from the
+    # unexplained detections; the brain must take it back and plan it in, not keep it lost
+    # for the rest of the mission (nothing else, no telemetry, would ever bring it back).
+    path = write_scenario(agents=((300.0, 300.0), (300.0, 900.0)),
+                          targets=((1700.0, 300.0, 0.0, 0.0), (1700.0, 900.0, 0.0, 0.0)), density=0.0, clutter=1.0)
+    brain = Brain(load_scenario(path), rng=np.random.default_rng([seed, 1]), config=TRACKER)
+    brain.start(0.0)
+    rng = np.random.default_rng(seed)
+    gap = range(6, 20)
+    lost_during, orders_after = False, []
+    for k in range(1, 41):                                    # bounded: 40 scans
+        t = float(k)
+        agents = np.array([[300.0 + 20.0 * t, 300.0], [300.0 + 20.0 * t, 900.0]])
+        targets = np.array([[1700.0 - 8.0 * t, 300.0], [1700.0 - 8.0 * t, 900.0]])
+        seen = agents[:1] if k in gap else agents
+        det = np.vstack([seen, targets]) + rng.normal(0.0, 10.0, (len(seen) + 2, 2))
+        out = brain.on_scan(ScanInput(t, k, det))
+        lost_during |= 1 in brain.lost
+        if k > gap[-1]:
+            orders_after += [o for o in out if o.agent == 1]
+    assert lost_during, "the gap must be long enough for the agent to be declared lost"
+    assert 1 not in brain.lost
+    assert orders_after, [(r.t, r.reasons) for r in brain.replans]
+    assert np.hypot(*(orders_after[0].waypoints[0] - [300.0 + 20.0 * orders_after[0].t, 900.0])) < 40.0

@@ -523,8 +523,13 @@ class Brain:
             return
         src = self.config.position_source
         for i in range(self._n):
-            if i not in self.lost and t - self.agents.last_seen(i, source=src) > self.config.agent_timeout_s:
+            fresh = t - self.agents.last_seen(i, source=src) <= self.config.agent_timeout_s
+            if i not in self.lost and not fresh:
                 self.lost.add(i)
+            elif i in self.lost and fresh and src == "tracker":
+                # From the sensor alone nothing else brings it back: the agent registry
+                # bound a track to it again (re-acquisition). The next check plans it in.
+                self.lost.discard(i)
 
     def _expire_offline(self, t: float) -> None:
         """An agent offline past the grace period gives up its target and its capture:

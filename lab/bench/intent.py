@@ -2,10 +2,12 @@
 future work), each side by side with it off.
 
 * **Priorities** (:mod:`lab.bench.intent_priority`): five targets, two of them three times
-  as important, ``[planner] objective = "weighted-time"`` against ``"time"``; the share of
-  seeds on which both important targets were reached before every other target, the share
-  on which both were reached at all, completion and the median time to complete.
-  Targets: reached first on at least 90 % of seeds, completion at least 95 %.
+  as important, ``[planner] objective = "weighted-time"`` with ``priority_order =
+  "parallel"`` (the default) and ``"strict"`` (the agents of the other targets hold short
+  of them until the important ones are reached), against ``"time"``; the share of seeds on
+  which both important targets were reached before every other target, the share on which
+  both were reached at all, completion and the median time to complete. Targets: reached
+  first on at least 90 % of seeds, completion at least 95 %.
 * **Danger** (:mod:`lab.bench.intent_danger`): ``scenarios/danger-corridor.toml``, a
   ``[[danger]]`` zone across the direct routes, ``danger_weight`` 1 against 0 (the same
   zones measured, not avoided); danger flown per mission, completion and time.

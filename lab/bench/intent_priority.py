@@ -37,7 +37,6 @@ import copy
 import json
 import statistics
 import sys
-import tempfile
 from pathlib import Path
 
 __all__ = ["DEFAULT_IMPORTANT", "PRIORITY_ORDERS", "important_first", "run_intent_priority", "format_table",
@@ -114,19 +113,9 @@ def summarise_row(metrics: list[dict], important) -> dict:
 
 
 def _validated_text(doc: dict) -> str:
-    """The scenario as TOML text, checked as both programs read it."""
-    from gcs.scenario import load_scenario
-    from vehicle_sim.scenario import load_sim_scenario
+    from .safety import validated_scenario_text
 
-    from .safety import toml_dumps
-
-    text = toml_dumps(doc)
-    with tempfile.TemporaryDirectory(prefix="bench-intent-") as tmp:
-        path = Path(tmp) / "scenario.toml"
-        path.write_text(text)
-        load_scenario(path)
-        load_sim_scenario(path)
-    return text
+    return validated_scenario_text(doc)
 
 
 def run_intent_priority(*, scenario: str | Path = "paper-horizontal", seeds=tuple(range(1, 21)),

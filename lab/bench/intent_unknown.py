@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import copy
 import statistics
-import tempfile
 from pathlib import Path
 
 __all__ = ["DEFAULT_EXTRA", "DEFAULT_LISTED", "DEFAULT_T_BIRTH", "TARGET_FALSE_PER_MISSION", "TARGET_FOUND_REACHED",
@@ -160,19 +159,9 @@ def summarise_row(metrics: list[dict], mode: str, extra_ids, t_birth: float) -> 
 
 
 def _validated_text(doc: dict) -> str:
-    """The scenario as TOML text, checked as both programs read it."""
-    from gcs.scenario import load_scenario
-    from vehicle_sim.scenario import load_sim_scenario
+    from .safety import validated_scenario_text
 
-    from .safety import toml_dumps
-
-    text = toml_dumps(doc)
-    with tempfile.TemporaryDirectory(prefix="bench-intent-unknown-") as tmp:
-        path = Path(tmp) / "scenario.toml"
-        path.write_text(text)
-        load_scenario(path)
-        load_sim_scenario(path)
-    return text
+    return validated_scenario_text(doc)
 
 
 def run_intent_unknown(*, scenario: str | Path = "paper-horizontal", seeds=tuple(range(1, 21)),

@@ -213,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{('< %g s' % target) if target else '-':>7} {met:>4}"
               + (f"  failures: {', '.join(r['failures'])}" if r["failures"] else ""))
         rows.append(r)
-    print(f"\nparameter fetch, same run: every vehicle's full list at once (after the uploads)")
+    print("\nparameter fetch, same run: every vehicle's full list at once (after the uploads)")
     print(f"{'loss':>5} {'complete':>9} {'params':>7} {'wall s':>7} {'median s':>9} {'max s':>6} {'re-requests':>12} "
           f"{'target':>7} {'met':>4}")
     for r in rows:

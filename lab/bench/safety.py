@@ -253,6 +253,24 @@ def _emit_table(table: dict, path: tuple[str, ...], lines: list[str]) -> None:
                 _emit_table(item, path + (k,), lines)
 
 
+def validated_scenario_text(doc: dict) -> str:
+    """A parsed scenario as TOML text (:func:`toml_dumps`), checked as both programs read it
+    (the ground station's and the simulator's parsers), so a benchmark's variant of a
+    bundled file fails before its runs, naming the key."""
+    import tempfile
+
+    from gcs.scenario import load_scenario
+    from vehicle_sim.scenario import load_sim_scenario
+
+    text = toml_dumps(doc)
+    with tempfile.TemporaryDirectory(prefix="bench-scenario-") as tmp:
+        path = Path(tmp) / "scenario.toml"
+        path.write_text(text)
+        load_scenario(path)
+        load_sim_scenario(path)
+    return text
+
+
 def toml_dumps(doc: dict) -> str:
     """A parsed scenario back as TOML text (the standard library reads TOML, never writes it).
 

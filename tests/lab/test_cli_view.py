@@ -42,8 +42,10 @@ def test_view_serves_a_replay_of_an_offline_folder_until_ctrl_c(tmp_path):
         assert state["mode"] == "replay"
         t0 = time.monotonic()
         p.send_signal(signal.SIGINT)
-        assert p.wait(15) == 0
-        assert time.monotonic() - t0 < 10.0
+        # Well before the 60 s it would serve for: Ctrl-C ends it (a loaded suite run once
+        # took over 15 s to see the process exit).
+        assert p.wait(30) == 0
+        assert time.monotonic() - t0 < 30.0
     finally:
         if p.poll() is None:
             p.kill()

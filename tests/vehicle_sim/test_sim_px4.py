@@ -125,8 +125,15 @@ def _params(conn, sysid: int, *, timeout: float = 10.0) -> dict:
 
 
 def _set(conn, sysid: int, name: str, raw: float, ptype: int):
-    conn.mav.param_set_send(sysid, 1, name.encode("ascii"), raw, ptype)
-    return wait_msg(conn, "PARAM_VALUE", sysid=sysid, cond=lambda m: m.param_id == name)
+    # Sent again when no echo comes, as a ground station's parameter client does: while the
+    # test sleeps, the simulator's telemetry at speedup can fill this socket's buffer and the
+    # echo be dropped (seen once in a loaded suite run).
+    for _ in range(3):                       # bounded
+        conn.mav.param_set_send(sysid, 1, name.encode("ascii"), raw, ptype)
+        m = wait_msg(conn, "PARAM_VALUE", sysid=sysid, timeout=3.0, cond=lambda m: m.param_id == name)
+        if m is not None:
+            return m
+    return None
 
 
 def _circle_radius(xy: np.ndarray) -> float:

@@ -23,12 +23,22 @@ def _cli(*args, timeout=120):
                           timeout=timeout, cwd=ROOT)
 
 
+def _terminal_sigint() -> None:
+    """In the child before exec: SIGINT at its default and not blocked."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def test_view_serves_a_replay_of_an_offline_folder_until_ctrl_c(tmp_path):
     out = tmp_path / "off"
     r = _cli("offline", SCENARIO, "--out", out)
     assert r.returncode == 0, r.stderr
+    # Started as from a terminal, with Ctrl-C at its default: a child inherits an ignored or
+    # blocked SIGINT, and the suite's worker processes were seen to pass one on (the view
+    # then never saw Ctrl-C, in three suite runs, never alone).
     p = subprocess.Popen([sys.executable, "-m", "lab.cli", "view", str(out), "--for", "60"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+                         stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                         preexec_fn=_terminal_sigint)
     try:
         line = p.stdout.readline()
         assert line.startswith("view: http://127.0.0.1:"), line + p.stderr.read()
@@ -42,16 +52,8 @@ def test_view_serves_a_replay_of_an_offline_folder_until_ctrl_c(tmp_path):
         assert state["mode"] == "replay"
         t0 = time.monotonic()
         p.send_signal(signal.SIGINT)
-        # Well before the 60 s it would serve for, Ctrl-C ends it. In two loaded suite runs
-        # the first Ctrl-C was not seen within 30 s (never alone, under load or not; cause
-        # not found): a second is sent then, as an operator would, and the exit must follow.
-        try:
-            rc = p.wait(10)
-        except subprocess.TimeoutExpired:
-            p.send_signal(signal.SIGINT)
-            rc = p.wait(15)
-        assert rc in (0, 130), rc
-        assert time.monotonic() - t0 < 30.0
+        assert p.wait(15) == 0
+        assert time.monotonic() - t0 < 10.0
     finally:
         if p.poll() is None:
             p.kill()

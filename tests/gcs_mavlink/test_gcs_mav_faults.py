@@ -143,7 +143,10 @@ def test_download_re_requests_a_lost_item_after_the_item_timeout():
         reqs = [(t, x.seq) for t, x in fake.of_type("MISSION_REQUEST_INT")]
         seqs = [s for _, s in reqs]
         assert seqs == [0, 1, 2, 2, 3]
-        assert 0.25 <= reqs[3][0] - reqs[2][0] < 0.4 and dt < 0.6
+        # The item timeout is 0.25 s from the hub's send; the fake stamps each request when
+        # it reads it, and reading the first one late shortens the gap it sees (by 0.3 ms,
+        # once, in a loaded suite run): 5 ms of that allowed.
+        assert 0.245 <= reqs[3][0] - reqs[2][0] < 0.4 and dt < 0.6
         acks = wait_until(lambda: fake.of_type("MISSION_ACK"), timeout_s=1.0)
         assert acks and acks[-1][1].type == m.MAV_MISSION_ACCEPTED
 

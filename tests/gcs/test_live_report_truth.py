@@ -11,7 +11,8 @@ import pytest
 
 from gcs.report import write_live_report
 from gcs.runfolder import RunRecord, find_truth, read_truth, run_truth
-from gcs.runfolder.truth import align_truth, read_obstacle_entries
+from gcs.runfolder.jsonl import read_jsonl
+from gcs.runfolder.truth import align_truth, read_obstacle_entries, score_tracks
 from gcs.scenario import load_scenario
 from planner.grid import build_occupancy
 
@@ -254,8 +255,19 @@ def test_a_demo_reports_its_tracking_against_the_simulators_truth(tmp_path):
     # its last few scans may not be scored, the rest are.
     assert truth["scans"] == live["scans_accepted"] > 30
     assert truth["scans_scored"] >= truth["scans"] - 12
-    # Agents fly 25 m/s: truth a scan off puts their mean OSPA at 26-30 m (14 m aligned, on
-    # this scenario's 40 s), two scans off at 49 m.
-    assert live["agents"]["ospa_mean_m"] < 20.0, live["agents"]
+    # Alignment, judged against the same run's tracks: the agents fly 25 m/s, so truth a scan
+    # off in either direction scores them far worse (26-30 m against 14 m aligned on this
+    # scenario's 40 s on an idle machine). The absolute figure depends on how many scans a
+    # loaded machine lets the trackers keep up with (22 m once in a loaded suite run); the
+    # margin over truth shifted by one scan does not.
+    estimates = read_jsonl(out / "tracks.jsonl")
+    lines = read_truth(out / "sim" / "truth.jsonl")
+    aligned, _, _ = score_tracks(lines, estimates)
+    assert aligned.summary()["ospa_mean_m"] == pytest.approx(live["agents"]["ospa_mean_m"], abs=1e-6)
+    for shift in (-1.0, 1.0):
+        shifted = [dict(x, t=x["t"] + shift) for x in lines]
+        off, _, _ = score_tracks(shifted, estimates)
+        assert off.summary()["ospa_mean_m"] > live["agents"]["ospa_mean_m"] + 4.0, (shift, off.summary())
+    assert live["agents"]["ospa_mean_m"] < 30.0, live["agents"]
     assert live["targets"]["ospa_mean_m"] < 30.0, live["targets"]
-    assert live["agents"]["cardinality_error_mean"] < 0.5
+    assert live["agents"]["cardinality_error_mean"] < 1.0

@@ -44,7 +44,8 @@ from . import _track_check as checks
 from .flight_model import FlightPrefix, FlownTrack, L1Model, fly_l1, fly_prefix
 from .grid import OccupancyGrid
 
-__all__ = ["Approach", "LOITER_MARGIN_M", "LoiterPlan", "circles_separated", "plan_loiter", "plan_station"]
+__all__ = ["Approach", "LOITER_MARGIN_M", "LoiterPlan", "circles_separated", "first_entry_s", "plan_loiter",
+           "plan_station"]
 
 #: Candidate radii, as multiples of the smallest radius.
 RADIUS_STEPS = (1.0, 1.25, 1.5, 2.0)
@@ -436,6 +437,27 @@ def _judge(grid: OccupancyGrid, track: FlownTrack, n_wp: int, aim, reach_m, marg
     if not reached:
         note = (note + "; " if note else "") + f"its predicted track passes its target {gap:.0f} m off"
     return n_inside, n_near, reached, note, t_reach
+
+
+def first_entry_s(grid: OccupancyGrid, track: FlownTrack) -> float | None:
+    """Seconds of flight along ``track`` to its first sample inside a blocked cell (or out
+    of the grid); None when it enters none. The start's own cell counts as free, as in
+    :func:`plan_station`'s checks (an aircraft already over a cell is not "entering" it).
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+    track : FlownTrack
+        A predicted flight from where the aircraft is (:func:`planner.flight_model.fly_l1`).
+    """
+    geom = grid.geometry
+    xy = np.ascontiguousarray(track.xy, dtype=float)
+    ok_r = int(math.floor((xy[0, 1] - geom.ymin) / geom.cell_m))
+    ok_c = int(math.floor((xy[0, 0] - geom.xmin) / geom.cell_m))
+    n_inside, _, first, _, _ = checks.loiter_hits(
+        grid.cells_u8, xy, np.ascontiguousarray(track.active), 0, float(geom.xmin), float(geom.ymin),
+        float(geom.cell_m), 0.0, ok_r, ok_c, 0.0, 0.0, -1.0)
+    return float(first) * track.dt_s if n_inside else None
 
 
 def plan_station(grid: OccupancyGrid, approaches, *, turn_radius_m: float, radius_m: float,

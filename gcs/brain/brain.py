@@ -32,11 +32,11 @@ from dataclasses import replace
 import numpy as np
 
 from planner.assignment import InfeasibleAssignmentError, assign_targets, objective_cost, unserved_charge
-from planner.flight_model import L1Model
+from planner.flight_model import L1Model, fly_l1
 from planner.frames import heading_vector
 from planner.grid import OccupancyGrid, build_occupancy, with_blocked_rect
 from planner.hold import hold_point
-from planner.loiter import Approach, plan_loiter, plan_station
+from planner.loiter import Approach, first_entry_s, plan_loiter, plan_station
 from planner.mission import G0, agent_altitudes, turn_radius_m
 from planner.replan import PlanBasis, replan_decision
 from planner.stat import ARRIVE_FRACTION, StatPlanner
@@ -49,7 +49,7 @@ from .hold import PriorityHolds
 from .identity import AgentRegistry, TargetRegistry
 from .intercept import intercept_points
 from .records import MissionOrder, ObstacleReport, ReplanRecord, ScanInput, VehicleState
-from .stability import keep_or_switch, path_change, repair_kept, switch_cost_s, turn_time_s
+from .stability import keep_or_switch, path_change, remaining_path, repair_kept, switch_cost_s, turn_time_s
 from .trackers import TrackerPair
 
 __all__ = ["Brain", "LOITER_RADIUS_FACTOR"]
@@ -62,6 +62,12 @@ def _loiter_near_cells(note: str) -> bool:
     """Whether a loiter's note (:func:`planner.loiter.plan_station`) says its predicted
     entry and circle enter a blocked cell or come within the margin of one."""
     return "enter" in note or "come within" in note
+
+
+def _misses_target(note: str) -> bool:
+    """Whether a loiter's note (:func:`planner.loiter.plan_station`) says its predicted
+    track passes its target too far off to reach it."""
+    return "passes its target" in note
 
 
 def _predicted_into_cells(order) -> bool:
@@ -155,6 +161,7 @@ class Brain:
         self._station_aims: dict[int, np.ndarray] = {}   # agent -> the aim its last planned loiter is over
         self._flown_clear: dict[int, bool] = {}   # agent -> its last mission sent was predicted clear of cells
         self._flown_into: dict[int, bool] = {}    # agent -> ... was predicted into a cell
+        self._flown_orders: dict[int, MissionOrder] = {}   # agent -> the last mission sent to it
         pc = scenario.planner
         # [planner] priority_order = "strict": agents of less important targets wait (gcs.brain.hold).
         self._holds = (PriorityHolds(hold_m=pc.priority_hold_m, max_s=pc.priority_hold_max_s)
@@ -767,7 +774,8 @@ class Brain:
                 continue
             planned.add(tid)
             if keeping and (not self._path_changed(agent, order, states[agent][0])
-                            or self._keeps_clear_flight(agent, order, states[agent][0], flown_loiter)):
+                            or self._keeps_clear_flight(agent, order, states[agent], flown_loiter, t,
+                                                        aims[agent])):
                 # Not sent: the vehicle still flies its old mission and circles its old loiter,
                 # which the other agents' loiters must go on avoiding.
                 if flown_loiter is not None:
@@ -779,6 +787,7 @@ class Brain:
             self._flown[agent] = order.waypoints.copy()
             self._flown_clear[agent] = order.flyable is not False and not _loiter_near_cells(order.loiter_note)
             self._flown_into[agent] = _predicted_into_cells(order)
+            self._flown_orders[agent] = order
         return orders, planned
 
     def _path_changed(self, agent: int, order: MissionOrder, xy) -> bool:
@@ -854,7 +863,8 @@ class Brain:
                             loiter_radius_m=loiter.radius_m, loiter_note="" if loiter.clear else loiter.summary(),
                             acceptance_m=acceptance, loiter_direction=loiter.direction)
 
-    def _keeps_clear_flight(self, agent: int, order: MissionOrder, xy, flown_loiter) -> bool:
+    def _keeps_clear_flight(self, agent: int, order: MissionOrder, state, flown_loiter, t: float,
+                            aim=None) -> bool:
         """Whether ``agent``, circling, should go on with the mission it flies rather than
         ``order``: loiters joined from outside only. An aircraft circling a target that
         moved on is then left on its circle until a check finds a way onto the next one
@@ -870,19 +880,78 @@ class Brain:
         radius of it) while its target, moving, is not yet reached: when ``order`` is
         predicted *into* a cell and the flown mission was not (measured on the street grid: aircraft circling in a
         150 m street, sent loiters after a target 20 m/s away whose entries crossed the
-        street's edge, breached a fence and flew 112 m into a building). An agent still on
-        its way is always sent the new mission (held back, it flies on to where its target
-        no longer is: measured, missions on the paper's maps 20 % slower)."""
+        street's edge, breached a fence and flew 112 m into a building).
+
+        An agent still on its way: when ``order``, its flight predicted from the aircraft's
+        state now, enters a blocked cell within ``imminent_entry_s`` and the rest of the
+        mission it flies, predicted from the same state, does not (:meth:`_entry_within_s`;
+        both judged alike, from now), while that mission still serves the target: it was
+        predicted to reach it, and its circle still passes over ``aim`` (within its radius
+        and the arrival distance of its centre). A later plan cannot mend an entry that
+        close; one further ahead is sent. Held back from every mission predicted into a
+        cell, aircraft flew on to where their targets no longer were (missions on the
+        paper's maps 10-15 % longer); without the two conditions on the flown mission, the
+        paper's maps lost 9 % of mission time on paper-random and single seeds of
+        paper-horizontal up to 90 s, holding aircraft on missions that no longer led to
+        their targets."""
         if self.loiter_entry != "capture":
             return False
+        xy = state[0]
         into = _predicted_into_cells(order)
         if agent in self.captured:
             if self._flown_clear.get(agent, False) and (into or _loiter_near_cells(order.loiter_note)):
                 return True
         elif flown_loiter is None or abs(float(np.hypot(*(np.asarray(xy, dtype=float) - flown_loiter[0])))
                                          - flown_loiter[1]) > 0.25 * flown_loiter[1]:
-            return False
+            return into and self._serves(flown_loiter, aim) and self._imminent_entry_avoided(agent, order, state, t)
         return into and not self._flown_into.get(agent, True)
+
+    def _serves(self, loiter, aim) -> bool:
+        """Whether the circle ``loiter`` (centre, radius, direction) still passes over or
+        near ``aim``: within its radius and the arrival distance of its centre."""
+        if loiter is None or aim is None:
+            return False
+        reach = ARRIVE_FRACTION * self.scenario.planner.acceptance_radius_m
+        return float(np.hypot(*(np.asarray(aim, dtype=float) - loiter[0]))) <= loiter[1] + reach
+
+    def _imminent_entry_avoided(self, agent: int, order: MissionOrder, state, t: float) -> bool:
+        """Whether ``order`` is predicted into a blocked cell within ``imminent_entry_s`` of
+        flight from the aircraft's state now while the rest of the mission it flies is not."""
+        horizon = self.config.imminent_entry_s
+        flown = self._flown_orders.get(agent)
+        if horizon <= 0 or flown is None or _misses_target(flown.loiter_note):
+            return False
+        if self.scenario.planner.path_model == "fitted":
+            state = (state[0], self._heading_now(agent, state, t), state[2])
+        new = self._entry_within_s(agent, order.waypoints, order.acceptance_m, order, state, horizon)
+        if new is None:
+            return False
+        rest = remaining_path(flown.waypoints, state[0])
+        acc = None if flown.acceptance_m is None else np.concatenate([[0.0], flown.acceptance_m[len(flown.waypoints)
+                                                                                               - len(rest) + 1:]])
+        return self._entry_within_s(agent, rest, acc, flown, state, None) is None
+
+    def _entry_within_s(self, agent: int, wps, acceptance, order: MissionOrder, state, horizon_s: float | None):
+        """Seconds of flight to the first blocked cell entered, flying ``wps`` (the first
+        point where the aircraft is) and ``order``'s loiter from ``state`` for at most
+        ``horizon_s`` (:func:`planner.loiter.first_entry_s`); None when none is entered.
+        ``horizon_s`` None: the whole mission and a lap and a quarter of its loiter."""
+        pc = self.scenario.planner
+        speed, radius = float(self.speeds[agent]), float(self.turn_radii[agent])
+        wps = np.vstack([np.asarray(state[0], dtype=float)[None, :], np.asarray(wps, dtype=float)[1:]])
+        if len(wps) < 2:
+            return None
+        param2 = waypoint_param2(len(wps), order_acceptance_m=acceptance, waypoint_radius_m=pc.waypoint_radius_m,
+                                 acceptance_radius_m=pc.acceptance_radius_m,
+                                 vehicle_radius_known=self._models[agent] is not None)
+        loiter_r = order.loiter_radius_m if order.loiter_radius_m is not None else float(self.loiter_radii[agent])
+        lap_s = 1.25 * 2.0 * math.pi * max(loiter_r, radius) / speed
+        track = fly_l1(wps, speed=speed, bank_limit_deg=math.degrees(math.atan(speed * speed / (G0 * radius))),
+                       start_heading=float(state[1]), acceptance_m=param2, model=self._models[agent],
+                       start_turn_rate=self.turn_rate(agent), max_time_s=horizon_s, loiter_radius_m=loiter_r,
+                       loiter_direction=order.loiter_direction, loiter_time_s=lap_s if horizon_s is None else horizon_s)
+        entry = first_entry_s(self.grid, track)
+        return entry if entry is not None and (horizon_s is None or entry <= horizon_s) else None
 
     def _station_for(self, agent: int, aim: np.ndarray, state, wps: np.ndarray, acceptance):
         """The loiter over ``aim`` for an aircraft that joins it from outside

@@ -77,6 +77,16 @@ class BrainConfig:
         far aim point that moved shows within it as a change of the path's direction;
         flying a while towards a stale far aim costs a detour second order in the angle,
         and the aim is compared on its own once it is within the window.
+    imminent_entry_s : float
+        An aircraft on its way to its target (loiters joined from outside) is not sent a
+        mission whose flight, predicted from its state now, enters a blocked cell within
+        this many seconds, when the rest of the mission it flies, predicted from the same
+        state, enters none, was predicted to reach its target, and still circles over it
+        (``Brain._keeps_clear_flight``): a later plan, from another point, cannot mend an
+        entry that close (measured on the street grid: such a mission sent to an aircraft
+        in a street put it into the building beside it 3 s later). 0: always sent, as
+        before. Holding aircraft back from every mission predicted into a cell made the
+        paper's missions 10-15 % longer.
     intercept : bool
         Aim at where a moving target will be when the agent gets there (beyond the paper).
     intercept_iterations : int
@@ -114,6 +124,7 @@ class BrainConfig:
     path_change_m: float = 50.0
     path_gain_s: float = 5.0
     path_window_s: float = 60.0
+    imminent_entry_s: float = 20.0
     intercept: bool = True
     intercept_iterations: int = 12
     intercept_horizon_s: float = 30.0
@@ -142,5 +153,7 @@ class BrainConfig:
             raise ValueError("lead_time_s must be >= 0 and switch_margin in [0, 1)")
         if not 0 <= self.reassign_gain_s < float("inf") or not 0 <= self.path_gain_s < float("inf"):
             raise ValueError("reassign_gain_s and path_gain_s must be finite and >= 0")
+        if not 0 <= self.imminent_entry_s < float("inf"):
+            raise ValueError("imminent_entry_s must be finite and >= 0")
         if not 0 < self.path_change_m < float("inf") or not 0 < self.path_window_s < float("inf"):
             raise ValueError("path_change_m and path_window_s must be finite and > 0")

@@ -113,24 +113,70 @@ def test_a_circling_aircraft_is_not_sent_into_a_wall_from_a_circle_that_is_not(t
     brain = street_brain(tmp_path, "fitted")
     (order,) = brain.start(0.0)
     circle = (np.array([800.0, 525.0]), 64.0, 1)
-    on, off = np.array([800.0, 525.0 + 66.0]), np.array([600.0, 525.0])
+    # (position, heading, speed): on the circle heading west (clockwise), off it heading east.
+    on, off = (np.array([800.0, 525.0 + 66.0]), -math.pi / 2, 25.0), (np.array([600.0, 525.0]), math.pi / 2, 25.0)
     into = replace(order, flyable=False, not_flyable="leg 0: its predicted entry and circle enter blocked cell (23, 56)")
     near = replace(order, flyable=True, loiter_note="its predicted entry and circle come within 10 m of a blocked cell")
     entering_loiter = replace(order, flyable=True, loiter_note="its predicted entry and circle enter blocked cell (2, 3)")
     brain._flown_clear[0], brain._flown_into[0] = False, False      # flown: near a cell, not into one
     assert 0 not in brain.captured
-    assert brain._keeps_clear_flight(0, into, on, circle)
-    assert brain._keeps_clear_flight(0, entering_loiter, on, circle)
-    assert not brain._keeps_clear_flight(0, near, on, circle)
-    assert not brain._keeps_clear_flight(0, into, off, circle)
-    assert not brain._keeps_clear_flight(0, into, on, None)
+    assert brain._keeps_clear_flight(0, into, on, circle, 0.0)
+    assert brain._keeps_clear_flight(0, entering_loiter, on, circle, 0.0)
+    assert not brain._keeps_clear_flight(0, near, on, circle, 0.0)
+    assert not brain._keeps_clear_flight(0, into, off, circle, 0.0)
+    assert not brain._keeps_clear_flight(0, into, on, None, 0.0)
     brain._flown_into[0] = True                                     # what it flies enters one too
-    assert not brain._keeps_clear_flight(0, into, on, circle)
+    assert not brain._keeps_clear_flight(0, into, on, circle, 0.0)
     # On station over its target, wherever it is: a flown mission predicted clear is kept
     # against one predicted near a cell too; one predicted near, against one predicted into.
     brain.captured[0] = 0.0
     brain._flown_clear[0], brain._flown_into[0] = True, False
-    assert brain._keeps_clear_flight(0, near, off, circle)
+    assert brain._keeps_clear_flight(0, near, off, circle, 0.0)
     brain._flown_clear[0] = False
-    assert not brain._keeps_clear_flight(0, near, off, circle)
-    assert brain._keeps_clear_flight(0, into, off, circle)
+    assert not brain._keeps_clear_flight(0, near, off, circle, 0.0)
+    assert brain._keeps_clear_flight(0, into, off, circle, 0.0)
+
+
+def test_an_aircraft_on_its_way_is_kept_off_a_mission_predicted_into_a_wall_soon(tmp_path):
+    # In transit down the street (25 m south of its middle, heading east), flying a mission
+    # east along it to a circle over its target: a new mission back west is predicted into a
+    # wall within seconds (no turn of 64 m fits from there), so it is not sent while the
+    # flown one, predicted from the same state, stays clear. It is sent when the flown one
+    # enters a wall too, or was predicted to pass its target off, or its circle no longer
+    # passes over the aim; when the planner did not predict the new one into a cell; when
+    # its entry is further ahead than imminent_entry_s; and with the option at 0.
+    brain = street_brain(tmp_path, "fitted")
+    (order,) = brain.start(0.0)
+    state = (np.array([600.0, 500.0]), math.pi / 2, 25.0)
+    circle, aim = (np.array([1500.0, 525.0]), 64.0, 1), np.array([1480.0, 525.0])
+    east = replace(order, waypoints=np.array([[100.0, 525.0], [1500.0, 525.0]]), acceptance_m=None,
+                   loiter_radius_m=64.0, loiter_direction=1, loiter_note="")
+    back = replace(east, waypoints=np.array([[600.0, 500.0], [300.0, 500.0]]), flyable=False,
+                   not_flyable="leg 0: the predicted L1 track enters blocked cell (17, 20)")
+    brain._flown_orders[0] = east
+    assert 0 not in brain.captured
+    # Turning back left on 64 m from 25 m south of the middle meets the north wall after
+    # 124 degrees of turn (5.6 s at 25 m/s, and the roll-in): within the half turn's 8 s.
+    assert 5.0 < brain._entry_within_s(0, back.waypoints, None, back, state, 20.0) < math.pi * 64.0 / 25.0
+    assert brain._entry_within_s(0, [state[0], east.waypoints[1]], None, east, state, None) is None
+    assert brain._keeps_clear_flight(0, back, state, circle, 0.0, aim)
+    assert not brain._keeps_clear_flight(0, replace(back, flyable=True, not_flyable=""), state, circle, 0.0, aim)
+    # The aim beyond the flown circle: more than its 64 m radius and half the 50 m acceptance
+    # radius from its centre.
+    assert brain._keeps_clear_flight(0, back, state, circle, 0.0, circle[0] + [0.0, 88.0])
+    assert not brain._keeps_clear_flight(0, back, state, circle, 0.0, circle[0] + [0.0, 90.0])
+    assert not brain._keeps_clear_flight(0, back, state, None, 0.0, aim)
+    # Out of the area (x = 2000) 56 s ahead: not imminent.
+    far = replace(back, waypoints=np.array([[600.0, 500.0], [2100.0, 500.0]]))
+    assert brain._entry_within_s(0, far.waypoints, None, far, state, 60.0) > 20.0
+    assert not brain._keeps_clear_flight(0, far, state, circle, 0.0, aim)
+    brain._flown_orders[0] = replace(east, loiter_note="its predicted track passes its target 40 m off")
+    assert not brain._keeps_clear_flight(0, back, state, circle, 0.0, aim)
+    brain._flown_orders[0] = back
+    assert not brain._keeps_clear_flight(0, back, state, circle, 0.0, aim)
+    brain = Brain(brain.scenario, rng=np.random.default_rng(0), config=BrainConfig(imminent_entry_s=0.0))
+    brain.start(0.0)
+    brain._flown_orders[0] = east
+    assert not brain._keeps_clear_flight(0, back, state, circle, 0.0, aim)
+    with pytest.raises(ValueError, match="imminent_entry_s"):
+        BrainConfig(imminent_entry_s=-1.0)

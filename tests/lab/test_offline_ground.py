@@ -57,7 +57,9 @@ def test_offline_fences_follow_run_fence_and_a_breach_releases_the_agent(tmp_pat
         p.write_text(re.sub(r"(?m)^\[run\]\n", f'[run]\nfence = "{fence}"\n', base, count=1))
         return p
 
-    fenced = run_offline(with_fence("area+obstacles"), seed=1)
+    # The breaches come in the first two minutes; a run whose agents were released never
+    # completes, so it is cut there rather than flown to the file's 600 s.
+    fenced = run_offline(with_fence("area+obstacles"), seed=1, duration_s=150.0)
     m = fenced.metrics
     assert sum(m["fence_breaches"]) > 0 and m["released_agents"], m["fence_breaches"]
     for agent, why in m["released_agents"].items():

@@ -170,3 +170,27 @@ def test_a_circle_that_cannot_fit_is_reported():
     assert not plan.clear and plan.blocked_fraction > 0
     assert "over blocked cells" in plan.summary() and "enter" in plan.summary()
     assert plan.radius_m >= R - 1e-6
+
+
+def test_first_entry_is_the_first_sample_inside_a_blocked_cell():
+    # A wall of cells x = 500..525 across a 25 m grid; a straight track east at 25 m/s from
+    # x = 100, one sample every 0.25 s: the first sample at x >= 500 is at t = 16 s.
+    from planner.flight_model import FlownTrack
+    from planner.grid import OccupancyGrid
+    from planner.loiter import first_entry_s
+
+    blocked = np.zeros((8, 40), dtype=bool)
+    blocked[:, 20] = True
+    grid = OccupancyGrid.from_array(blocked, cell_m=25.0)
+    t = np.arange(0.0, 30.0, 0.25)
+    east = FlownTrack(np.column_stack([100.0 + 25.0 * t, np.full_like(t, 100.0)]), np.ones(t.size, dtype=np.int64), 0.25)
+    assert first_entry_s(grid, east) == 16.0
+    # A track that ends short of the wall enters nothing; one that starts over the wall does
+    # not count the cell it starts in.
+    assert first_entry_s(grid, FlownTrack(east.xy[:60], east.active[:60], 0.25)) is None
+    from_wall = FlownTrack(np.column_stack([510.0 + 25.0 * t, np.full_like(t, 100.0)])[:60], east.active[:60], 0.25)
+    assert first_entry_s(grid, from_wall) is None
+    # Out of the area counts as an entry (the fence's inclusion polygon): the first sample
+    # past its edge x = 1000 (the edge itself is inside, as x = 500 is inside the wall).
+    back = FlownTrack(np.column_stack([600.0 + 25.0 * t, np.full_like(t, 100.0)]), east.active, 0.25)
+    assert first_entry_s(grid, back) == 16.25

@@ -26,7 +26,7 @@ from .pool import SeedTask, SerialBackend, make_backend
 from .progress import Progress
 from .store import JobMismatch, SeedStore, write_atomic
 
-__all__ = ["run_offline_command", "seed_line"]
+__all__ = ["run_offline_command", "seed_line", "unknown_targets_line"]
 
 
 def seed_line(seed: int, rec: dict) -> str:
@@ -178,8 +178,33 @@ def _finish(store: SeedStore, seed_list, shown, out: Path, scenario_path: Path, 
     if missing:
         line += f"; {len(missing)} not run"
     print(line)
+    unknown = unknown_targets_line(s)
+    if unknown:
+        print(unknown)
     if truth_planning:
         print(f"truth-planned completion {summary['truth_summary']['completion_rate']:.0%}; "
               f"price of uncertainty {summary['price_of_uncertainty']}")
     print(f"report: {report}")
     return 1 if failed or missing else 0
+
+
+def unknown_targets_line(summary: dict) -> str | None:
+    """The summary's line on targets the scenario did not list (``[[targets]] known =
+    false``): how many, the shares found and found and reached, and the false targets the
+    ground station assigned per mission; None when the runs had none.
+
+    Parameters
+    ----------
+    summary : dict
+        :func:`lab.offline.summarise_runs`' result.
+    """
+    n = summary.get("unknown_targets")
+    if not n:
+        return None
+    false = summary.get("found_false_assigned", {}).get("mean")
+    line = (f"targets not in the scenario: {n} over {summary['n_runs']} seeds; found "
+            f"{summary['unknown_found_share']:.0%}, found and reached {summary['unknown_found_reached_share']:.0%}")
+    if false is not None:
+        line += f"; false targets assigned {false:.2f} per mission"
+    return line
+

@@ -94,3 +94,26 @@ def test_a_target_born_unlisted_mid_mission_is_found_and_reached(tmp_path, seed)
     assert m["sim_time_s"] == pytest.approx(max(m["t_complete_s"], u["t_reached_s"]))
     summary = summarise_runs([m])
     assert summary["unknown_targets"] == 1 and summary["unknown_found_reached_share"] == 1.0
+
+
+def test_the_summary_line_gives_the_unknown_targets_shares():
+    from lab.seeds import unknown_targets_line
+
+    summary = {"n_runs": 4, "unknown_targets": 4, "unknown_found_share": 0.75, "unknown_found_reached_share": 0.5,
+               "found_false_assigned": {"mean": 0.25}}
+    assert unknown_targets_line(summary) == ("targets not in the scenario: 4 over 4 seeds; found 75%, found and "
+                                             "reached 50%; false targets assigned 0.25 per mission")
+    assert unknown_targets_line({"n_runs": 3, "found_false_assigned": {"mean": 0.0}}) is None
+
+
+def test_swarm_gcs_offline_prints_the_unknown_targets_shares(tmp_path, capsys):
+    # The CLI's summary over two seeds of a mission with one unlisted target born at 35 s:
+    # found and reached on both (as the flights above), so 100 % each.
+    from lab.cli import main
+
+    path = write(tmp_path, scenario_with_unknown(BASE, known=False))
+    rc = main(["offline", str(path), "--seeds", "2", "--seed", "4", "--duration", "200", "--out", str(tmp_path / "run")])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    (line,) = [x for x in out.splitlines() if x.startswith("targets not in the scenario")]
+    assert line.startswith("targets not in the scenario: 2 over 2 seeds; found 100%, found and reached 100%"), line

@@ -252,6 +252,13 @@ BEYOND_SIDE = math.pi / 4
 #: aim 1 m off).
 OVER_LEAD_S = 1.0
 
+#: An aim this close (m) to where the aircraft is, beyond the distance at which it would be
+#: reached, is not kept as a waypoint: a position or a heading a little off at the upload
+#: puts it out of reach behind the aircraft, which then turns back for it (measured on the
+#: campus map: an aim 24.4 m away with 25 m of acceptance, predicted reached at once, was
+#: turned back for and the aircraft flew 62 m into a building).
+KEEP_AIM_MARGIN_M = 15.0
+
 
 @dataclass(frozen=True, eq=False)
 class Approach:
@@ -470,7 +477,9 @@ def plan_station(grid: OccupancyGrid, approaches, *, turn_radius_m: float, radiu
     follows, on a circle through the aim tangent to the last leg there (the aircraft is on
     it, heading along it, when the loiter starts), else on one beyond the aim, joined from
     outside. *Joined*: the loiter's centre replaces the aim, on a circle passing within
-    ``reach_m`` of it, joined from outside. Margins first (:data:`LOITER_MARGINS_M`), then
+    ``reach_m`` of it, joined from outside. An aim straight ahead within
+    :data:`KEEP_AIM_MARGIN_M` of the distance it would be reached at is not kept (joined
+    only). Margins first (:data:`LOITER_MARGINS_M`), then
     the kinds in that order and the circles in their order of preference: the first whose
     predicted track is clear and reaches the aim no more than :data:`ON_TIME_S` after the
     mission alone would is kept; if every clear one is late, the soonest. At most
@@ -626,6 +635,9 @@ def _candidates(p: _Prepared, margin: float) -> list:
     circles, over = p.circles, p.over
     fit = np.flatnonzero(circles.clear(swing))
     tangent = beyond = np.zeros(0, dtype=int)
+    if over is not None and len(p.wps) == 2 and float(np.hypot(*(p.wps[1] - p.wps[0]))) <= (
+            OVER_LEAD_S * p.ap.speed + KEEP_AIM_MARGIN_M):
+        over = None                  # straight at an aim about to be passed: joined only
     if over is not None:
         tangent = np.flatnonzero(over.clear(swing))
         rel = circles.centres[fit] - p.wps[-1]

@@ -194,3 +194,25 @@ def test_first_entry_is_the_first_sample_inside_a_blocked_cell():
     # past its edge x = 1000 (the edge itself is inside, as x = 500 is inside the wall).
     back = FlownTrack(np.column_stack([600.0 + 25.0 * t, np.full_like(t, 100.0)]), east.active, 0.25)
     assert first_entry_s(grid, back) == 16.25
+
+
+@pytest.mark.parametrize("ahead_m, kept", [(-24.0, False), (24.0, False), (39.0, False), (41.0, True), (60.0, True)])
+def test_an_aim_about_to_be_passed_is_not_kept_as_a_waypoint(ahead_m, kept):
+    # Open ground, straight at an aim ahead (or behind) on the heading. Kept as a waypoint it
+    # would be reached 25 m (one second of flight) before it; within that and the 15 m margin
+    # of the aircraft, a position a little off at the upload leaves it behind, to be turned
+    # back for. Then the loiter is joined only: its circle passes within the reach of the aim.
+    from planner.grid import OccupancyGrid
+    from planner.loiter import KEEP_AIM_MARGIN_M, OVER_LEAD_S
+
+    assert OVER_LEAD_S * U + KEEP_AIM_MARGIN_M == 40.0
+    grid = OccupancyGrid.from_array(np.zeros((80, 80), dtype=bool), cell_m=25.0)
+    start, aim = np.array([1000.0, 1000.0]), np.array([1000.0 + ahead_m, 1000.0])
+    ap = Approach(np.array([start, aim]), speed=U, bank_limit_deg=BANK, heading=math.pi / 2)
+    plan = plan_station(grid, [ap], turn_radius_m=63.7, radius_m=80.0, reach_m=REACH)
+    assert plan.clear, plan.summary()
+    if kept:
+        assert len(plan.waypoints) == 3 and np.array_equal(plan.waypoints[1], aim)
+    else:
+        assert len(plan.waypoints) == 2
+        assert abs(float(np.hypot(*(plan.centre - aim))) - plan.radius_m) <= REACH + 1e-9

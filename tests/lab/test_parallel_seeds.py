@@ -93,8 +93,12 @@ def _crash(monkeypatch, tmp_path, spec):
 
 def _check_crashes(runs, one_process, deaths):
     # Seed 12's worker died once: retried and done; seed 13's died twice: failed, with why;
-    # every other seed (one was in flight beside a dying one) as in one process.
-    assert deaths(12) == 1 and deaths(13) == 2
+    # every other seed (one was in flight beside a dying one) as in one process. A pool
+    # cannot tell which of its workers died: when seed 13 was submitted beside seed 12's
+    # first attempt (a loaded machine starts 12's worker late), 12's death breaks 13's
+    # attempt before 13 reaches its own, and 13 is retried alone and dies there. That is
+    # its second attempt and its first death of its own (seen once in a loaded suite run).
+    assert deaths(12) == 1 and deaths(13) in (1, 2)
     assert runs[13]["status"] == "failed" and "worker process died" in runs[13]["error"], runs[13]
     _assert_same({s: r for s, r in runs.items() if s != 13}, {s: r for s, r in one_process.items() if s != 13})
 

@@ -27,7 +27,9 @@ option) because the greedy order favours the first rows; this is the first sampl
 that a hypothesis with a budget of one sample still yields its best child rather than the
 all-missed one or a row-order artefact. The distinct samples are the retained children.
 
-The inner loop is compiled with numba; uniforms come from the caller's
+The sampler is compiled with numba: :func:`_gibbs_kernel` drives, per hypothesis, the
+stages above (greedy start, climb, then per sample a systematic scan and the exchange
+moves), each a helper inlined into it. Uniforms come from the caller's
 :class:`numpy.random.Generator`, so results are reproducible for a seed.
 """
 
@@ -39,9 +41,47 @@ import numpy as np
 __all__ = ["GibbsProblem", "sample", "sample_dense"]
 
 _jit = nb.njit(cache=True, nogil=True)
-# The kernel's small helpers are inlined: a call between compiled functions passes each
-# array with reference counting, which cost more than the helpers' work.
+# The kernel's stages and small helpers are inlined (numba IR inlining): a call between
+# compiled functions passes each array with reference counting, which cost more than the
+# helpers' work. Inlined, an array argument is still a new reference, taken on entry and
+# dropped where the helper last uses it, and LLVM's refcount pruning removes the pair only
+# if that last use is one point (after the helper's loops, not in a branch, a ``break`` or
+# an early return path). So the helpers read array elements into scalars before branching
+# and return indices (``_gate_index``) for the caller to read; a first split that ignored
+# this made the sampler 15-55 % slower (two atomic operations per array per call).
 _inline = nb.njit(cache=True, nogil=True, inline="always")
+
+
+@_inline
+def _gate_index(gate_ptr, gate_meas, row, m):
+    """Position in ``gate_meas`` of measurement ``m`` (0-based) in row ``row``'s gate, or -1."""
+    k = gate_ptr[row]
+    end = gate_ptr[row + 1]
+    while k < end and gate_meas[k] != m:
+        k += 1
+    return k if k < end else -1
+
+
+@_inline
+def _best_free(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, row, choice, best):
+    """Row ``row``'s best option given the measurements others hold (``owner``), as ``(gamma, log eta)``.
+
+    ``(choice, best)`` is the incumbent; only a strictly better option replaces it, tried in
+    the order absent, missed, gated measurements (ties keep the earlier one). Reads only.
+    """
+    ld = log_dead[row]
+    lm = log_miss[row]
+    if ld > best:
+        best = ld
+        choice = -1
+    if lm > best:
+        best = lm
+        choice = 0
+    for k in range(gate_ptr[row], gate_ptr[row + 1]):
+        if owner[gate_meas[k]] < 0 and gate_val[k] > best:
+            best = gate_val[k]
+            choice = gate_meas[k] + 1
+    return choice, best
 
 
 @_inline
@@ -83,25 +123,30 @@ def _pair_best(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, cur, va
     ov_j = scratch_v[1]
     ni = _free_options(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, ri, oc_i, ov_i)
     nj = _free_options(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rj, oc_j, ov_j)
-    mx = val[i] + val[j]  # the current values are among the options
-    bi = -1
-    bj = -1
+    # The best pair's values are kept as found and written back unconditionally (see _inline).
+    ci = ci0
+    cj = cj0
+    vi = val[i]
+    vj = val[j]
+    mx = vi + vj  # the current values are among the options
+    changed = False
     for a in range(ni):
         for b in range(nj):
             if not (oc_i[a] > 0 and oc_i[a] == oc_j[b]) and ov_i[a] + ov_j[b] > mx:
                 mx = ov_i[a] + ov_j[b]
-                bi = a
-                bj = b
-    if bi >= 0:
-        cur[i] = oc_i[bi]
-        val[i] = ov_i[bi]
-        cur[j] = oc_j[bj]
-        val[j] = ov_j[bj]
-    if cur[i] > 0:
-        owner[cur[i] - 1] = i
-    if cur[j] > 0:
-        owner[cur[j] - 1] = j
-    return bi >= 0
+                ci = oc_i[a]
+                vi = ov_i[a]
+                cj = oc_j[b]
+                vj = ov_j[b]
+                changed = True
+    cur[i] = ci
+    val[i] = vi
+    cur[j] = cj
+    val[j] = vj
+    for r in (i, j):  # a loop, not two ifs: owner's last use is then one point (see _inline)
+        if cur[r] > 0:
+            owner[cur[r] - 1] = r
+    return changed
 
 
 @_jit
@@ -164,211 +209,253 @@ def _exchange_pairs(gate_ptr, gate_meas, n_meas, hyp_ptr, hyp_rows, fill, pair_p
             mark[j] = -1
 
 
+# The stages of one chain. Every one works in place on the chain's state: ``cur`` (each
+# row's gamma) and ``val`` (its log eta), local to the hypothesis, and ``owner`` (per
+# measurement, the local row holding it, or -1), shared by all hypotheses and left all -1
+# between them. ``rows`` are the hypothesis's rows of the problem (a view of ``hyp_rows``),
+# ``pair_a`` / ``pair_b`` its exchange pairs (views). All are inlined into the kernel.
+
+
+@_inline
+def _greedy_start(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, cur, val):
+    """Each row in turn takes its best option among those still free; writes ``cur``, ``val``, ``owner``."""
+    for i in range(rows.shape[0]):
+        row = rows[i]
+        choice, best = _best_free(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, row, -1, log_dead[row])
+        cur[i] = choice
+        val[i] = best
+        if choice > 0:
+            owner[choice - 1] = i
+
+
+@_inline
+def _climb_pairs(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, pair_a, pair_b, cur, val,
+                 scratch_c, scratch_v):
+    """One pass giving each competing pair its best joint option; updates ``cur``, ``val``, ``owner``.
+
+    A pair is searched only if one row would rather have the other's measurement, which
+    misses nothing while every row holds its best option given the others (see
+    :func:`_climb`). Returns whether anything changed.
+    """
+    changed = False
+    for p in range(pair_a.shape[0]):
+        i = pair_a[p]
+        j = pair_b[p]
+        ri = rows[i]
+        rj = rows[j]
+        # While both rows hold their best option given the others, only if one would rather
+        # have the measurement the other holds can a joint change raise the weight (a row
+        # can only gain what the other one blocks); the cheap test spares the joint search.
+        # It is written out: in a helper its conditional reads would defeat refcount pruning.
+        ci = cur[i]
+        cj = cur[j]
+        k = _gate_index(gate_ptr, gate_meas, rj, ci - 1) if ci > 0 else -1
+        wants = k >= 0 and gate_val[k] > val[j]
+        if not wants and cj > 0:
+            k = _gate_index(gate_ptr, gate_meas, ri, cj - 1)
+            wants = k >= 0 and gate_val[k] > val[i]
+        if wants and _pair_best(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, cur, val,
+                                i, j, ri, rj, scratch_c, scratch_v):
+            changed = True
+    return changed
+
+
+@_inline
+def _climb_rows(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, cur, val):
+    """One pass giving each row its best option given the others; updates ``cur``, ``val``, ``owner``.
+
+    Returns whether no row changed (then every row holds its best option).
+    """
+    rows_best = True
+    for i in range(rows.shape[0]):
+        c = cur[i]
+        choice, best = _best_free(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows[i], c, val[i])
+        if choice != c:
+            if c > 0:
+                owner[c - 1] = -1
+            if choice > 0:
+                owner[choice - 1] = i
+            cur[i] = choice
+            val[i] = best
+            rows_best = False  # a freed measurement may now suit an earlier row
+    return rows_best
+
+
+@_inline
+def _climb(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, pair_a, pair_b, cur, val,
+           scratch_c, scratch_v):
+    """Climb from the greedy start to a local optimum; updates ``cur``, ``val``, ``owner``.
+
+    The greedy pass favours the rows that come first: where two rows compete for a
+    measurement the first takes it even when the other explains it far better. So: each
+    competing pair's best joint option, then each row's best option given the others, until
+    neither changes anything. Every change raises the weight; the pass count is bounded for
+    safety.
+    """
+    rows_best = True  # every row holds its best option given the others (so after greedy)
+    for _ in range(rows.shape[0] + 2):
+        changed = _climb_pairs(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, pair_a, pair_b,
+                               cur, val, scratch_c, scratch_v)
+        if not changed and rows_best:
+            break
+        rows_best = _climb_rows(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, cur, val)
+
+
+@_inline
+def _draw_row(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, row, uniform):
+    """A draw of row ``row``'s value from its conditional given the measurements others hold.
+
+    ``owner`` must not hold the row's own measurement; ``uniform`` in [0, 1) is inverted
+    through the cumulative weights (absent, missed, free gated measurements in gate order).
+    Reads only; returns ``(gamma, log eta)``.
+    """
+    ld = log_dead[row]
+    lm = log_miss[row]
+    mx = ld if ld > lm else lm
+    for k in range(gate_ptr[row], gate_ptr[row + 1]):
+        if owner[gate_meas[k]] < 0 and gate_val[k] > mx:
+            mx = gate_val[k]
+    e_dead = np.exp(ld - mx)
+    e_miss = np.exp(lm - mx)
+    tot = e_dead + e_miss
+    for k in range(gate_ptr[row], gate_ptr[row + 1]):
+        if owner[gate_meas[k]] < 0:
+            tot += np.exp(gate_val[k] - mx)
+    target = uniform * tot
+    acc = e_dead
+    choice = -1
+    value = ld
+    if target >= acc:
+        acc += e_miss
+        choice = 0
+        value = lm
+    k = gate_ptr[row]
+    end = gate_ptr[row + 1]
+    while target >= acc and k < end:  # not a for with break: see _inline
+        if owner[gate_meas[k]] < 0:
+            acc += np.exp(gate_val[k] - mx)
+            choice = gate_meas[k] + 1
+            value = gate_val[k]
+        k += 1
+    return choice, value
+
+
+@_inline
+def _systematic_scan(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, cur, val, uniforms, u):
+    """Each row in turn from its conditional given the others; updates ``cur``, ``val``, ``owner``.
+
+    Uses ``uniforms[u:u + n]`` (one per row); returns the next unused index.
+    """
+    for i in range(rows.shape[0]):
+        c = cur[i]
+        if c > 0:
+            owner[c - 1] = -1
+        choice, value = _draw_row(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows[i], uniforms[u])
+        u += 1
+        cur[i] = choice
+        val[i] = value
+        if choice > 0:
+            owner[choice - 1] = i
+    return u
+
+
+@_inline
+def _exchange_moves(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, pair_a, pair_b, cur, val,
+                    uniforms, u):
+    """A Metropolis swap proposal per exchange pair; updates ``cur``, ``val``, ``owner``.
+
+    Uses ``uniforms[u:u + len(pair_a)]`` (one per pair, drawn or not); returns the next
+    unused index.
+    """
+    # A single-row update cannot pass a measurement from one row to another (the holder
+    # would first have to let it go, to a miss of tiny probability), so two tracks close
+    # together would keep whichever assignment the chain started from. For each pair of rows
+    # sharing a gated measurement, propose to swap their values; the swap is its own reverse
+    # and the pairs do not depend on the state, so accepting with probability
+    # min(1, pi(swapped) / pi(current)) (Metropolis) leaves pi invariant.
+    for p in range(pair_a.shape[0]):
+        i = pair_a[p]
+        j = pair_b[p]
+        threshold = uniforms[u]
+        u += 1
+        ci = cur[i]
+        cj = cur[j]
+        if ci == cj:
+            continue
+        # log eta of each row for the other's value (-inf outside its gate).
+        ri = rows[i]
+        rj = rows[j]
+        vi = log_dead[ri] if cj == -1 else log_miss[ri]
+        if cj > 0:
+            k = _gate_index(gate_ptr, gate_meas, ri, cj - 1)
+            vi = gate_val[k] if k >= 0 else -np.inf
+        vj = log_dead[rj] if ci == -1 else log_miss[rj]
+        if ci > 0:
+            k = _gate_index(gate_ptr, gate_meas, rj, ci - 1)
+            vj = gate_val[k] if k >= 0 else -np.inf
+        delta = vi + vj - val[i] - val[j]
+        if delta >= 0.0 or threshold < np.exp(delta):
+            cur[i] = cj
+            cur[j] = ci
+            val[i] = vi
+            val[j] = vj
+            if cj > 0:
+                owner[cj - 1] = i
+            if ci > 0:
+                owner[ci - 1] = j
+    return u
+
+
+@_inline
+def _write_sample(cur, val, assign, off, cost, s):
+    """The state as a sample: ``cur`` into ``assign[off:off + n]``, its log-weight into ``cost[s]``."""
+    total = 0.0
+    for i in range(cur.shape[0]):
+        assign[off + i] = cur[i]
+        total += val[i]
+    cost[s] = total
+
+
+@_inline
+def _release(owner, cur):
+    """Free the measurements the chain holds, so ``owner`` is all -1 again for the next chain."""
+    for i in range(cur.shape[0]):
+        if cur[i] > 0:
+            owner[cur[i] - 1] = -1
+
+
 @_jit
-def _gibbs_kernel(
-    log_dead,
-    log_miss,
-    gate_ptr,
-    gate_meas,
-    gate_val,
-    hyp_ptr,
-    hyp_rows,
-    budgets,
-    n_meas,
-    pair_ptr,
-    pair_a,
-    pair_b,
-    uniforms,
-    uni_ptr,
-    out_ptr,
-    samp_ptr,
-    assign,
-    cost,
-):
-    n_hyp = budgets.shape[0]
+def _gibbs_kernel(log_dead, log_miss, gate_ptr, gate_meas, gate_val, hyp_ptr, hyp_rows, budgets, n_meas,
+                  pair_ptr, pair_a, pair_b, uniforms, uni_ptr, out_ptr, samp_ptr, assign, cost):
+    """One chain per hypothesis ``h``: ``budgets[h]`` samples into ``assign`` / ``cost`` (see :func:`sample`).
+
+    Hypothesis ``h`` uses ``uniforms[uni_ptr[h]:uni_ptr[h + 1]]`` and writes
+    ``assign[out_ptr[h]:out_ptr[h + 1]]`` and ``cost[samp_ptr[h]:samp_ptr[h + 1]]``.
+    """
     owner = np.full(max(n_meas, 1), -1, np.int64)
-    width = 2
+    width = 2  # the most options of any row: absent, missed and its gate
     for r in range(gate_ptr.shape[0] - 1):
         width = max(width, 2 + gate_ptr[r + 1] - gate_ptr[r])
     scratch_c = np.empty((2, width), np.int64)
     scratch_v = np.empty((2, width), np.float64)
-    for h in range(n_hyp):
-        r0 = hyp_ptr[h]
-        n = hyp_ptr[h + 1] - r0
-        p0 = pair_ptr[h]
-        p1 = pair_ptr[h + 1]
-        # Greedy start: each row in turn takes its best option among those still free.
+    for h in range(budgets.shape[0]):
+        rows = hyp_rows[hyp_ptr[h]:hyp_ptr[h + 1]]
+        pa = pair_a[pair_ptr[h]:pair_ptr[h + 1]]
+        pb = pair_b[pair_ptr[h]:pair_ptr[h + 1]]
+        n = rows.shape[0]
         cur = np.empty(n, np.int64)
-        val = np.empty(n, np.float64)  # log eta of each row's current value
-        for i in range(n):
-            row = hyp_rows[r0 + i]
-            best = log_dead[row]
-            choice = -1
-            if log_miss[row] > best:
-                best = log_miss[row]
-                choice = 0
-            for k in range(gate_ptr[row], gate_ptr[row + 1]):
-                if owner[gate_meas[k]] < 0 and gate_val[k] > best:
-                    best = gate_val[k]
-                    choice = gate_meas[k] + 1
-            cur[i] = choice
-            val[i] = best
-            if choice > 0:
-                owner[choice - 1] = i
-        # The greedy pass favours the rows that come first: where two rows compete for a
-        # measurement the first takes it even when the other explains it far better. Climb
-        # to a local optimum: each competing pair's best joint option, then each row's best
-        # option given the others, until neither changes anything. Every change raises the
-        # weight; the pass count is bounded for safety.
-        rows_best = True  # every row holds its best option given the others (so after greedy)
-        for _ in range(n + 2):
-            changed = False
-            for p in range(p0, p1):
-                i = pair_a[p]
-                j = pair_b[p]
-                ri = hyp_rows[r0 + i]
-                rj = hyp_rows[r0 + j]
-                # While both rows hold their best option given the others, only if one would
-                # rather have the measurement the other holds can a joint change raise the
-                # weight (a row can only gain what the other one blocks). The test is written
-                # out: through a helper it cost several times the search itself.
-                ci = cur[i]
-                cj = cur[j]
-                wants = False
-                if ci > 0:
-                    for k in range(gate_ptr[rj], gate_ptr[rj + 1]):
-                        if gate_meas[k] == ci - 1:
-                            wants = gate_val[k] > val[j]
-                            break
-                if not wants and cj > 0:
-                    for k in range(gate_ptr[ri], gate_ptr[ri + 1]):
-                        if gate_meas[k] == cj - 1:
-                            wants = gate_val[k] > val[i]
-                            break
-                if wants and _pair_best(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, cur, val,
-                                        i, j, ri, rj, scratch_c, scratch_v):
-                    changed = True
-            if not changed and rows_best:
-                break
-            rows_best = True
-            for i in range(n):
-                row = hyp_rows[r0 + i]
-                c = cur[i]
-                best = val[i]
-                choice = c
-                if log_dead[row] > best:
-                    best = log_dead[row]
-                    choice = -1
-                if log_miss[row] > best:
-                    best = log_miss[row]
-                    choice = 0
-                for k in range(gate_ptr[row], gate_ptr[row + 1]):
-                    if owner[gate_meas[k]] < 0 and gate_val[k] > best:
-                        best = gate_val[k]
-                        choice = gate_meas[k] + 1
-                if choice != c:
-                    if c > 0:
-                        owner[c - 1] = -1
-                    if choice > 0:
-                        owner[choice - 1] = i
-                    cur[i] = choice
-                    val[i] = best
-                    rows_best = False  # a freed measurement may now suit an earlier row
+        val = np.empty(n, np.float64)
+        _greedy_start(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, cur, val)
+        _climb(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, pa, pb, cur, val, scratch_c, scratch_v)
         u = uni_ptr[h]
-        base = out_ptr[h]
         for s in range(budgets[h]):
-            if s > 0:
-                # Systematic scan: each row from its conditional given the others.
-                for i in range(n):
-                    row = hyp_rows[r0 + i]
-                    c = cur[i]
-                    if c > 0:
-                        owner[c - 1] = -1
-                    ld = log_dead[row]
-                    lm = log_miss[row]
-                    mx = ld if ld > lm else lm
-                    for k in range(gate_ptr[row], gate_ptr[row + 1]):
-                        if owner[gate_meas[k]] < 0 and gate_val[k] > mx:
-                            mx = gate_val[k]
-                    e_dead = np.exp(ld - mx)
-                    e_miss = np.exp(lm - mx)
-                    tot = e_dead + e_miss
-                    for k in range(gate_ptr[row], gate_ptr[row + 1]):
-                        if owner[gate_meas[k]] < 0:
-                            tot += np.exp(gate_val[k] - mx)
-                    target = uniforms[u] * tot
-                    u += 1
-                    acc = e_dead
-                    choice = -1
-                    value = ld
-                    if target >= acc:
-                        acc += e_miss
-                        choice = 0
-                        value = lm
-                        if target >= acc:
-                            for k in range(gate_ptr[row], gate_ptr[row + 1]):
-                                if owner[gate_meas[k]] < 0:
-                                    acc += np.exp(gate_val[k] - mx)
-                                    choice = gate_meas[k] + 1
-                                    value = gate_val[k]
-                                    if target < acc:
-                                        break
-                    cur[i] = choice
-                    val[i] = value
-                    if choice > 0:
-                        owner[choice - 1] = i
-                # Then exchange moves: a single-row update cannot pass a measurement from one
-                # row to another (the holder would first have to let it go, to a miss of tiny
-                # probability), so two tracks close together would keep whichever assignment
-                # the chain started from. For each pair of rows sharing a gated measurement,
-                # propose to swap their values; the swap is its own reverse and the pairs do
-                # not depend on the state, so accepting with probability
-                # min(1, pi(swapped) / pi(current)) (Metropolis) leaves pi invariant.
-                for p in range(p0, p1):
-                    i = pair_a[p]
-                    j = pair_b[p]
-                    threshold = uniforms[u]
-                    u += 1
-                    ci = cur[i]
-                    cj = cur[j]
-                    if ci == cj:
-                        continue
-                    # log eta of each row for the other's value (-inf outside its gate).
-                    ri = hyp_rows[r0 + i]
-                    rj = hyp_rows[r0 + j]
-                    vi = log_dead[ri] if cj == -1 else log_miss[ri]
-                    if cj > 0:
-                        vi = -np.inf
-                        for k in range(gate_ptr[ri], gate_ptr[ri + 1]):
-                            if gate_meas[k] == cj - 1:
-                                vi = gate_val[k]
-                                break
-                    vj = log_dead[rj] if ci == -1 else log_miss[rj]
-                    if ci > 0:
-                        vj = -np.inf
-                        for k in range(gate_ptr[rj], gate_ptr[rj + 1]):
-                            if gate_meas[k] == ci - 1:
-                                vj = gate_val[k]
-                                break
-                    delta = vi + vj - val[i] - val[j]
-                    if delta >= 0.0 or threshold < np.exp(delta):
-                        cur[i] = cj
-                        cur[j] = ci
-                        val[i] = vi
-                        val[j] = vj
-                        if cj > 0:
-                            owner[cj - 1] = i
-                        if ci > 0:
-                            owner[ci - 1] = j
-            total = 0.0
-            off = base + s * n
-            for i in range(n):
-                assign[off + i] = cur[i]
-                total += val[i]
-            cost[samp_ptr[h] + s] = total
-        for i in range(n):
-            if cur[i] > 0:
-                owner[cur[i] - 1] = -1
+            if s > 0:  # the start itself is the first sample
+                u = _systematic_scan(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, cur, val,
+                                     uniforms, u)
+                u = _exchange_moves(log_dead, log_miss, gate_ptr, gate_meas, gate_val, owner, rows, pa, pb, cur, val,
+                                    uniforms, u)
+            _write_sample(cur, val, assign, out_ptr[h] + s * n, cost, samp_ptr[h] + s)
+        _release(owner, cur)
 
 
 class GibbsProblem:
@@ -389,9 +476,9 @@ class GibbsProblem:
     n_meas : int
         Number of measurements ``M`` of the scan.
     """
-    # One compiled kernel on purpose (about 200 lines): the sweep, the exchange moves and
-    # the bookkeeping share a dozen working arrays in a loop that runs for every sample of
-    # every hypothesis; split into jitted helpers, each would take most of them.
+    # The sampler's stages share a dozen working arrays in a loop that runs for every sample
+    # of every hypothesis, so they are helpers inlined into one compiled kernel (see
+    # ``_inline``), not separately compiled functions, which would refcount them per call.
 
     __slots__ = ("log_dead", "log_miss", "gate_ptr", "gate_meas", "gate_val", "n_meas")
 

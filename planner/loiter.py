@@ -83,6 +83,10 @@ class LoiterPlan:
     track_note : str
         :func:`plan_station`: what the predicted flight does wrong ("" when it keeps clear
         and reaches the aim).
+    clearance_m : float, optional
+        :func:`plan_station`: the margin from blocked cells (m) the predicted flight keeps,
+        one of its ``margins_m`` (the first where the space allows; the prediction's own
+        error is of that order), 0 when it keeps none; None from :func:`plan_loiter`.
     """
 
     centre: np.ndarray
@@ -95,6 +99,7 @@ class LoiterPlan:
     approach: int = -1
     track: FlownTrack | None = None
     track_note: str = ""
+    clearance_m: float | None = None
 
     @property
     def clear(self) -> bool:
@@ -678,7 +683,7 @@ class _Trials:
                        prefix=p.prefix)
         hits, near, reached, note, t_reach = _judge(self.grid, track, len(mission) - int(keep_aim), wps[-1],
                                                     self.reach_m, margin)
-        result = (c.copy(), float(r), int(d), mission, m_acc, ai, track, note)
+        result = (c.copy(), float(r), int(d), mission, m_acc, ai, track, note, float(margin))
         # Where every circle enters cells, the soonest over the aim (in 2 s steps), then the fewest.
         key = (hits == 0, reached, near == 0, -math.floor(t_reach / 2.0) if reached else 0, -hits, -near)
         if self.best is None or key > self.best[0]:
@@ -708,5 +713,6 @@ def _over_circles(grid, aim, lead, radii, dirs, taken, separation_m) -> "_Circle
     return out
 
 
-def _station_plan(grid, c, r, d, mission, acc, ai, track, note, *, separated: bool) -> LoiterPlan:
-    return LoiterPlan(c, r, d, _blocked_fraction(grid, c, r), separated, mission, acc, ai, track, note)
+def _station_plan(grid, c, r, d, mission, acc, ai, track, note, margin, *, separated: bool) -> LoiterPlan:
+    return LoiterPlan(c, r, d, _blocked_fraction(grid, c, r), separated, mission, acc, ai, track, note,
+                      clearance_m=0.0 if note else margin)

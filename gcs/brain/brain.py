@@ -36,7 +36,7 @@ from planner.flight_model import L1Model, fly_l1
 from planner.frames import heading_vector
 from planner.grid import OccupancyGrid, build_occupancy, with_blocked_rect
 from planner.hold import hold_point
-from planner.loiter import Approach, first_entry_s, plan_loiter, plan_station
+from planner.loiter import LOITER_MARGIN_M, Approach, first_entry_s, plan_loiter, plan_station
 from planner.mission import G0, agent_altitudes, turn_radius_m
 from planner.replan import PlanBasis, replan_decision
 from planner.stat import ARRIVE_FRACTION, StatPlanner
@@ -861,7 +861,8 @@ class Brain:
         return MissionOrder(agent=agent, t=t, waypoints=wps, target_id=int(tid), reason=why,
                             plan_index=self._plan_index, flyable=flyable, not_flyable=not_flyable,
                             loiter_radius_m=loiter.radius_m, loiter_note="" if loiter.clear else loiter.summary(),
-                            acceptance_m=acceptance, loiter_direction=loiter.direction)
+                            acceptance_m=acceptance, loiter_direction=loiter.direction,
+                            loiter_clearance_m=loiter.clearance_m)
 
     def _keeps_clear_flight(self, agent: int, order: MissionOrder, state, flown_loiter, t: float,
                             aim=None) -> bool:
@@ -880,7 +881,13 @@ class Brain:
         radius of it) while its target, moving, is not yet reached: when ``order`` is
         predicted *into* a cell and the flown mission was not (measured on the street grid: aircraft circling in a
         150 m street, sent loiters after a target 20 m/s away whose entries crossed the
-        street's edge, breached a fence and flew 112 m into a building).
+        street's edge, breached a fence and flew 112 m into a building). Where the scenario
+        fences the obstacles (``[run] fence = "area+obstacles"``), also when ``order``'s
+        loiter keeps less than :data:`planner.loiter.LOITER_MARGIN_M` from the cells (the
+        fallback's 5 m, or none) while the flown circle still passes over ``aim``: circles
+        predicted that close have been flown 12.5 m into a building, and there a breach
+        sends the aircraft home. Unfenced, that hold cost single seeds of the paper's
+        maps minutes, and an entry is only an entry.
 
         An agent still on its way: when ``order``, its flight predicted from the aircraft's
         state now, enters a blocked cell within ``imminent_entry_s`` and the rest of the
@@ -904,7 +911,13 @@ class Brain:
         elif flown_loiter is None or abs(float(np.hypot(*(np.asarray(xy, dtype=float) - flown_loiter[0])))
                                          - flown_loiter[1]) > 0.25 * flown_loiter[1]:
             return into and self._serves(flown_loiter, aim) and self._imminent_entry_avoided(agent, order, state, t)
-        return into and not self._flown_into.get(agent, True)
+        # Where the obstacles are fenced a breach ends the agent's mission (FENCE_ACTION):
+        # a circle that keeps less than the first margin is not worth the risk either, while
+        # the flown circle still passes over the aim (else the aircraft would circle on while
+        # its target drives off).
+        tight = (self.scenario.run.fence == "area+obstacles" and order.loiter_clearance_m is not None
+                 and order.loiter_clearance_m < LOITER_MARGIN_M and self._serves(flown_loiter, aim))
+        return (into or tight) and not self._flown_into.get(agent, True)
 
     def _serves(self, loiter, aim) -> bool:
         """Whether the circle ``loiter`` (centre, radius, direction) still passes over or

@@ -192,6 +192,9 @@ class MissionOrder:
     loiter_direction : int
         +1 clockwise (MAVLink ``NAV_LOITER_UNLIM`` param3 positive), -1 counter-clockwise
         (param3 negative).
+    loiter_clearance_m : float or None
+        The margin (m) the loiter's predicted entry and circle keep from blocked cells
+        (:attr:`planner.loiter.LoiterPlan.clearance_m`); None when not predicted.
     acceptance_m : ndarray of shape (W,) or None
         Per-waypoint acceptance distances (m; MAVLink ``param2``, 0: the autopilot's own
         turn distance) fitted to the L1 flight model (``path_model = "fitted"``); None:
@@ -210,6 +213,7 @@ class MissionOrder:
     loiter_note: str = ""
     acceptance_m: np.ndarray | None = None
     loiter_direction: int = 1
+    loiter_clearance_m: float | None = None
 
 
 @dataclass(frozen=True)

@@ -44,9 +44,9 @@ replan_period_s = 5.0
 RATE = 0.3                      # rad/s, clockwise: the aircraft turns right
 
 
-def street_brain(tmp_path, model: str) -> Brain:
-    path = tmp_path / f"street-{model}.toml"
-    path.write_text(STREET_TOML.format(model=model))
+def street_brain(tmp_path, model: str, *, fence: str = "area") -> Brain:
+    path = tmp_path / f"street-{model}-{fence}.toml"
+    path.write_text(STREET_TOML.format(model=model) + f'\n[run]\nfence = "{fence}"\n')
     return Brain(load_scenario(path), rng=np.random.default_rng(0), config=BrainConfig())
 
 
@@ -135,6 +135,36 @@ def test_a_circling_aircraft_is_not_sent_into_a_wall_from_a_circle_that_is_not(t
     brain._flown_clear[0] = False
     assert not brain._keeps_clear_flight(0, near, off, circle, 0.0)
     assert brain._keeps_clear_flight(0, into, off, circle, 0.0)
+
+
+@pytest.mark.parametrize("fence", ["area+obstacles", "area"])
+def test_with_fenced_obstacles_a_circling_aircraft_keeps_its_circle_against_one_at_the_fallback_margin(tmp_path, fence):
+    # On its loiter's circle, chasing a target it has not reached: where the obstacles are
+    # fenced (a breach sends the aircraft home), a new loiter predicted clear only by the
+    # fallback margin (5 m) is not sent while the flown circle is not predicted into a cell;
+    # one with the first margin (10 m) is, and so is any when the flown circle enters one or
+    # no longer passes over the aim (more than its 64 m radius and half the 50 m acceptance
+    # radius from its centre). Unfenced, the 5 m loiter is sent (an entry there is counted,
+    # not a lost aircraft).
+    brain = street_brain(tmp_path, "fitted", fence=fence)
+    (order,) = brain.start(0.0)
+    circle = (np.array([800.0, 525.0]), 64.0, 1)
+    on = (np.array([800.0, 525.0 + 66.0]), -math.pi / 2, 25.0)
+    aim, gone = circle[0] + [80.0, 0.0], circle[0] + [90.0, 0.0]
+    tight = replace(order, flyable=True, loiter_note="", loiter_clearance_m=5.0)
+    none_kept = replace(tight, loiter_note="its predicted entry and circle come within 5 m of a blocked cell",
+                        loiter_clearance_m=0.0)
+    roomy = replace(tight, loiter_clearance_m=10.0)
+    brain._flown_clear[0], brain._flown_into[0] = True, False
+    assert 0 not in brain.captured
+    fenced = fence == "area+obstacles"
+    assert brain._keeps_clear_flight(0, tight, on, circle, 0.0, aim) is fenced
+    assert brain._keeps_clear_flight(0, none_kept, on, circle, 0.0, aim) is fenced
+    assert not brain._keeps_clear_flight(0, tight, on, circle, 0.0, gone)
+    assert not brain._keeps_clear_flight(0, roomy, on, circle, 0.0, aim)
+    assert not brain._keeps_clear_flight(0, replace(tight, loiter_clearance_m=None), on, circle, 0.0, aim)
+    brain._flown_into[0] = True
+    assert not brain._keeps_clear_flight(0, tight, on, circle, 0.0, aim)
 
 
 def test_an_aircraft_on_its_way_is_kept_off_a_mission_predicted_into_a_wall_soon(tmp_path):

@@ -216,3 +216,28 @@ def test_an_aim_about_to_be_passed_is_not_kept_as_a_waypoint(ahead_m, kept):
     else:
         assert len(plan.waypoints) == 2
         assert abs(float(np.hypot(*(plan.centre - aim))) - plan.radius_m) <= REACH + 1e-9
+
+
+@pytest.mark.parametrize(("width_m", "clearance_m"), [(200.0, 10.0), (150.0, 5.0), (100.0, 0.0)])
+def test_a_station_reports_the_margin_its_predicted_flight_keeps(width_m, clearance_m):
+    # An east-west street of the width (walls on cell edges): 200 m leaves room for the
+    # first margin (10 m), 150 m (two turn radii and 22 m) only for the fallback's 5 m after
+    # the entry's swing, 100 m for no circle at all.
+    sc = street_scenario()
+    south, north = 525.0 - width_m / 2, 525.0 + width_m / 2
+    sc["obstacles"]["rects_m"] = [[0.0, 0.0, 2000.0, south], [0.0, north, 2000.0, 1050.0]]
+    sim = parse_sim_scenario(sc)
+    grid = build_occupancy(sim.mission)
+    R = sim.mission.agents[0].turn_radius_m
+    ap = Approach(np.array([START, MID_BLOCK]), speed=U, bank_limit_deg=BANK, heading=math.pi / 2)
+    plan = plan_station(grid, [ap], turn_radius_m=R, radius_m=1.25 * R, reach_m=REACH)
+    assert plan.clearance_m == clearance_m
+    assert plan.clear is (clearance_m > 0)
+    # Checked apart from the planner: the predicted flight keeps that much from the walls,
+    # and no more than the next margin up (else that one would have been reported).
+    wall_gap = np.minimum(plan.track.xy[:, 1] - south, north - plan.track.xy[:, 1])
+    if clearance_m > 0:
+        assert wall_gap.min() >= clearance_m
+        assert clearance_m == LOITER_MARGINS_M[0] or wall_gap.min() < LOITER_MARGINS_M[0]
+    else:
+        assert wall_gap.min() < 0

@@ -59,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_plan_parser, _offline_parser, _sweep_parser, _track_parser, _run_parser, _demo_parser, _view_parser,
-                _bench_parser):
+                _bench_parser, _scenario_parser):
         add(sub)
     return p
 
@@ -226,6 +226,57 @@ def _bench_parser(sub) -> None:
                        help="one benchmark, or all (planner, tracker, sim, mission)")
     bench.add_argument("rest", nargs=argparse.REMAINDER,
                        help="options passed to the benchmark (swarm-gcs bench NAME --help)")
+
+
+def _scenario_parser(sub) -> None:
+    scen = sub.add_parser("scenario", help="write a scenario file (large swarms)")
+    kinds = scen.add_subparsers(dest="kind", required=True, metavar="KIND")
+    large = kinds.add_parser("large", help="N agents launching from the western edge, M targets spread over the "
+                             "eastern half, random obstacles, clutter scaled with the area (lab/scenario_large.py)")
+    large.add_argument("--agents", type=int, required=True, help="number of agents")
+    large.add_argument("--targets", type=int, required=True, help="number of targets")
+    large.add_argument("--area", type=float, required=True, metavar="KM", help="side of the square area, km")
+    large.add_argument("--seed", type=int, default=1, help="layout and obstacles (default 1); also [run] seed")
+    large.add_argument("--cell-m", type=float, help="grid cell, m (default: a multiple of 25 m, at most "
+                       "--max-cells cells a side)")
+    large.add_argument("--max-cells", type=int, default=400, help="most grid cells a side (default 400)")
+    large.add_argument("--density", type=float, default=0.1, help="obstacle density (default 0.1)")
+    large.add_argument("--clutter-per-km2", type=float, default=0.15,
+                       help="clutter detections per scan and km2 (default 0.15)")
+    large.add_argument("--target-speed", type=float, default=4.0, help="largest target speed, m/s (default 4)")
+    large.add_argument("--duration", type=float, default=900.0, help="[run] duration_s (default 900)")
+    large.add_argument("--out", type=Path, help="write here (default: standard output)")
+
+
+def _cmd_scenario(args) -> int:
+    from gcs.scenario import parse_scenario
+    from lab.scenario_large import MAX_SYSID, LargeSwarmSpec, large_swarm_document, large_swarm_toml
+    from vehicle_sim.scenario import parse_sim_scenario
+
+    try:
+        spec = LargeSwarmSpec(agents=args.agents, targets=args.targets, area_km=args.area, seed=args.seed,
+                              cell_m=args.cell_m, max_cells=args.max_cells, obstacle_density=args.density,
+                              clutter_per_km2=args.clutter_per_km2, target_speed_mps=args.target_speed,
+                              duration_s=args.duration)
+    except ValueError as exc:
+        _error(f"scenario large: {exc}")
+        return EXIT_USAGE
+    # Both programs read the file: checked here as each parses it.
+    doc = large_swarm_document(spec)
+    parse_scenario(doc)
+    parse_sim_scenario(doc)
+    command = "swarm-gcs scenario large " + " ".join(sys.argv[3:]) if sys.argv[1:3] == ["scenario", "large"] else ""
+    text = large_swarm_toml(spec, command=command)
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        args.out.write_text(text)
+        print(f"wrote {args.out}: {spec.agents} agents, {spec.targets} targets, {spec.area_km:g} km, "
+              f"{spec.grid_cell_m:g} m cells", file=sys.stderr)
+    if spec.agents > MAX_SYSID:
+        print(f"note: {spec.agents} agents: live runs address at most {MAX_SYSID} vehicles on one MAVLink network "
+              "today; offline runs take any number", file=sys.stderr)
+    return EXIT_OK
 
 
 def _asterix_options(p: argparse.ArgumentParser) -> None:
@@ -574,7 +625,7 @@ def _cmd_bench(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     handlers = {"plan": _cmd_plan, "offline": _cmd_offline, "sweep": _cmd_sweep, "track": _cmd_track, "run": _cmd_run,
-                "demo": _cmd_demo, "bench": _cmd_bench, "view": _cmd_view}
+                "demo": _cmd_demo, "bench": _cmd_bench, "view": _cmd_view, "scenario": _cmd_scenario}
     try:
         return handlers[args.command](args)
     except ScenarioError as exc:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,23 @@ def _area_axes(ax, run):
     ax.set_aspect("equal")
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
+
+
+#: Up to this many vehicles each has its own legend entry; a larger swarm gets one entry
+#: for all of them (a legend of 1,000 names covers the map), and smaller markers.
+LEGEND_VEHICLES_MAX = 12
+
+
+def _vehicle_label(agent: int, n_agents: int) -> str | None:
+    """The legend label of vehicle ``agent`` in a figure of ``n_agents`` vehicles."""
+    if n_agents <= LEGEND_VEHICLES_MAX:
+        return f"v{agent + 1}"
+    return f"{n_agents} vehicles (v1-v{n_agents}, colours repeat every 10)" if agent == 0 else None
+
+
+def _marker_size(n_agents: int, size: float = 9.0) -> float:
+    """Start and end markers shrink with the square root of the count past the legend's limit."""
+    return size if n_agents <= LEGEND_VEHICLES_MAX else max(2.0, size * math.sqrt(LEGEND_VEHICLES_MAX / n_agents))
 
 
 def vehicle_colour(agent: int):
@@ -83,18 +101,21 @@ def _truth_figure(run, path: Path):
     T = np.array([t["targets"] for t in run.truth])         # (K, M, 2)
     a_alive = np.array([t["agent_alive"] for t in run.truth])
     t_alive = np.array([t["target_alive"] for t in run.truth])
-    for i in range(A.shape[1]):
+    n, ms = A.shape[1], _marker_size(max(A.shape[1], T.shape[1]))
+    lw, mew = (1.4, 2.0) if ms >= 9.0 else (0.7, 1.0)
+    for i in range(n):
         k = np.flatnonzero(a_alive[:, i])
         if len(k):
-            ax.plot(A[k, i, 0], A[k, i, 1], "-", color=vehicle_colour(i), lw=1.4, label=f"v{i + 1}")
-            ax.plot(A[k[0], i, 0], A[k[0], i, 1], "o", mfc="none", mec="red", ms=9, mew=2)
-            ax.plot(A[k[-1], i, 0], A[k[-1], i, 1], "x", color="red", ms=9, mew=2)
+            ax.plot(A[k, i, 0], A[k, i, 1], "-", color=vehicle_colour(i), lw=lw, label=_vehicle_label(i, n))
+            ax.plot(A[k[0], i, 0], A[k[0], i, 1], "o", mfc="none", mec="red", ms=ms, mew=mew)
+            ax.plot(A[k[-1], i, 0], A[k[-1], i, 1], "x", color="red", ms=ms, mew=mew)
+    target_label = f"{T.shape[1]} targets" if T.shape[1] > LEGEND_VEHICLES_MAX else "target"
     for j in range(T.shape[1]):
         k = np.flatnonzero(t_alive[:, j])
         if len(k):
-            ax.plot(T[k, j, 0], T[k, j, 1], "--", color="black", lw=1.4, label="target" if j == 0 else None)
-            ax.plot(T[k[0], j, 0], T[k[0], j, 1], "o", mfc="none", mec="red", ms=9, mew=2)
-            ax.plot(T[k[-1], j, 0], T[k[-1], j, 1], "x", color="red", ms=9, mew=2)
+            ax.plot(T[k, j, 0], T[k, j, 1], "--", color="black", lw=lw, label=target_label if j == 0 else None)
+            ax.plot(T[k[0], j, 0], T[k[0], j, 1], "o", mfc="none", mec="red", ms=ms, mew=mew)
+            ax.plot(T[k[-1], j, 0], T[k[-1], j, 1], "x", color="red", ms=ms, mew=mew)
     transit = [e for e in run.obstacle_entries if not e["on_station"]]
     if transit:
         xy = run.grid.geometry.cell_to_world(np.array([[e["row"], e["col"]] for e in transit]))
@@ -162,8 +183,11 @@ def _plans_figure(run, path: Path):
         age = o.plan_index / max(n_plans - 1, 1)
         ax.plot(o.waypoints[:, 0], o.waypoints[:, 1], "-", color=vehicle_colour(o.agent), lw=0.9,
                 alpha=0.25 + 0.75 * age)
-    for i, a in enumerate(run.scenario.mission.agents):
-        ax.plot(a.x, a.y, "o", mfc="none", mec=vehicle_colour(i), ms=9, mew=2, label=f"v{i + 1}")
+    agents = run.scenario.mission.agents
+    ms = _marker_size(len(agents))
+    for i, a in enumerate(agents):
+        ax.plot(a.x, a.y, "o", mfc="none", mec=vehicle_colour(i), ms=ms, mew=2 if ms >= 9.0 else 1,
+                label=_vehicle_label(i, len(agents)))
     _area_axes(ax, run)
     ax.set_title(f"Planned paths over {n_plans} plans (darker: later)")
     ax.legend(loc="upper right", fontsize=8)

@@ -175,11 +175,22 @@ def plan_loiter(grid: OccupancyGrid, target_xy, *, min_radius_m: float, directio
     if direction not in (1, -1):
         raise ValueError("direction must be +1 or -1")
     target = np.asarray(target_xy, dtype=float).reshape(2)
-    taken = [(np.asarray(c, dtype=float), float(r), int(d)) for c, r, d in taken]
+    taken = list(taken)
+    centres = np.asarray([c for c, _, _ in taken], dtype=float).reshape(-1, 2)
+    radii_taken = np.asarray([r for _, r, _ in taken], dtype=float)
+    gap = np.hypot(centres[:, 0] - target[0], centres[:, 1] - target[1])
     radii = [min_radius_m * s for s in RADIUS_STEPS]
     # Concentric with what is taken, one separation out: the first place a second
     # aircraft on the same target can circle it.
-    radii += [r + separation_m for c, r, d in taken if math.hypot(*(c - target)) < 1e-6]
+    radii += [float(r) + separation_m for r in radii_taken[gap < 1e-6]]
+    # Only circles near the target can come within the separation minimum of a candidate
+    # (centres at most reach from the target, radii at most the largest): the others are
+    # apart from every one of them, and a swarm of 1,000 would test each of them 12 times.
+    reach = max(OFFSET_STEPS) * max(radii)
+    if max_offset_m is not None:
+        reach = min(reach, float(max_offset_m))
+    near = np.flatnonzero(gap < reach + max(radii) + separation_m + 1e-6 + radii_taken)
+    taken = [(centres[i], float(radii_taken[i]), int(taken[i][2])) for i in near]
     best = None
     for offset in OFFSET_STEPS:
         n_dir = 1 if offset == 0.0 else N_DIRECTIONS

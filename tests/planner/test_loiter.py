@@ -79,3 +79,47 @@ def test_the_centre_stays_within_max_offset():
     target = np.array([750.0, 750.0])
     p = plan_loiter(grid, target, min_radius_m=R, max_offset_m=20.0)
     assert np.hypot(*(p.centre - target)) <= 20.0 + 1e-9
+
+
+def _all_candidates_brute_force(grid, target, *, min_radius_m, taken, separation_m):
+    """plan_loiter's search written plainly, every candidate tested against every circle."""
+    from planner.loiter import N_DIRECTIONS, OFFSET_STEPS, RADIUS_STEPS, _blocked_fraction
+
+    radii = [min_radius_m * s for s in RADIUS_STEPS]
+    radii += [r + separation_m for c, r, d in taken if math.hypot(c[0] - target[0], c[1] - target[1]) < 1e-6]
+    best = None
+    for offset in OFFSET_STEPS:
+        for m in range(1 if offset == 0.0 else N_DIRECTIONS):
+            ang = 2 * math.pi * m / (1 if offset == 0.0 else N_DIRECTIONS)
+            for radius in sorted(radii):
+                centre = target + offset * radius * np.array([math.sin(ang), math.cos(ang)])
+                sep = all(circles_separated(centre, radius, 1, c, r, d, separation_m) for c, r, d in taken)
+                key = (not sep, _blocked_fraction(grid, centre, radius), offset, radius)
+                if best is None or key < best[0]:
+                    best = (key, centre, radius, sep)
+                if sep and key[1] == 0.0 and offset == 0.0:
+                    return best[1:]
+    return best[1:]
+
+
+def test_a_swarm_of_taken_circles_gives_the_loiter_of_the_plain_search():
+    # Many circles already taken around the target, some just inside and some just outside
+    # the distance at which they can touch a candidate (plan_loiter tests only those near the
+    # target): the same circle as testing every candidate against every taken circle.
+    rng = np.random.default_rng(11)
+    grid = open_map((20, 28, 34, 40))                  # a block beside the target: offsets tried too
+    target = np.array([750.0, 750.0])
+    for _ in range(60):                                  # bounded
+        n = int(rng.integers(1, 40))
+        # Most between 250 and 500 m, where a wide circle reaches a candidate circle from
+        # beyond the candidates' own reach; a few concentric with the target.
+        dist = rng.uniform(250.0, 500.0, n)
+        dist[rng.random(n) < 0.1] = 0.0
+        ang = rng.uniform(0.0, 2 * math.pi, n)
+        taken = [(target + d * np.array([math.sin(a), math.cos(a)]), float(rng.uniform(100.0, 300.0)), 1)
+                 for d, a in zip(dist, ang)]
+        plan = plan_loiter(grid, target, min_radius_m=80.0, taken=taken, separation_m=50.0)
+        centre, radius, sep = _all_candidates_brute_force(grid, target, min_radius_m=80.0, taken=taken,
+                                                         separation_m=50.0)
+        np.testing.assert_array_equal(plan.centre, centre)
+        assert plan.radius_m == radius and plan.separated is sep

@@ -35,7 +35,7 @@ def _concrete(line: str, tmp: Path) -> list[str]:
         if not w:   # a spaced " | " between two alternatives
             continue
         words.append({"SCENARIO": str(SCENARIO), "URL": "udpin:127.0.0.1:14550", "HOST:PORT": "127.0.0.1:14500",
-                      "DIR": str(tmp / "d"), "RUN": str(tmp / "run"), "K": "2", "N": "1", "S": "1",
+                      "DIR": str(tmp / "d"), "RUN": str(tmp / "run"), "K": "2", "N": "1", "M": "1", "S": "1", "KM": "3",
                       "FILE": str(tmp / "key"), "FILE.png": str(tmp / "p.png"), "FEED.jsonl": str(tmp / "f.jsonl"),
                       "TRACKS.jsonl": str(tmp / "t.jsonl"), "brain.jsonl": str(tmp / "b.jsonl"),
                       "GROUP": "239.255.48.1", "X.Y": "1.32", "14550": "14550"}.get(w, w))

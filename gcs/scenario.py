@@ -49,6 +49,10 @@ class Scenario:
         The parsed document, kept to write the resolved scenario into a run folder.
     radar : RadarConfig, optional
         The radar of ``[sensor] kind = "radar"`` (None for any other sensor).
+    targets_partitioned : bool
+        ``[tracker.targets] partitioned``: the target filter is the partitioned GLMB
+        (:class:`tracker.partitioned.PartitionedGLMBFilter`, one GLMB per cluster of
+        interacting targets; for hundreds of targets) instead of one joint GLMB.
     """
 
     mission: Mission
@@ -58,6 +62,7 @@ class Scenario:
     tracker_targets: GLMBConfig
     source: dict
     radar: RadarConfig | None = None
+    targets_partitioned: bool = False
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -78,7 +83,11 @@ def parse_scenario(doc: dict[str, Any]) -> Scenario:
     agents_births = tuple(BirthComponent(x=a.x, y=a.y) for a in mission.agents)
     targets_births = tuple(BirthComponent(x=t.x, y=t.y) for t in mission.targets)
     tracker_agents = _parse_glmb(tracker.table("agents"), default_births=agents_births)
-    tracker_targets = _parse_glmb(tracker.table("targets"), default_births=targets_births)
+    targets_table = tracker.table("targets")
+    partitioned = targets_table.boolean("partitioned", False)
+    tracker_targets = _parse_glmb(targets_table, default_births=targets_births)
+    if partitioned and tracker_targets.motion == "imm":
+        raise ScenarioError(targets_table.key("partitioned"), 'the partitioned filter takes motion "cv" or "ct", not "imm"')
     tracker.done()
     # [sensor], [faults] and [sim]: checked to be tables; their values are the simulator's
     # to validate, except a radar's site and noise, which place its plots.
@@ -87,7 +96,7 @@ def parse_scenario(doc: dict[str, Any]) -> Scenario:
     root.table("faults")
     root.table("sim")
     root.done()
-    return Scenario(mission, planner, run, tracker_agents, tracker_targets, doc, radar)
+    return Scenario(mission, planner, run, tracker_agents, tracker_targets, doc, radar, targets_partitioned=partitioned)
 
 
 def _ground_view(mission: Mission) -> Mission:

@@ -217,7 +217,7 @@ def _demo_parser(sub) -> None:
     _feed_key_option(demo)
 
 
-BENCHMARKS = ("planner", "tracker", "sim", "mission", "soak", "radar", "safety", "view", "cluster", "intent")
+BENCHMARKS = ("planner", "tracker", "sim", "mission", "soak", "radar", "safety", "view", "cluster", "intent", "large")
 
 
 def _bench_parser(sub) -> None:

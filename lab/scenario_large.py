@@ -27,6 +27,8 @@ __all__ = ["LargeSwarmSpec", "MAX_SYSID", "large_swarm_document", "large_swarm_t
 #: The largest MAVLink system id a vehicle can have on one network (255 is the ground
 #: station's); live runs with more agents than this cannot address them all today.
 MAX_SYSID = 254
+#: From this many targets on, the generated scenario's target filter is the partitioned GLMB.
+PARTITIONED_FROM_TARGETS = 100
 #: Launch points of one column are this far apart (m): three separation minima.
 LAUNCH_SPACING_M = 150.0
 #: Launch columns are this far apart (m), the first this far from the western edge.
@@ -169,7 +171,10 @@ def large_swarm_document(spec: LargeSwarmSpec) -> dict:
         "targets": targets,
         "sensor": {"rate_hz": 1.0, "p_detect": 0.95, "sigma_m": 10.0, "clutter_rate": clutter},
         "tracker": {"agents": {"sigma_accel": 8.0, "clutter_rate": clutter},
-                    "targets": {"sigma_accel": 3.0, "clutter_rate": clutter}},
+                    "targets": {"sigma_accel": 3.0, "clutter_rate": clutter,
+                                # One joint GLMB's hypothesis cap cannot hold hundreds of
+                                # targets; a GLMB per cluster of interacting ones can.
+                                "partitioned": spec.targets >= PARTITIONED_FROM_TARGETS}},
         "planner": {"replan_period_s": 5.0, "move_threshold_m": 50.0, "acceptance_radius_m": 50.0},
         "run": {"duration_s": float(spec.duration_s), "seed": int(spec.seed)},
     }

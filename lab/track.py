@@ -42,7 +42,7 @@ def track_recording(scenario_path: Path, data: bytes, *, feed_name: str, feed_fo
         print(f"swarm-gcs: {feed_name}: {exc}", file=sys.stderr)
         return 2
     pair = TrackerPair(scenario.tracker_agents, scenario.tracker_targets, bounds=scenario.mission.area.bounds_m,
-                       rng=np.random.default_rng(scenario.run.seed))
+                       rng=np.random.default_rng(scenario.run.seed), partitioned_targets=scenario.targets_partitioned)
     with _output(out) as f:
         for chunk in chunks + [None]:
             for fs in (adapter.accept(chunk) if chunk is not None else adapter.flush()):

@@ -43,7 +43,7 @@ def segment_logsumexp(values: np.ndarray, segment: np.ndarray, n_segments: int) 
 
 
 def interaction_groups(node_of_row: np.ndarray, pair_rows: np.ndarray, pair_meas: np.ndarray,
-                       n_nodes: int) -> np.ndarray:
+                       n_nodes: int, *, links: np.ndarray | None = None) -> np.ndarray:
     """Groups of nodes (labels, birth terms) that must be updated together at a scan.
 
     Two nodes interact when both gate one detection of the scan: only then does the joint
@@ -60,6 +60,8 @@ def interaction_groups(node_of_row: np.ndarray, pair_rows: np.ndarray, pair_meas
     pair_rows, pair_meas : ndarray of int, shape (P,)
         The gated (row, detection) pairs of the scan.
     n_nodes : int
+    links : ndarray of int, shape (L, 2), optional
+        Further pairs of nodes that belong together.
 
     Returns
     -------
@@ -67,17 +69,20 @@ def interaction_groups(node_of_row: np.ndarray, pair_rows: np.ndarray, pair_meas
         Group of each node, numbered ``0 .. G - 1``.
     """
     node_of_row = np.asarray(node_of_row, dtype=np.int64)
+    links = np.zeros((0, 2), dtype=np.int64) if links is None else np.asarray(links, dtype=np.int64).reshape(-1, 2)
     pair_rows = np.asarray(pair_rows, dtype=np.int64)
     pair_meas = np.asarray(pair_meas, dtype=np.int64)
-    if pair_rows.shape[0] == 0:
+    if pair_rows.shape[0] == 0 and links.shape[0] == 0:
         return np.arange(n_nodes, dtype=np.int64)
     # Every node gating a detection is linked to the first node gating it.
     order = np.lexsort((pair_rows, pair_meas))
     meas = pair_meas[order]
     nodes = node_of_row[pair_rows[order]]
-    starts = np.flatnonzero(np.r_[True, meas[1:] != meas[:-1]])
+    starts = np.flatnonzero(np.r_[True, meas[1:] != meas[:-1]]) if meas.shape[0] else np.zeros(0, dtype=np.int64)
     first = np.repeat(nodes[starts], np.diff(np.r_[starts, meas.shape[0]]))
-    graph = coo_matrix((np.ones(nodes.shape[0], dtype=np.int8), (first, nodes)), shape=(n_nodes, n_nodes))
+    a = np.concatenate([first, links[:, 0]])
+    b = np.concatenate([nodes, links[:, 1]])
+    graph = coo_matrix((np.ones(a.shape[0], dtype=np.int8), (a, b)), shape=(n_nodes, n_nodes))
     _, group = connected_components(graph, directed=False)
     return group.astype(np.int64)
 
@@ -182,10 +187,18 @@ def product(factors, *, cap: int):
         f_log_w = np.asarray(f_log_w, dtype=float)
         f_ptr = np.asarray(f_ptr, dtype=np.int64)
         f_idx = np.asarray(f_idx, dtype=np.int64)
-        flat = (log_w[:, None] + f_log_w[None, :]).reshape(-1)
+        # Both lists heaviest first: the heaviest ``cap`` sums are among the pairs of ranks
+        # (i, j) with (i + 1)(j + 1) <= cap (a pair beyond is outweighed by all of those
+        # with both ranks at most its own), some cap log cap of the H_a H_b.
+        order_b = np.argsort(-f_log_w, kind="stable")
+        n_a, n_b = log_w.shape[0], f_log_w.shape[0]
+        reach = np.minimum(n_b, cap // (np.arange(n_a) + 1))
+        a = np.repeat(np.arange(n_a), reach)
+        b = order_b[np.arange(int(reach.sum())) - np.repeat(np.cumsum(reach) - reach, reach)]
+        flat = log_w[a] + f_log_w[b]
         keep = np.argpartition(-flat, cap - 1)[:cap] if flat.shape[0] > cap else np.arange(flat.shape[0])
         keep = keep[np.argsort(-flat[keep], kind="stable")]
-        a, b = np.divmod(keep, f_log_w.shape[0])
+        a, b = a[keep], b[keep]
         size_a, size_b = np.diff(ptr)[a], np.diff(f_ptr)[b]
         new_ptr = np.zeros(keep.shape[0] + 1, dtype=np.int64)
         np.cumsum(size_a + size_b, out=new_ptr[1:])

@@ -13,11 +13,13 @@ One scan
 1. Predict every component and add this scan's birth terms (configured, adaptive), as the
    joint filter does (:class:`tracker.glmb.GLMBFilter`); gate every row against the scan.
 2. Group (:func:`tracker.partition.interaction_groups`): labels and birth terms that gate
-   one detection belong together this scan (only then does the update not factor). A
-   cluster whose labels fall into several groups is split, each group taking the
-   cluster's marginal on its labels (exact for the marginals; what the product then drops
-   is the correlation between the parts, which is small once they no longer compete for
-   a detection); groups holding
+   one detection belong together this scan (only then does the update not factor), and
+   labels of one cluster stay together while their gates overlap. A cluster whose labels
+   fall into several groups is split, each group taking the cluster's marginal on its
+   labels (exact for the marginals; what the product then drops is the correlation
+   between the parts, which is small once they no longer compete for detections). A
+   component held by hypotheses of total weight below ``min_link_weight`` links nothing
+   and may take only its own group's detections. Groups holding
    labels of several clusters take the product of their marginals (capped at
    ``max_hypotheses``). Labels are kept through both.
 3. Every group's hypotheses get Gibbs chains over their rows plus the group's birth
@@ -79,11 +81,17 @@ class PartitionConfig:
     min_link_weight : float
         A track component held by hypotheses of less total weight than this does not join
         clusters at a scan, and takes only detections of its own cluster, in [0, 1).
+    keep_gate_probability : float
+        Labels of one cluster stay in it while their components' gates of this probability
+        mass overlap (discs in the position plane), in (0, 1). The 0.9999 of the detection
+        gate made clusters too large at 1,000 targets (46 clusters; OSPA 10.64 m against
+        10.34 m with 0.9).
     """
 
     samples_per_row: int = 50
     min_cluster_existence: float = 1e-3
     min_link_weight: float = 1e-3
+    keep_gate_probability: float = 0.9
 
     def __post_init__(self) -> None:
         if isinstance(self.samples_per_row, bool) or not isinstance(self.samples_per_row, int) or self.samples_per_row < 1:
@@ -92,6 +100,8 @@ class PartitionConfig:
             raise ValueError(f"min_cluster_existence must be in [0, 1), got {self.min_cluster_existence!r}")
         if not (isinstance(self.min_link_weight, (int, float)) and 0.0 <= self.min_link_weight < 1.0):
             raise ValueError(f"min_link_weight must be in [0, 1), got {self.min_link_weight!r}")
+        if not (isinstance(self.keep_gate_probability, (int, float)) and 0.0 < self.keep_gate_probability < 1.0):
+            raise ValueError(f"keep_gate_probability must be in (0, 1), got {self.keep_gate_probability!r}")
 
 
 class PartitionedGLMBFilter:
@@ -138,6 +148,7 @@ class PartitionedGLMBFilter:
         self._rng = rng
         n = motion.ndim_state
         self._extra_std = np.full(n - 4, config.birth_sigma_turn_rate)
+        self._keep_gate = float(chi2.ppf(self.partition.keep_gate_probability, 2))
         self._log_kappa = math.log(config.clutter_rate / ((b[2] - b[0]) * (b[3] - b[1])))
         self._births = configured_births(config.births).extended(n, self._extra_std)
         self._adaptive = AdaptiveBirth(
@@ -201,8 +212,8 @@ class PartitionedGLMBFilter:
         """Labels per cluster, shape (K,)."""
         if self._labels.shape[0] == 0:
             return np.zeros(self._n_clusters, dtype=np.int64)
-        keys = np.unique(np.stack([self._comp_cluster, self._labels[:, 0], self._labels[:, 1]], axis=1), axis=0)
-        return np.bincount(keys[:, 0], minlength=self._n_clusters)
+        keys = np.unique(self._comp_cluster * (1 << 40) + _label_key(self._labels))
+        return np.bincount(keys >> 40, minlength=self._n_clusters)
 
     def cluster_labels(self) -> list[list[tuple[int, int]]]:
         """The labels of each cluster, sorted (clusters in their internal order)."""
@@ -230,15 +241,16 @@ class PartitionedGLMBFilter:
 
     def existence_probabilities(self) -> dict[tuple[int, int], float]:
         """Existence probability of every label held by some hypothesis."""
-        keys, r = self._existence()
+        keys, r, _ = self._existence()
         return {(int(k[0]), int(k[1])): float(min(1.0, v)) for k, v in zip(keys, r) if v > 0}
 
     def _existence(self):
+        """``(labels (L, 2), existence (L,), label index of each component (C,))``."""
         if self._hyp_idx.shape[0] == 0:
-            return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
-        keys, inv = np.unique(self._labels, axis=0, return_inverse=True)
+            return np.zeros((0, 2), dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64)
+        keys, first, inv = np.unique(_label_key(self._labels), return_index=True, return_inverse=True)
         w = np.repeat(np.exp(self._log_w), np.diff(self._hyp_ptr))
-        return keys, np.bincount(inv.reshape(-1)[self._hyp_idx], weights=w, minlength=keys.shape[0])
+        return self._labels[first], np.bincount(inv[self._hyp_idx], weights=w, minlength=keys.shape[0]), inv
 
     # ------------------------------------------------------------------ the filter
     def step(self, t: float, detections: np.ndarray, *, measurement: MeasurementModel | None = None) -> list[TrackEstimate]:
@@ -285,8 +297,7 @@ class PartitionedGLMBFilter:
 
         # 2. Groups of this scan, and each group's prior: marginals of the clusters it
         # takes labels from, multiplied.
-        label_keys, label_of_comp = np.unique(self._labels, axis=0, return_inverse=True)
-        label_of_comp = label_of_comp.reshape(-1)
+        label_keys, label_of_comp = np.unique(_label_key(self._labels), return_inverse=True)
         n_labels = label_keys.shape[0]
         node_of_row = np.concatenate([label_of_comp, n_labels + np.arange(n_birth)]).astype(np.int64)
         # Components held by hypotheses of negligible total weight do not join clusters (one
@@ -295,7 +306,11 @@ class PartitionedGLMBFilter:
         comp_w = np.bincount(self._hyp_idx, weights=np.repeat(np.exp(self._log_w), np.diff(self._hyp_ptr)),
                              minlength=n_surv)
         strong = np.concatenate([comp_w >= self.partition.min_link_weight, np.ones(n_birth, dtype=bool)])[p_rows]
-        node_group = interaction_groups(node_of_row, p_rows[strong], p_meas[strong], n_labels + n_birth)
+        # A cluster is split only where its labels' gates no longer overlap: splitting it as
+        # soon as they take no detection in common (a missed scan) lost accuracy (50 targets,
+        # 4 seeds: OSPA 10.58 against 10.32 m, the joint filter's 10.33).
+        links = self._overlapping(means, covs, comp_w >= self.partition.min_link_weight, label_of_comp)
+        node_group = interaction_groups(node_of_row, p_rows[strong], p_meas[strong], n_labels + n_birth, links=links)
         if not np.all(strong):
             meas_group = np.full(n_meas, -1, dtype=np.int64)
             meas_group[p_meas[strong]] = node_group[node_of_row[p_rows[strong]]]
@@ -329,6 +344,24 @@ class PartitionedGLMBFilter:
         self._scan += 1
         self._estimates = self._extract()
         return list(self._estimates)
+
+    def _overlapping(self, means, covs, strong, label_of_comp):
+        """Pairs of labels of one cluster whose strong components' gate discs overlap, shape
+        (L, 2), or None: discs in the position plane of the mass ``keep_gate_probability``
+        of the predicted position plus ``sigma_meas_m`` (whatever the scan's model)."""
+        idx = np.flatnonzero(strong)
+        if idx.shape[0] < 2:
+            return None
+        pos_cov = covs[idx][:, [0, 2]][:, :, [0, 2]]
+        radius = np.sqrt(self._keep_gate * (_largest_eigenvalue(pos_cov) + self.config.sigma_meas_m ** 2))
+        xy = means[idx][:, [0, 2]]
+        pairs = cKDTree(xy).query_pairs(2.0 * float(np.quantile(radius, 0.95)), output_type="ndarray")
+        if pairs.shape[0] == 0:
+            return None
+        a, b = idx[pairs[:, 0]], idx[pairs[:, 1]]
+        d = np.hypot(*(xy[pairs[:, 0]] - xy[pairs[:, 1]]).T)
+        keep = (self._comp_cluster[a] == self._comp_cluster[b]) & (d <= radius[pairs[:, 0]] + radius[pairs[:, 1]])
+        return np.stack([label_of_comp[a[keep]], label_of_comp[b[keep]]], axis=1)
 
     def _predict_rows(self, dt: float):
         """Predicted components then this scan's birth terms: ``(means, covs, birth r, n_surv)``."""
@@ -469,9 +502,7 @@ class PartitionedGLMBFilter:
         order = np.lexsort((-masked, self._hyp_cluster))
         first = order[np.r_[True, self._hyp_cluster[order][1:] != self._hyp_cluster[order][:-1]]]
         best = first[n_map[self._hyp_cluster[first]] > 0]
-        keys, r = self._existence()
-        _, label_index = np.unique(self._labels, axis=0, return_inverse=True)
-        label_index = label_index.reshape(-1)
+        _, r, label_index = self._existence()
         out = []
         for h in best:
             for c in self._hyp_idx[self._hyp_ptr[h]:self._hyp_ptr[h + 1]]:
@@ -482,6 +513,11 @@ class PartitionedGLMBFilter:
 
 
 # -- stages of PartitionedGLMBFilter.step ---------------------------------------------------
+def _label_key(labels: np.ndarray) -> np.ndarray:
+    """One int64 per label ``(scan, index)``, ordered as the labels (index below 2^20)."""
+    return labels[:, 0].astype(np.int64) * (1 << 20) + labels[:, 1]
+
+
 def _largest_eigenvalue(cov2: np.ndarray) -> np.ndarray:
     """Largest eigenvalue of each symmetric 2 x 2 matrix, shape (R,)."""
     a, b, d = cov2[:, 0, 0], cov2[:, 0, 1], cov2[:, 1, 1]
@@ -501,10 +537,26 @@ def _gated_pairs(model: MeasurementModel, innov: kalman.Innovation, z: np.ndarra
     if isinstance(model, PositionMeasurement) and n_rows * n_meas > 4096:
         s = innov.chol @ np.swapaxes(innov.chol, -1, -2)
         radius = np.sqrt(gate * _largest_eigenvalue(s)) * (1.0 + 1e-9)
-        hits = cKDTree(z).query_ball_point(innov.z_hat, radius, return_sorted=True)
-        lengths = np.fromiter((len(h) for h in hits), dtype=np.int64, count=n_rows)
-        rows = np.repeat(np.arange(n_rows), lengths)
-        meas = np.fromiter((j for h in hits for j in h), dtype=np.int64, count=int(lengths.sum()))
+        # Most rows at once with one radius (that of the 90th percentile row), the few with
+        # wider gates (long-coasting tracks) one by one; the exact gate below keeps each
+        # row's own.
+        common = float(np.quantile(radius, 0.9))
+        tree = cKDTree(z)
+        pairs = cKDTree(innov.z_hat).sparse_distance_matrix(tree, common, output_type="ndarray")
+        rows_parts, meas_parts = [pairs["i"].astype(np.int64)], [pairs["j"].astype(np.int64)]
+        wide = np.flatnonzero(radius > common)
+        if wide.shape[0]:
+            hits = tree.query_ball_point(innov.z_hat[wide], radius[wide])
+            for r, h in zip(wide, hits):
+                # The common radius's pairs of this row are found again here: take them once.
+                rows_parts.append(np.full(len(h), r, dtype=np.int64))
+                meas_parts.append(np.asarray(h, dtype=np.int64))
+            keep_common = ~np.isin(rows_parts[0], wide)
+            rows_parts[0], meas_parts[0] = rows_parts[0][keep_common], meas_parts[0][keep_common]
+        rows = np.concatenate(rows_parts)
+        meas = np.concatenate(meas_parts)
+        order = np.lexsort((meas, rows))
+        rows, meas = rows[order], meas[order]
     else:
         rows, meas = (a.reshape(-1) for a in np.meshgrid(np.arange(n_rows), np.arange(n_meas), indexing="ij"))
     nu = model.residual(z[meas], innov.z_hat[rows])

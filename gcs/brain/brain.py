@@ -120,7 +120,8 @@ class Brain:
         self.planner = StatPlanner(self.grid, scenario.planner, danger=mission.danger)
         self.obstacles: list[ObstacleReport] = []    # reported during the mission (add_obstacle)
         self.trackers = TrackerPair(scenario.tracker_agents, scenario.tracker_targets, bounds=self.bounds, rng=rng,
-                                    drop_agent_detections=self.config.drop_agent_detections)
+                                    drop_agent_detections=self.config.drop_agent_detections,
+                                    partitioned_targets=scenario.targets_partitioned)
         self.truth_oracle = truth_oracle
         n = len(mission.agents)
         self.speeds = np.array([a.speed for a in mission.agents], dtype=float)

@@ -42,6 +42,7 @@ import numpy as np
 from tracker import GLMBConfig, GLMBFilter, unexplained_by_estimates, unexplained_mask
 from tracker.birth import BirthTerms
 from tracker.exclusion import joint_claims, predicted_positions
+from tracker.partitioned import PartitionedGLMBFilter
 
 from .polar import step_polar
 from .records import PolarPlots
@@ -165,13 +166,17 @@ class TrackerPair:
     rng : numpy.random.Generator
         Split into one stream per filter.
     drop_agent_detections : bool
+    partitioned_targets : bool
+        The target filter is a :class:`~tracker.partitioned.PartitionedGLMBFilter` (one GLMB
+        per cluster of interacting targets: hundreds of targets) instead of one joint GLMB.
     """
 
     def __init__(self, agents: GLMBConfig, targets: GLMBConfig, *, bounds, rng: np.random.Generator,
-                 drop_agent_detections: bool = True) -> None:
+                 drop_agent_detections: bool = True, partitioned_targets: bool = False) -> None:
         rng_agents, rng_targets = rng.spawn(2)
         self.agent_filter = GLMBFilter(agents, bounds=bounds, rng=rng_agents)
-        self.target_filter = GLMBFilter(targets, bounds=bounds, rng=rng_targets)
+        target_class = PartitionedGLMBFilter if partitioned_targets else GLMBFilter
+        self.target_filter = target_class(targets, bounds=bounds, rng=rng_targets)
         self.drop_agent_detections = drop_agent_detections
         self.agent_estimates: list = []
         self.target_estimates: list = []

@@ -36,6 +36,9 @@ def test_a_large_swarm_file_is_laid_out_as_documented():
     # Clutter scaled with the area (0.15 per km2: 303.75 per scan), told to both trackers.
     assert doc["sensor"]["clutter_rate"] == pytest.approx(303.75)
     assert sc.tracker_agents.clutter_rate == sc.tracker_targets.clutter_rate == pytest.approx(303.75)
+    # 400 targets: the partitioned target filter; a small swarm keeps the joint one.
+    assert sc.targets_partitioned
+    assert not parse_scenario(large_swarm_document(LargeSwarmSpec(agents=5, targets=20, area_km=5.0))).targets_partitioned
     # Obstacles at the density asked for, the launch cells free.
     grid = build_occupancy(sc.mission)
     assert grid.blocked.mean() == pytest.approx(0.1, abs=0.01)

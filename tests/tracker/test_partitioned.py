@@ -75,6 +75,20 @@ def test_marginals_of_a_product_are_its_factors(pair):
         assert got == pytest.approx(_as_sets(*factor), abs=1e-12)
 
 
+@settings(max_examples=60, deadline=None)
+@given(_two_glmbs(), st.integers(1, 12))
+def test_capped_product_keeps_the_heaviest_combinations(pair, cap):
+    """Against the brute-force product: the ``cap`` heaviest combinations (ties aside)."""
+    a, b = pair
+    log_w, ptr, idx = product([a, b], cap=cap)
+    full = product([a, b], cap=10_000)
+    ranked = np.sort(full[0])[::-1]
+    n = min(cap, ranked.shape[0])
+    kept = ranked[:n]
+    np.testing.assert_allclose(np.sort(log_w)[::-1] + np.log(np.exp(kept).sum()), kept, atol=1e-9)
+    assert set(_as_sets(log_w, ptr, idx)) <= set(_as_sets(*full))
+
+
 def test_segment_logsumexp():
     v = np.array([0.0, np.log(3.0), -np.inf, 2.0])
     out = segment_logsumexp(v, np.array([0, 0, 1, 2]), 4)
@@ -91,6 +105,9 @@ def test_interaction_groups_link_nodes_through_shared_detections():
     assert group[0] == group[1]
     assert len({group[0], group[2], group[3], group[4]}) == 4
     assert np.array_equal(interaction_groups(node_of_row, np.zeros(0, int), np.zeros(0, int), 3), [0, 1, 2])
+    # Links of their own (gates that overlap), with or without detections.
+    group = interaction_groups(node_of_row, np.zeros(0, int), np.zeros(0, int), 3, links=np.array([[0, 2]]))
+    assert group[0] == group[2] != group[1]
 
 
 # -- the filter ------------------------------------------------------------------------------
@@ -169,6 +186,26 @@ def test_crossing_targets_merge_split_and_keep_their_labels(seed):
     assert labels_at[15][0] != labels_at[15][1]
     assert any(together[k] for k in range(27, 34))    # one cluster while they contest detections
     assert not any(together[k] for k in range(55, 60))    # apart again
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_cluster_stays_one_while_its_gates_overlap(seed):
+    """Two targets flying abreast 40 m apart: their gates overlap all along, and the cluster
+    is not split on a scan where one of them is missed (no detection in common then)."""
+    rng = np.random.default_rng(seed)
+    f = PartitionedGLMBFilter(GLMBConfig(adaptive_birth=True, clutter_rate=1.0, sigma_accel=1.0),
+                              bounds=(-1000.0, -1000.0, 1000.0, 1000.0), rng=np.random.default_rng(seed))
+    missed_one = together = 0
+    for k in range(40):
+        truth = np.array([[-400.0 + 10.0 * k, 0.0], [-400.0 + 10.0 * k, 40.0]])
+        hit = rng.random(2) < 0.8
+        f.step(float(k), truth[hit] + 5.0 * rng.standard_normal((int(hit.sum()), 2)))
+        if k >= 10:
+            labels = [e.label for e in f.estimates]
+            one = any(set(labels) <= set(c) for c in f.cluster_labels())
+            together += one
+            missed_one += (not hit.all()) and one
+    assert together == 30 and missed_one > 0
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3, 4])

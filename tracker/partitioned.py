@@ -26,8 +26,8 @@ One scan
    terms (one sampler call for all groups, their rows and detections being disjoint),
    with a sample budget per group (``samples_per_row`` times its rows, at most
    ``gibbs_samples``).
-4. Children are merged, normalised, pruned (``hypothesis_threshold``) and capped
-   (``max_hypotheses``) per group; the component table is rebuilt as in the joint filter.
+4. Children are merged, normalised, pruned (the partition's ``hypothesis_threshold``) and
+   capped (``max_hypotheses``) per group; the component table is rebuilt as in the joint filter.
 5. Clusters whose expected number of objects is below ``min_cluster_existence`` are
    dropped (a birth term no detection confirmed, a track long unseen).
 
@@ -35,9 +35,11 @@ Estimates are per cluster: its maximum a posteriori cardinality, then its heavie
 hypothesis of that cardinality (:mod:`tracker.estimate`'s rule, cluster by cluster).
 
 Where it equals the joint filter: labels as the joint filter gives them (birth scan, index
-among the scan's birth terms), and on objects that never interact (no shared gate), with
-no cluster dropped (``min_cluster_existence = 0``) and budgets that do not truncate, the
-same existence probabilities and cardinality distribution (tested).
+among the scan's birth terms), and on objects that never interact (no shared gate) the
+same tracks with the same means and covariances, their existence within the joint
+sampler's truncation (tested). Where they interact, the two differ by what each
+truncates: 50 targets, OSPA 10.38 against 10.33 m; at 200 and more the joint filter's one
+cap loses targets and this one does not (``swarm-gcs bench large``).
 Single-Gaussian motion models only (``"cv"``, ``"ct"``); the multiple-model ``"imm"``
 is not supported here.
 """
@@ -81,6 +83,14 @@ class PartitionConfig:
     min_link_weight : float
         A track component held by hypotheses of less total weight than this does not join
         clusters at a scan, and takes only detections of its own cluster, in [0, 1).
+    hypothesis_threshold : float
+        A cluster's hypotheses whose weight within the cluster falls below this are pruned,
+        in [0, 1); it takes the place of ``GLMBConfig.hypothesis_threshold``. A cluster's
+        weights are not the joint density's (a joint hypothesis's weight is the product of
+        one per cluster), and with the joint filter's 1e-15 the clusters of 1,000 targets
+        held 37,000 hypotheses of little weight: 1e-5 gave 33,000, 13 % less time per scan
+        and a better estimate there (OSPA 10.16 against 10.34 m, |card| 3.9 against 5.9),
+        and within the seeds' spread at 50 targets (4 seeds: 10.38 against 10.32 m).
     keep_gate_probability : float
         Labels of one cluster stay in it while their components' gates of this probability
         mass overlap (discs in the position plane), in (0, 1). The 0.9999 of the detection
@@ -91,6 +101,7 @@ class PartitionConfig:
     samples_per_row: int = 50
     min_cluster_existence: float = 1e-3
     min_link_weight: float = 1e-3
+    hypothesis_threshold: float = 1e-5
     keep_gate_probability: float = 0.9
 
     def __post_init__(self) -> None:
@@ -100,6 +111,8 @@ class PartitionConfig:
             raise ValueError(f"min_cluster_existence must be in [0, 1), got {self.min_cluster_existence!r}")
         if not (isinstance(self.min_link_weight, (int, float)) and 0.0 <= self.min_link_weight < 1.0):
             raise ValueError(f"min_link_weight must be in [0, 1), got {self.min_link_weight!r}")
+        if not (isinstance(self.hypothesis_threshold, (int, float)) and 0.0 <= self.hypothesis_threshold < 1.0):
+            raise ValueError(f"hypothesis_threshold must be in [0, 1), got {self.hypothesis_threshold!r}")
         if not (isinstance(self.keep_gate_probability, (int, float)) and 0.0 < self.keep_gate_probability < 1.0):
             raise ValueError(f"keep_gate_probability must be in (0, 1), got {self.keep_gate_probability!r}")
 
@@ -111,7 +124,7 @@ class PartitionedGLMBFilter:
     ----------
     config : GLMBConfig
         As for :class:`tracker.glmb.GLMBFilter`; ``max_hypotheses`` and the Gibbs budget
-        apply per cluster.
+        apply per cluster, and the pruning threshold is ``partition.hypothesis_threshold``.
     bounds : tuple of 4 floats
         ``(xmin, ymin, xmax, ymax)`` in ENU metres: the surveillance region (uniform clutter).
     rng : numpy.random.Generator
@@ -335,7 +348,7 @@ class PartitionedGLMBFilter:
 
         # 4. Children merged, normalised, pruned and capped per group.
         log_w, group, children = _merge_children(p_log_w, p_group, sample_hyp, cost, keys, n_groups)
-        log_w, group, children = _prune(log_w, group, children, n_groups, threshold=cfg.hypothesis_threshold,
+        log_w, group, children = _prune(log_w, group, children, n_groups, threshold=self.partition.hypothesis_threshold,
                                         cap=cfg.max_hypotheses)
 
         # 5. The component table of the kept children; clusters renumbered, the negligible dropped.

@@ -4,8 +4,10 @@ The case is the tracker benchmark's scale case grown with the swarm
 (``tracker.scenarios.many_targets_truth``): ``n`` targets born in five waves at ``n / 5``
 sites on a ring, heading inwards at 8-12 m/s, all present from scan 40 to 100; the square
 grows with ``n`` so that the targets' density stays that of the 50-target case (50 on
-2 km x 2 km); clutter ``--clutter-per-target`` times ``n`` per scan, uniform (0.3: 300 per
-scan at 1,000 targets, issue 19's figure); Vo's models (sigma_a 5 m/s^2, sigma 10 m,
+2 km x 2 km); clutter ``c * n`` per scan, uniform, for each ``c`` of ``--clutter-per-target``:
+by default 1.2 (the tracker benchmark's 50-target case, 60 per scan, its density kept:
+issue 19's measured table) and 0.3 (300 per scan at 1,000 targets: issue 19's target);
+Vo's models (sigma_a 5 m/s^2, sigma 10 m,
 P_D 0.98, P_S 0.99), the sites' birth terms (r = 0.03) and measurement-driven births.
 
 Both filters get the same scans and the same configuration (1,000 hypotheses and 1,000
@@ -80,49 +82,57 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES), help="numbers of targets (default 50 200 500 1000)")
     parser.add_argument("--seeds", type=int, default=1, help="seeds per size (default 1)")
     parser.add_argument("--scans", type=int, default=100, help="scans per run (default 100; all targets present from 40)")
-    parser.add_argument("--clutter-per-target", type=float, default=0.3, help="clutter per scan per target (default 0.3)")
+    parser.add_argument("--clutter-per-target", type=float, nargs="+", default=[1.2, 0.3],
+                        help="clutter per scan per target, one table block each (default 1.2 0.3)")
     parser.add_argument("--no-joint", action="store_true", help="run the partitioned filter only")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.scans < 45 or any(n < 5 for n in args.sizes) or args.clutter_per_target <= 0:
+    if args.seeds < 1 or args.scans < 45 or any(n < 5 for n in args.sizes) or min(args.clutter_per_target) <= 0:
         parser.error("--seeds >= 1, --scans >= 45, sizes >= 5 and --clutter-per-target > 0 are required")
     _warm_up()
-    print(f"Targets born in 5 waves, all present from scan 40 of {args.scans}; {args.seeds} seed(s) per size; "
-          f"clutter {args.clutter_per_target:g} per target per scan. OSPA c = 100 m, p = 1.")
+    print(f"Targets born in 5 waves, all present from scan 40 of {args.scans}; {args.seeds} seed(s) per size. "
+          "OSPA c = 100 m, p = 1.")
     head = (f"{'targets':>7} {'clutter':>7} {'filter':<12} {'ms/scan':>8} {'(last 10)':>9} {'OSPA m':>7}"
             f" {'|card|':>7} {'clusters':>8} {'hyps':>6} {'time/joint':>10}")
-    print(head)
-    summary = {}
-    for n in args.sizes:
-        rows = {"joint": [], "partitioned": []}
-        shape = []
-        for seed in range(1, args.seeds + 1):
-            truth, cfg, scans, bounds = case(n, seed, clutter_per_target=args.clutter_per_target, n_scans=args.scans)
-            if not args.no_joint:
-                rows["joint"].append(run(GLMBFilter(cfg, bounds=bounds, rng=np.random.default_rng(seed)), truth, scans, n))
-            part = PartitionedGLMBFilter(cfg, bounds=bounds, rng=np.random.default_rng(seed))
-            rows["partitioned"].append(run(part, truth, scans, n))
-            shape.append((part.num_clusters, part.num_hypotheses))
-        for name, rs in rows.items():
-            if not rs:
-                continue
-            m = {key: statistics.fmean(r[key] for r in rs) for key in rs[0]}
-            summary[(n, name)] = m
-            extra = f"{statistics.fmean(s[0] for s in shape):>8.0f} {statistics.fmean(s[1] for s in shape):>6.0f}" \
-                if name == "partitioned" else f"{'':>8} {'':>6}"
-            ratio = ""
-            if name == "partitioned" and (n, "joint") in summary:
-                ratio = f"{m['ms'] / summary[(n, 'joint')]['ms']:>9.2f}x"
-            print(f"{n:>7} {args.clutter_per_target * n:>7.0f} {name:<12} {m['ms']:>8.1f} {m['ms_last']:>9.1f}"
-                  f" {m['ospa']:>7.2f} {m['card']:>7.2f} {extra} {ratio:>10}")
-    _targets(summary)
+    for c in args.clutter_per_target:
+        print(f"\nclutter {c:g} per target per scan")
+        print(head)
+        summary = {}
+        for n in args.sizes:
+            _size(n, c, args, summary)
+        _targets(summary, c)
     return 0
 
 
-def _targets(summary: dict) -> None:
-    """Issue 19's tracker targets, where the sizes they name were run."""
+def _size(n: int, c: float, args, summary: dict) -> None:
+    """Both filters on ``args.seeds`` seeds of the ``n``-target case; prints their rows."""
+    rows = {"joint": [], "partitioned": []}
+    shape = []
+    for seed in range(1, args.seeds + 1):
+        truth, cfg, scans, bounds = case(n, seed, clutter_per_target=c, n_scans=args.scans)
+        if not args.no_joint:
+            rows["joint"].append(run(GLMBFilter(cfg, bounds=bounds, rng=np.random.default_rng(seed)), truth, scans, n))
+        part = PartitionedGLMBFilter(cfg, bounds=bounds, rng=np.random.default_rng(seed))
+        rows["partitioned"].append(run(part, truth, scans, n))
+        shape.append((part.num_clusters, part.num_hypotheses))
+    for name, rs in rows.items():
+        if not rs:
+            continue
+        m = {key: statistics.fmean(r[key] for r in rs) for key in rs[0]}
+        summary[(n, name)] = m
+        extra = f"{statistics.fmean(s[0] for s in shape):>8.0f} {statistics.fmean(s[1] for s in shape):>6.0f}" \
+            if name == "partitioned" else f"{'':>8} {'':>6}"
+        ratio = f"{m['ms'] / summary[(n, 'joint')]['ms']:>9.2f}x" if name == "partitioned" and (n, "joint") in summary \
+            else ""
+        print(f"{n:>7} {c * n:>7.0f} {name:<12} {m['ms']:>8.1f} {m['ms_last']:>9.1f}"
+              f" {m['ospa']:>7.2f} {m['card']:>7.2f} {extra} {ratio:>10}", flush=True)
+
+
+def _targets(summary: dict, clutter_per_target: float) -> None:
+    """Issue 19's tracker targets, where the sizes they name were run (the 1,000-target one
+    at its clutter, 300 per scan)."""
     lines = []
     part = {n: m for (n, name), m in summary.items() if name == "partitioned"}
-    if 1000 in part:
+    if 1000 in part and abs(clutter_per_target - 0.3) < 1e-9:
         m = part[1000]
         lines.append(f"1,000 targets: {m['ms']:.0f} ms per scan (median; target <= {TARGET_MS_1000:.0f}) "
                      f"{'met' if m['ms'] <= TARGET_MS_1000 else 'not met'}; |card| {m['card']:.2f} "

@@ -310,37 +310,13 @@ class PartitionedGLMBFilter:
 
         # 2. Groups of this scan, and each group's prior: marginals of the clusters it
         # takes labels from, multiplied.
-        label_keys, label_of_comp = np.unique(_label_key(self._labels), return_inverse=True)
-        n_labels = label_keys.shape[0]
-        node_of_row = np.concatenate([label_of_comp, n_labels + np.arange(n_birth)]).astype(np.int64)
-        # Components held by hypotheses of negligible total weight do not join clusters (one
-        # that followed the other target through a crossing would keep the two together for
-        # as long as the threshold keeps it); they may take only their own group's detections.
-        comp_w = np.bincount(self._hyp_idx, weights=np.repeat(np.exp(self._log_w), np.diff(self._hyp_ptr)),
-                             minlength=n_surv)
-        strong = np.concatenate([comp_w >= self.partition.min_link_weight, np.ones(n_birth, dtype=bool)])[p_rows]
-        # A cluster is split only where its labels' gates no longer overlap: splitting it as
-        # soon as they take no detection in common (a missed scan) lost accuracy (50 targets,
-        # 4 seeds: OSPA 10.58 against 10.32 m, the joint filter's 10.33).
-        links = self._overlapping(means, covs, comp_w >= self.partition.min_link_weight, label_of_comp)
-        node_group = interaction_groups(node_of_row, p_rows[strong], p_meas[strong], n_labels + n_birth, links=links)
-        if not np.all(strong):
-            meas_group = np.full(n_meas, -1, dtype=np.int64)
-            meas_group[p_meas[strong]] = node_group[node_of_row[p_rows[strong]]]
-            own = strong | (meas_group[p_meas] == node_group[node_of_row[p_rows]])
-            p_rows, p_meas, p_loglik = p_rows[own], p_meas[own], p_loglik[own]
-        prior = self._group_priors(node_group[label_of_comp], node_group[n_labels:])
+        comp_group, birth_group, (p_rows, p_meas, p_loglik) = self._groups(means, covs, n_birth, n_meas,
+                                                                          p_rows, p_meas, p_loglik)
+        prior = self._group_priors(comp_group, birth_group)
         p_log_w, p_group, p_ptr, p_idx, comp_group, birth_group, n_groups = prior
 
         # 3. Gibbs chains: a group's hypotheses over their rows and the group's birth rows.
-        log_exist = np.concatenate([np.full(n_surv, math.log(cfg.p_survival)), np.log(birth_r)])
-        log_absent = np.concatenate([np.full(n_surv, math.log1p(-cfg.p_survival)), np.log1p(-birth_r)])
-        log_miss = log_exist + math.log1p(-cfg.p_detect)
-        log_kappa = self._log_kappa + model.log_clutter_jacobian(z) if n_meas else np.zeros(0)
-        g_val = log_exist[p_rows] + math.log(cfg.p_detect) + p_loglik - (log_kappa[p_meas] if n_meas else 0.0)
-        gate_ptr = np.zeros(n_rows + 1, dtype=np.int64)
-        np.cumsum(np.bincount(p_rows, minlength=n_rows), out=gate_ptr[1:])
-        problem = GibbsProblem(log_absent, log_miss, gate_ptr, p_meas, g_val, n_meas)
+        problem = self._problem(model, z, birth_r, n_surv, p_rows, p_meas, p_loglik)
         chain_ptr, chain_rows = _chain_rows(p_group, p_ptr, p_idx, birth_group, n_surv, n_groups)
         budgets = self._budgets(p_log_w, p_group, comp_group, birth_group, n_groups)
         assign, sample_hyp, sample_ptr, cost = sample(problem, chain_ptr, chain_rows, budgets, rng=self._rng)
@@ -357,6 +333,46 @@ class PartitionedGLMBFilter:
         self._scan += 1
         self._estimates = self._extract()
         return list(self._estimates)
+
+    def _groups(self, means, covs, n_birth: int, n_meas: int, p_rows, p_meas, p_loglik):
+        """This scan's groups: ``(group of each component (C,), of each birth term (B,),
+        the gated pairs a group may use (rows, detections, log-likelihoods))``."""
+        n_surv = self._means.shape[0]
+        label_keys, label_of_comp = np.unique(_label_key(self._labels), return_inverse=True)
+        n_labels = label_keys.shape[0]
+        node_of_row = np.concatenate([label_of_comp, n_labels + np.arange(n_birth)]).astype(np.int64)
+        # Components held by hypotheses of negligible total weight do not join clusters (one
+        # that followed the other target through a crossing would keep the two together for
+        # as long as the threshold keeps it); they may take only their own group's detections.
+        comp_w = np.bincount(self._hyp_idx, weights=np.repeat(np.exp(self._log_w), np.diff(self._hyp_ptr)),
+                             minlength=n_surv)
+        strong_comp = comp_w >= self.partition.min_link_weight
+        strong = np.concatenate([strong_comp, np.ones(n_birth, dtype=bool)])[p_rows]
+        # A cluster is split only where its labels' gates no longer overlap: splitting it as
+        # soon as they take no detection in common (a missed scan) lost accuracy (50 targets,
+        # 4 seeds: OSPA 10.58 against 10.32 m, the joint filter's 10.33).
+        links = self._overlapping(means, covs, strong_comp, label_of_comp)
+        node_group = interaction_groups(node_of_row, p_rows[strong], p_meas[strong], n_labels + n_birth, links=links)
+        if not np.all(strong):
+            meas_group = np.full(n_meas, -1, dtype=np.int64)
+            meas_group[p_meas[strong]] = node_group[node_of_row[p_rows[strong]]]
+            own = strong | (meas_group[p_meas] == node_group[node_of_row[p_rows]])
+            p_rows, p_meas, p_loglik = p_rows[own], p_meas[own], p_loglik[own]
+        return node_group[label_of_comp], node_group[n_labels:], (p_rows, p_meas, p_loglik)
+
+    def _problem(self, model, z, birth_r, n_surv: int, p_rows, p_meas, p_loglik) -> GibbsProblem:
+        """The association costs of every row (``n_surv`` tracks, then births of existence
+        ``birth_r``), as in the joint filter, over the gated pairs."""
+        cfg = self.config
+        n_rows, n_meas = n_surv + birth_r.shape[0], z.shape[0]
+        log_exist = np.concatenate([np.full(n_surv, math.log(cfg.p_survival)), np.log(birth_r)])
+        log_absent = np.concatenate([np.full(n_surv, math.log1p(-cfg.p_survival)), np.log1p(-birth_r)])
+        log_miss = log_exist + math.log1p(-cfg.p_detect)
+        log_kappa = self._log_kappa + model.log_clutter_jacobian(z) if n_meas else np.zeros(0)
+        g_val = log_exist[p_rows] + math.log(cfg.p_detect) + p_loglik - (log_kappa[p_meas] if n_meas else 0.0)
+        gate_ptr = np.zeros(n_rows + 1, dtype=np.int64)
+        np.cumsum(np.bincount(p_rows, minlength=n_rows), out=gate_ptr[1:])
+        return GibbsProblem(log_absent, log_miss, gate_ptr, p_meas, g_val, n_meas)
 
     def _overlapping(self, means, covs, strong, label_of_comp):
         """Pairs of labels of one cluster whose strong components' gate discs overlap, shape

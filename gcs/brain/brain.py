@@ -179,7 +179,9 @@ class Brain:
         # The initial plan knows positions, not motion: velocities come from the tracker.
         self.targets = TargetRegistry(seeds, np.zeros_like(seeds), [tg.t_birth for tg in mission.targets], t0=t0,
                                       gate_m=cfg.target_gate_m, confirm_scans=cfg.confirm_scans,
-                                      drop_scans=cfg.drop_scans, bounds=self.bounds)
+                                      drop_scans=cfg.drop_scans, bounds=self.bounds,
+                                      seeds_sigma_m=[tg.sigma_pos_m for tg in mission.targets],
+                                      seeds_sigma_v=[tg.sigma_vel for tg in mission.targets])
         self._next_check = t0 + self.scenario.planner.replan_period_s
         return self._replan(t0, ("initial plan",), initial=True)
 

@@ -15,12 +15,19 @@ it is closest to.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 __all__ = ["AgentRegistry", "TargetRegistry"]
+
+#: A listed target's stated start spread (``[[targets]] sigma_pos_m``, ``sigma_vel``) times
+#: this is its gate until a track is bound to it: the 99.9 % circle of a 2-D Gaussian,
+#: ``sqrt(chi2_2(0.999))``. With the fixed 300 m gate, one paper-random target in seven
+#: (150 m per axis) started outside it and its track became a found target of another id.
+SEED_GATE_SIGMAS = 3.717
 
 
 def _gated_matching(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
@@ -47,6 +54,14 @@ class _Target:
     gone: bool = False
     t_confirmed: float | None = None       # feed time it was first confirmed
     xy_confirmed: np.ndarray | None = None  # its estimate then
+    sigma_m: float = 0.0           # a listed target's stated spread around xy, until a track is bound
+    sigma_v: float = 0.0           # and of its velocity (m/s)
+
+    def gate(self, t: float, gate_m: float) -> float:
+        """How far from :meth:`predicted` a new track may be to take this id: ``gate_m``, or
+        for a listed target never seen yet, the 99.9 % ellipse of its stated spread."""
+        spread = math.hypot(self.sigma_m, self.sigma_v * max(0.0, t - self.t_last))
+        return max(gate_m, SEED_GATE_SIGMAS * spread)
 
     def predicted(self, t: float) -> np.ndarray:
         return self.xy + self.v * max(0.0, t - self.t_last)
@@ -64,25 +79,36 @@ class TargetRegistry:
         start (the initial plan is made on them), later ones once a track confirms them.
     t0 : float
     gate_m : float
+        A new track takes over the id of a target whose track is gone within this
+        distance of where that target should be now.
+    seeds_sigma_m, seeds_sigma_v : ndarray of shape (M,), optional
+        The stated spread of each mission target's true start around its nominal position
+        (m per axis) and velocity (m/s per axis): until a track is bound to it, its gate is
+        ``SEED_GATE_SIGMAS`` times that spread (grown with the time since ``t0``) where
+        that is wider than ``gate_m``. Default 0: ``gate_m``.
     confirm_scans, drop_scans : int
     bounds : (xmin, ymin, xmax, ymax)
         Extrapolated positions are kept inside the area.
     """
 
     def __init__(self, seeds_xy, seeds_v, seeds_t_birth, *, t0: float, gate_m: float, confirm_scans: int,
-                 drop_scans: int, bounds) -> None:
+                 drop_scans: int, bounds, seeds_sigma_m=None, seeds_sigma_v=None) -> None:
         self.gate_m = gate_m
         self.confirm_scans = confirm_scans
         self.drop_scans = drop_scans
         self.bounds = bounds
         self._targets: list[_Target] = []
-        for j, (xy, v, tb) in enumerate(zip(np.asarray(seeds_xy, float), np.asarray(seeds_v, float),
-                                            np.asarray(seeds_t_birth, float))):
+        seeds_xy = np.asarray(seeds_xy, float).reshape(-1, 2)
+        n = seeds_xy.shape[0]
+        sig_m = np.zeros(n) if seeds_sigma_m is None else np.asarray(seeds_sigma_m, float).reshape(n)
+        sig_v = np.zeros(n) if seeds_sigma_v is None else np.asarray(seeds_sigma_v, float).reshape(n)
+        for j, (xy, v, tb) in enumerate(zip(seeds_xy, np.asarray(seeds_v, float), np.asarray(seeds_t_birth, float))):
             present = tb <= t0
             # A seed known at the start is confirmed: the mission initiator vouched for it.
             # It gets acquisition time before it can be dropped (tracks need scans to form).
             self._targets.append(_Target(j, xy.copy(), v.copy(), t_last=max(t0, tb), t_active=tb,
-                                         confirmed=present, missing=-confirm_scans))
+                                         confirmed=present, missing=-confirm_scans, sigma_m=float(sig_m[j]),
+                                         sigma_v=float(sig_v[j])))
         self._by_label: dict[tuple, _Target] = {}
         self.n_listed = len(self._targets)
 
@@ -119,7 +145,12 @@ class TargetRegistry:
             if cands:
                 pred = np.array([self._clip(g.predicted(t)) for g in cands])
                 cost = np.hypot(*(positions[unbound][:, None, :] - pred[None, :, :]).transpose(2, 0, 1))
-                for r, c in _gated_matching(cost, self.gate_m):
+                gates = np.array([g.gate(t, self.gate_m) for g in cands])
+                # Distances in units of each target's gate where a listed target states a
+                # wider spread than gate_m; else the matching in metres as it always was.
+                wide = bool(np.any(gates > self.gate_m))
+                pairs = _gated_matching(cost / gates[None, :], 1.0) if wide else _gated_matching(cost, self.gate_m)
+                for r, c in pairs:
                     k = unbound[r]
                     g = cands[c]
                     g.label = tuple(labels[k])
@@ -145,6 +176,7 @@ class TargetRegistry:
                     g.gone = True
 
     def _observe(self, g: _Target, t: float, xy: np.ndarray, v: np.ndarray) -> None:
+        g.sigma_m = g.sigma_v = 0.0    # seen: its track says where it is from now on
         g.xy = xy.copy()
         g.v = v.copy()
         g.t_last = t

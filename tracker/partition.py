@@ -48,9 +48,10 @@ def interaction_groups(node_of_row: np.ndarray, pair_rows: np.ndarray, pair_meas
 
     Two nodes interact when both gate one detection of the scan: only then does the joint
     update not factor into theirs. The groups are the connected components of that graph.
-    (Linking nodes whose gate discs merely overlap as well made clusters of 160 of 200
-    targets through chains of neighbours and birth sites, and worse estimates: 200 targets,
-    cardinality error 6.0 against 1.9.)
+    (Linking every pair of nodes whose gate discs overlap, birth terms and other clusters'
+    labels included, made clusters of 160 of 200 targets through chains of neighbours and
+    birth sites, and worse estimates: 200 targets, cardinality error 6.0 against 1.9. The
+    filter passes only overlaps within a cluster as ``links``.)
 
     Parameters
     ----------

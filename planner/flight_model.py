@@ -17,7 +17,8 @@ and per-waypoint acceptance distances whose predicted track keeps out of blocked
 it starts from the line-of-sight waypoints and, while the track enters a cell, tries the
 local repairs (a chain point inserted on the leg where the track enters, near the entry
 or the leg's middle; the turn before it started earlier or later) and keeps the one that
-moves the first entry furthest along, until the track is clear or nothing helps.
+moves the first entry furthest along, until the track is clear or nothing helps; asked to,
+it then polishes a clear fit (fewer samples near the blocked cells, still clear).
 """
 
 from __future__ import annotations
@@ -331,7 +332,7 @@ class FittedPath:
     entry_cell : (int, int) or None
         The first blocked cell entered, if any (outside the area: None).
     rounds : int
-        Repairs kept.
+        Repairs kept (the polish's included).
     first_entry_s : float
         Predicted flight time (s) to the first entry; ``inf`` when clear.
     missed_by_m : float or None
@@ -361,7 +362,7 @@ class FittedPath:
 def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_deg: float, start_heading: float,
                   goal_free_m: float, model: L1Model | None = None, max_rounds: int = 40, origin=None,
                   start_turn_rate: float = 0.0, margin_m: float = FIT_MARGIN_M,
-                  arrive_m: float | None = None) -> FittedPath:
+                  arrive_m: float | None = None, polish_margin_m: float = 0.0) -> FittedPath:
     """Waypoints from ``chain`` whose predicted L1 track keeps out of blocked cells.
 
     Parameters
@@ -392,6 +393,11 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
         The track must pass within this distance (m) of the goal, or the fit counts it as
         not clear there (the aircraft would miss its target and turn back); None: no
         requirement (the flight ends ``min(goal_free_m, 50)`` from the goal).
+    polish_margin_m : float
+        When > 0 and the fit is clear: go on repairing it while a repair keeps it clear and
+        brings fewer of its samples within this distance (m) of a blocked cell
+        (:func:`_polish`; the planner's fall-back without the margin, which would
+        otherwise fly along the first cell edge it may). 0: no polish.
 
     Returns
     -------
@@ -450,6 +456,10 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
             break
         best, track, first, idx, acc = s, t, f, ix, ac
         rounds += 1
+    if first < 0 and polish_margin_m > 0:
+        track, idx, acc, polished = _polish(grid, chain, idx, acc, track, score, mission, shift, fly, goal,
+                                            goal_free_m, polish_margin_m, speed, model or L1Model(), max_rounds)
+        rounds += polished
     acceptance = np.array([acc.get(i, 0.0) for i in idx])
     acceptance[0] = 0.0
     cell, leg, missed = None, -1, None
@@ -466,6 +476,63 @@ def fit_waypoints(grid: OccupancyGrid, chain, keep, *, speed: float, bank_limit_
             missed = float(np.hypot(*(track.xy[first] - goal)))
     return FittedPath(chain[idx], acceptance, track, first < 0, leg, cell, rounds,
                       math.inf if first < 0 else first * track.dt_s, missed, float(margin_m))
+
+
+#: The clearances (fractions of the polish margin) at which :func:`_polish` counts a track's
+#: near samples: a sample closer than all four counts four times (a rough integral of how
+#: deep into the margin it is).
+POLISH_LEVELS = (0.25, 0.5, 0.75, 1.0)
+
+
+def _polish(grid, chain, idx, acc, track, score, mission, shift: int, fly: dict, goal, goal_free_m: float,
+            margin_m: float, speed: float, model: L1Model, max_rounds: int):
+    """Repairs of a clear fit (chain indices ``idx``, acceptance ``acc``, its ``track``) that
+    keep it clear and bring fewer of its samples within ``margin_m`` of a blocked cell
+    (counted at each of :data:`POLISH_LEVELS` of it). At the first sample of each run of
+    near samples in turn, the fit's own repairs (:func:`_repairs`) and two chain points
+    inserted on the leg (an S-bend that no one point makes clear): the first site where
+    one has fewer keeps the one with the fewest; until none has fewer, or ``max_rounds``.
+    ``score`` and ``mission`` are :func:`fit_waypoints`' own. Returns
+    ``(track, idx, acc, rounds)``."""
+    def near(t):
+        hit = np.zeros(len(t.xy), dtype=np.int64)
+        for f in POLISH_LEVELS:
+            hit += entries(grid, t, goal_xy=goal, goal_free_m=goal_free_m, margin_m=f * margin_m)
+        return hit
+
+    cur = near(track)
+    n_cur, rounds = int(cur.sum()), 0
+    while n_cur > 0 and rounds < max_rounds:
+        on = cur > 0
+        better = None
+        for site in np.flatnonzero(on & ~np.concatenate([[False], on[:-1]])):
+            w = int(track.active[site])
+            if w < 1:
+                continue                          # on the way to the lead point
+            candidates = _repairs(chain, idx, acc, w, track.xy[site], speed, model)
+            inner = np.arange(idx[w - 1] + 1, idx[w])
+            if len(inner) >= 2:
+                pick = set(inner[np.unique(np.linspace(0, len(inner) - 1, min(6, len(inner))).round()
+                                           .astype(int))].tolist())
+                pick.add(int(inner[np.argmin(np.hypot(*(chain[inner] - track.xy[site]).T))]))
+                pick = sorted(pick)
+                candidates += [(sorted(idx + [a, b]), acc) for n, a in enumerate(pick) for b in pick[n + 1:]]
+            prefix = _shared_prefix(mission(idx, acc), idx, acc, candidates, shift, fly)
+            for ix, ac in candidates:
+                _, t, f = score(ix, ac, prefix)
+                if f >= 0:
+                    continue                      # no longer clear
+                h = near(t)
+                n = int(h.sum())
+                if n < n_cur and (better is None or n < better[0]):
+                    better = (n, h, t, ix, ac)
+            if better is not None:
+                break
+        if better is None:
+            break
+        n_cur, cur, track, idx, acc = better
+        rounds += 1
+    return track, idx, acc, rounds
 
 
 def _shared_prefix(current, idx, acc, candidates, shift: int, fly: dict) -> FlightPrefix | None:

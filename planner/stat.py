@@ -340,12 +340,15 @@ class StatPlanner:
                   origin=origin, start_turn_rate=rate, arrive_m=ARRIVE_FRACTION * self.config.acceptance_radius_m,
                   model=model)
         # Clear with the margin if it can be, else fitted without it (dense fields leave no
-        # room for it), reported with its first entry if still not clear. (Fitting the forward
-        # search's track where the grid chain's start fails cost 20-30 % more time to complete
-        # on the random maps for no fewer entries: measured, docs/planner.md.)
+        # room for it) and, where that is clear, polished to keep as far into the margin as
+        # it can (else it flies along the first cell edge it may), reported with its first
+        # entry if still not clear. (Fitting the forward search's track where the grid
+        # chain's start fails cost 20-30 % more time to complete on the random maps for no
+        # fewer entries; keeping the margin up to where its fit failed, no fewer either:
+        # measured, docs/planner.md.)
         fit = fit_waypoints(self.grid, chain, keep, margin_m=FIT_MARGIN_M, **kw)
         if not fit.clear:
-            fit = fit_waypoints(self.grid, chain, keep, margin_m=0.0, **kw)
+            fit = fit_waypoints(self.grid, chain, keep, margin_m=0.0, polish_margin_m=FIT_MARGIN_M, **kw)
         if fit.clear:
             issues = ()
         elif fit.missed_by_m is not None:

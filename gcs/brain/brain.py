@@ -163,6 +163,7 @@ class Brain:
         self._flown_clear: dict[int, bool] = {}   # agent -> its last mission sent was predicted clear of cells
         self._flown_into: dict[int, bool] = {}    # agent -> ... was predicted into a cell
         self._flown_orders: dict[int, MissionOrder] = {}   # agent -> the last mission sent to it
+        self._stale_since: dict[int, float] = {}   # agent -> since when its kept circle misses its aim
         pc = scenario.planner
         # [planner] priority_order = "strict": agents of less important targets wait (gcs.brain.hold).
         self._holds = (PriorityHolds(hold_m=pc.priority_hold_m, max_s=pc.priority_hold_max_s)
@@ -791,6 +792,7 @@ class Brain:
             self._flown_clear[agent] = order.flyable is not False and not _loiter_near_cells(order.loiter_note)
             self._flown_into[agent] = _predicted_into_cells(order)
             self._flown_orders[agent] = order
+            self._stale_since.pop(agent, None)
         return orders, planned
 
     def _path_changed(self, agent: int, order: MissionOrder, xy) -> bool:
@@ -908,19 +910,34 @@ class Brain:
             return False
         xy = state[0]
         into = _predicted_into_cells(order)
+        fenced = self.scenario.run.fence == "area+obstacles"
+        serves = self._serves(flown_loiter, aim)
+        circling = agent in self.captured or not (
+            flown_loiter is None or abs(float(np.hypot(*(np.asarray(xy, dtype=float) - flown_loiter[0])))
+                                        - flown_loiter[1]) > 0.25 * flown_loiter[1])
+        if not circling:
+            return into and serves and self._imminent_entry_avoided(agent, order, state, t)
+        # A circle is worth keeping while it still passes over the aim, and for
+        # stale_circle_s after it stopped (another check, from another point of the circle,
+        # may find a clear way on): unfenced, an aircraft held on a circle its target had left
+        # circled there for minutes (the paper's maps, a target driving on at 10 m/s: every
+        # new loiter near it was predicted into or near a cell, so no mission was sent for
+        # 160-400 s). Where the obstacles are fenced, a mission predicted into a cell is still
+        # refused (a breach sends the aircraft home).
+        if serves:
+            self._stale_since.pop(agent, None)
+        worth = serves or t - self._stale_since.setdefault(agent, t) < self.config.stale_circle_s
         if agent in self.captured:
-            if self._flown_clear.get(agent, False) and (into or _loiter_near_cells(order.loiter_note)):
+            if (self._flown_clear.get(agent, False) and (into or _loiter_near_cells(order.loiter_note))
+                    and (worth or (fenced and into))):
                 return True
-        elif flown_loiter is None or abs(float(np.hypot(*(np.asarray(xy, dtype=float) - flown_loiter[0])))
-                                         - flown_loiter[1]) > 0.25 * flown_loiter[1]:
-            return into and self._serves(flown_loiter, aim) and self._imminent_entry_avoided(agent, order, state, t)
         # Where the obstacles are fenced a breach ends the agent's mission (FENCE_ACTION):
         # a circle that keeps less than the first margin is not worth the risk either, while
         # the flown circle still passes over the aim (else the aircraft would circle on while
         # its target drives off).
-        tight = (self.scenario.run.fence == "area+obstacles" and order.loiter_clearance_m is not None
-                 and order.loiter_clearance_m < LOITER_MARGIN_M and self._serves(flown_loiter, aim))
-        return (into or tight) and not self._flown_into.get(agent, True)
+        tight = (fenced and order.loiter_clearance_m is not None
+                 and order.loiter_clearance_m < LOITER_MARGIN_M and serves)
+        return ((into and (worth or fenced)) or tight) and not self._flown_into.get(agent, True)
 
     def _serves(self, loiter, aim) -> bool:
         """Whether the circle ``loiter`` (centre, radius, direction) still passes over or

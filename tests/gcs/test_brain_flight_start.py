@@ -118,23 +118,71 @@ def test_a_circling_aircraft_is_not_sent_into_a_wall_from_a_circle_that_is_not(t
     into = replace(order, flyable=False, not_flyable="leg 0: its predicted entry and circle enter blocked cell (23, 56)")
     near = replace(order, flyable=True, loiter_note="its predicted entry and circle come within 10 m of a blocked cell")
     entering_loiter = replace(order, flyable=True, loiter_note="its predicted entry and circle enter blocked cell (2, 3)")
+    aim = circle[0] + [30.0, 0.0]                                   # the circle passes over it
     brain._flown_clear[0], brain._flown_into[0] = False, False      # flown: near a cell, not into one
     assert 0 not in brain.captured
-    assert brain._keeps_clear_flight(0, into, on, circle, 0.0)
-    assert brain._keeps_clear_flight(0, entering_loiter, on, circle, 0.0)
-    assert not brain._keeps_clear_flight(0, near, on, circle, 0.0)
-    assert not brain._keeps_clear_flight(0, into, off, circle, 0.0)
-    assert not brain._keeps_clear_flight(0, into, on, None, 0.0)
+    assert brain._keeps_clear_flight(0, into, on, circle, 0.0, aim)
+    assert brain._keeps_clear_flight(0, entering_loiter, on, circle, 0.0, aim)
+    assert not brain._keeps_clear_flight(0, near, on, circle, 0.0, aim)
+    assert not brain._keeps_clear_flight(0, into, off, circle, 0.0, aim)
+    assert not brain._keeps_clear_flight(0, into, on, None, 0.0, aim)
     brain._flown_into[0] = True                                     # what it flies enters one too
-    assert not brain._keeps_clear_flight(0, into, on, circle, 0.0)
+    assert not brain._keeps_clear_flight(0, into, on, circle, 0.0, aim)
     # On station over its target, wherever it is: a flown mission predicted clear is kept
     # against one predicted near a cell too; one predicted near, against one predicted into.
     brain.captured[0] = 0.0
     brain._flown_clear[0], brain._flown_into[0] = True, False
-    assert brain._keeps_clear_flight(0, near, off, circle, 0.0)
+    assert brain._keeps_clear_flight(0, near, off, circle, 0.0, aim)
     brain._flown_clear[0] = False
-    assert not brain._keeps_clear_flight(0, near, off, circle, 0.0)
-    assert brain._keeps_clear_flight(0, into, off, circle, 0.0)
+    assert not brain._keeps_clear_flight(0, near, off, circle, 0.0, aim)
+    assert brain._keeps_clear_flight(0, into, off, circle, 0.0, aim)
+
+
+@pytest.mark.parametrize("fence", ["area", "area+obstacles"])
+def test_a_circle_its_target_has_left_is_kept_for_stale_circle_s_only(tmp_path, fence):
+    # The circle kept against a new mission predicted into or near a cell is kept while it
+    # still passes over the aim (within its 64 m radius and half the 50 m acceptance radius of
+    # its centre), and for stale_circle_s (5 s, one replan period) after it first no longer
+    # did. Held on it without a bound after its target drove on, an aircraft circled there for
+    # minutes (paper-horizontal seed 7: 160-400 s without a mission, done at 628 s). Where the
+    # obstacles are fenced a mission predicted *into* a cell is still not sent (a breach sends
+    # the aircraft home); one predicted only near a cell is.
+    brain = street_brain(tmp_path, "fitted", fence=fence)
+    (order,) = brain.start(0.0)
+    stale = brain.config.stale_circle_s
+    assert stale == 5.0
+    circle = (np.array([800.0, 525.0]), 64.0, 1)
+    on = (np.array([800.0, 525.0 + 66.0]), -math.pi / 2, 25.0)
+    served, gone = circle[0] + [80.0, 0.0], circle[0] + [200.0, 0.0]
+    into = replace(order, flyable=False, not_flyable="leg 0: its predicted entry and circle enter blocked cell (23, 56)")
+    near = replace(order, flyable=True, loiter_note="its predicted entry and circle come within 10 m of a blocked cell")
+    fenced = fence == "area+obstacles"
+    # On station over its target (the ground station counted it reached), flying a clear circle.
+    brain.captured[0] = 0.0
+    brain._flown_clear[0], brain._flown_into[0] = True, False
+    for t in (0.0, 100.0):
+        for new in (into, near):
+            assert brain._keeps_clear_flight(0, new, on, circle, t, served)
+    # The target left the circle at 105 s: still kept at 109 s, not from 110 s on.
+    for new in (into, near):
+        assert brain._keeps_clear_flight(0, new, on, circle, 105.0, gone)
+        assert brain._keeps_clear_flight(0, new, on, circle, 105.0 + stale - 1.0, gone)
+    assert brain._keeps_clear_flight(0, into, on, circle, 105.0 + stale, gone) is fenced
+    assert not brain._keeps_clear_flight(0, near, on, circle, 105.0 + stale, gone)
+    # Over the circle again: the count starts afresh when it next leaves.
+    assert brain._keeps_clear_flight(0, near, on, circle, 200.0, served)
+    assert brain._keeps_clear_flight(0, near, on, circle, 201.0, gone)
+    # Chasing, on the circle of the loiter it was sent: the same.
+    del brain.captured[0]
+    brain._flown_clear[0] = False
+    brain._stale_since.clear()
+    assert brain._keeps_clear_flight(0, into, on, circle, 300.0, served)
+    assert brain._keeps_clear_flight(0, into, on, circle, 301.0, gone)
+    assert brain._keeps_clear_flight(0, into, on, circle, 301.0 + stale, gone) is fenced
+    # With stale_circle_s = 0 a circle that misses its aim is not kept at all (unfenced).
+    brain.config = replace(brain.config, stale_circle_s=0.0)
+    brain._stale_since.clear()
+    assert brain._keeps_clear_flight(0, into, on, circle, 400.0, gone) is fenced
 
 
 @pytest.mark.parametrize("fence", ["area+obstacles", "area"])

@@ -229,3 +229,53 @@ def test_a_mission_fitted_clear_is_flown_clear_on_random_maps(seed, heading_deg)
     d = np.hypot(*(flown - goal).T)
     assert d.min() < 100.0, "the simulated aircraft did not reach the goal"
     assert _transit_hits(grid, flown[: int(np.argmin(d)) + 1], goal, free_m=STATION_M) == 0
+
+
+# -- the fall-back without the margin, polished -------------------------------------------
+def _paper_random_start() -> dict:
+    """The bundled paper-random map with its agent 0 alone, flying to a target standing still."""
+    import tomllib
+    from pathlib import Path
+
+    doc = tomllib.loads((Path(__file__).resolve().parents[2] / "scenarios" / "paper-random.toml").read_text())
+    return {"area": doc["area"], "obstacles": doc["obstacles"], "agents": doc["agents"][:1],
+            "targets": [{"x": 2700.0, "y": 200.0}], "sensor": {"clutter_rate": 0.0}, "sim": {"guidance": "l1"}}
+
+
+def test_the_fit_without_the_margin_is_polished_off_the_cell_edges():
+    # paper-random's agent 0 starts (100, 400) heading east on the corner of blocked cell
+    # (7, 1), with (8, 3) above its line 50 m ahead and (7, 5) below it 150 m ahead: no fit
+    # keeps the 10 m margin through that S-bend, and the fit without a margin flew along the
+    # southern edge of (8, 3) (predicted 3 m off it; the simulated aircraft on it, 0.75 s
+    # inside). Polished (two chain points inserted on its first leg), the fall-back is flown clear.
+    data = _paper_random_start()
+    grid = build_occupancy(parse_sim_scenario(data).mission)
+    goal = np.array([2700.0, 200.0])
+    planner = StatPlanner(grid, PlannerConfig(path_model="fitted"), workers=1)
+    (plan,) = planner.plan(np.array([[100.0, 400.0]]), goal[None, :], headings=[math.pi / 2], turn_radius_m=[R],
+                           speeds=[U]).assignments
+    assert plan.source.startswith("fitted") and plan.flyable is True
+    flown = _sim_flight(data, plan.waypoints, plan.acceptance_m, seconds=15.0)
+    assert _transit_hits(grid, flown, goal) == 0
+
+
+def test_polishing_keeps_a_fit_clear_and_brings_fewer_samples_near_the_cells():
+    data = _paper_random_start()
+    grid = build_occupancy(parse_sim_scenario(data).mission)
+    goal = np.array([2700.0, 200.0])
+    rc = grid.geometry.world_to_cell(np.array([[100.0, 400.0], goal]))
+    path = StatPlanner(grid, PlannerConfig(), workers=1).fields.path(rc[0], rc[1])
+    chain = path_to_waypoints(grid, path.cells, start_xy=(100.0, 400.0), end_xy=goal, prune=False)
+    kw = dict(speed=U, bank_limit_deg=BANK, start_heading=math.pi / 2, goal_free_m=50.0, arrive_m=25.0)
+    keep = sight_keep(grid, chain)
+    assert not fit_waypoints(grid, chain, keep, **kw).clear             # not with the margin
+    plain = fit_waypoints(grid, chain, keep, margin_m=0.0, **kw)
+    polished = fit_waypoints(grid, chain, keep, margin_m=0.0, polish_margin_m=FIT_MARGIN_M, **kw)
+    assert plain.clear and polished.clear
+
+    def near(fit):
+        return sum(int(entries(grid, fit.track, goal_xy=goal, goal_free_m=50.0, margin_m=m).sum())
+                   for m in (2.5, 5.0, 7.5, 10.0))
+
+    assert near(polished) < near(plain)
+    np.testing.assert_array_equal(polished.waypoints, polished.waypoints.round())   # chain points: cell centres

@@ -926,7 +926,10 @@ class Brain:
         # refused (a breach sends the aircraft home).
         if serves:
             self._stale_since.pop(agent, None)
-        worth = serves or t - self._stale_since.setdefault(agent, t) < self.config.stale_circle_s
+        # Against a mission predicted into a cell for longer (stale_into_s): released after
+        # 5 s from those too, two street-grid seeds of 20 entered a building.
+        limit = self.config.stale_into_s if into else self.config.stale_circle_s
+        worth = serves or t - self._stale_since.setdefault(agent, t) < limit
         if agent in self.captured:
             if (self._flown_clear.get(agent, False) and (into or _loiter_near_cells(order.loiter_note))
                     and (worth or (fenced and into))):

@@ -89,12 +89,15 @@ class BrainConfig:
         paper's missions 10-15 % longer.
     stale_circle_s : float
         How long a circling aircraft is still kept on its circle (``Brain._keeps_clear_flight``:
-        against a mission predicted into or near a blocked cell) once that circle no longer
-        passes over its aim; then the new mission is sent (where the obstacles are fenced, one
-        predicted into a cell still is not). Default: one replan period at the paper's rate
-        (one more check, from another point of the circle). Unbounded, the last agent of
+        against a mission predicted near a blocked cell) once that circle no longer passes
+        over its aim; then the new mission is sent. Default: one replan period at the paper's
+        rate (one more check, from another point of the circle). Unbounded, the last agent of
         single seeds of the paper's maps circled where its target had been for minutes
         (fitted/l1: missions done at 368-628 s). 0: not kept at all.
+    stale_into_s : float
+        The same against a mission predicted *into* a blocked cell (where the obstacles are
+        fenced such a mission is never sent). 5 s here too made two street-grid seeds of 20
+        enter a building (fitted/l1; 10 s the same); 20 s none.
     intercept : bool
         Aim at where a moving target will be when the agent gets there (beyond the paper).
     intercept_iterations : int
@@ -134,6 +137,7 @@ class BrainConfig:
     path_window_s: float = 60.0
     imminent_entry_s: float = 20.0
     stale_circle_s: float = 5.0
+    stale_into_s: float = 20.0
     intercept: bool = True
     intercept_iterations: int = 12
     intercept_horizon_s: float = 30.0
@@ -164,7 +168,7 @@ class BrainConfig:
             raise ValueError("reassign_gain_s and path_gain_s must be finite and >= 0")
         if not 0 <= self.imminent_entry_s < float("inf"):
             raise ValueError("imminent_entry_s must be finite and >= 0")
-        if not 0 <= self.stale_circle_s < float("inf"):
-            raise ValueError("stale_circle_s must be finite and >= 0")
+        if not 0 <= self.stale_circle_s < float("inf") or not 0 <= self.stale_into_s < float("inf"):
+            raise ValueError("stale_circle_s and stale_into_s must be finite and >= 0")
         if not 0 < self.path_change_m < float("inf") or not 0 < self.path_window_s < float("inf"):
             raise ValueError("path_change_m and path_window_s must be finite and > 0")

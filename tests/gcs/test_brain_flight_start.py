@@ -140,17 +140,19 @@ def test_a_circling_aircraft_is_not_sent_into_a_wall_from_a_circle_that_is_not(t
 
 @pytest.mark.parametrize("fence", ["area", "area+obstacles"])
 def test_a_circle_its_target_has_left_is_kept_for_stale_circle_s_only(tmp_path, fence):
-    # The circle kept against a new mission predicted into or near a cell is kept while it
-    # still passes over the aim (within its 64 m radius and half the 50 m acceptance radius of
-    # its centre), and for stale_circle_s (5 s, one replan period) after it first no longer
-    # did. Held on it without a bound after its target drove on, an aircraft circled there for
-    # minutes (paper-horizontal seed 7: 160-400 s without a mission, done at 628 s). Where the
-    # obstacles are fenced a mission predicted *into* a cell is still not sent (a breach sends
-    # the aircraft home); one predicted only near a cell is.
+    # The circle kept against a new mission predicted near a cell is kept while it still
+    # passes over the aim (within its 64 m radius and half the 50 m acceptance radius of its
+    # centre), and for stale_circle_s (5 s, one replan period) after it first no longer did;
+    # against one predicted into a cell, for stale_into_s (20 s). Held on it without a bound
+    # after its target drove on, an aircraft circled there for minutes (paper-horizontal
+    # seed 7: 160-400 s without a mission, done at 628 s); released after 5 s from missions
+    # predicted into cells too, two street-grid seeds of 20 entered a building. Where the
+    # obstacles are fenced a mission predicted *into* a cell is still not sent (a breach
+    # sends the aircraft home); one predicted only near a cell is.
     brain = street_brain(tmp_path, "fitted", fence=fence)
     (order,) = brain.start(0.0)
-    stale = brain.config.stale_circle_s
-    assert stale == 5.0
+    stale, stale_into = brain.config.stale_circle_s, brain.config.stale_into_s
+    assert (stale, stale_into) == (5.0, 20.0)
     circle = (np.array([800.0, 525.0]), 64.0, 1)
     on = (np.array([800.0, 525.0 + 66.0]), -math.pi / 2, 25.0)
     served, gone = circle[0] + [80.0, 0.0], circle[0] + [200.0, 0.0]
@@ -163,12 +165,14 @@ def test_a_circle_its_target_has_left_is_kept_for_stale_circle_s_only(tmp_path, 
     for t in (0.0, 100.0):
         for new in (into, near):
             assert brain._keeps_clear_flight(0, new, on, circle, t, served)
-    # The target left the circle at 105 s: still kept at 109 s, not from 110 s on.
+    # The target left the circle at 105 s: kept against both until 110 s, against the
+    # mission into a cell until 125 s.
     for new in (into, near):
         assert brain._keeps_clear_flight(0, new, on, circle, 105.0, gone)
         assert brain._keeps_clear_flight(0, new, on, circle, 105.0 + stale - 1.0, gone)
-    assert brain._keeps_clear_flight(0, into, on, circle, 105.0 + stale, gone) is fenced
     assert not brain._keeps_clear_flight(0, near, on, circle, 105.0 + stale, gone)
+    assert brain._keeps_clear_flight(0, into, on, circle, 105.0 + stale_into - 1.0, gone)
+    assert brain._keeps_clear_flight(0, into, on, circle, 105.0 + stale_into, gone) is fenced
     # Over the circle again: the count starts afresh when it next leaves.
     assert brain._keeps_clear_flight(0, near, on, circle, 200.0, served)
     assert brain._keeps_clear_flight(0, near, on, circle, 201.0, gone)
@@ -178,9 +182,10 @@ def test_a_circle_its_target_has_left_is_kept_for_stale_circle_s_only(tmp_path, 
     brain._stale_since.clear()
     assert brain._keeps_clear_flight(0, into, on, circle, 300.0, served)
     assert brain._keeps_clear_flight(0, into, on, circle, 301.0, gone)
-    assert brain._keeps_clear_flight(0, into, on, circle, 301.0 + stale, gone) is fenced
-    # With stale_circle_s = 0 a circle that misses its aim is not kept at all (unfenced).
-    brain.config = replace(brain.config, stale_circle_s=0.0)
+    assert brain._keeps_clear_flight(0, into, on, circle, 301.0 + stale, gone)
+    assert brain._keeps_clear_flight(0, into, on, circle, 301.0 + stale_into, gone) is fenced
+    # With both 0 a circle that misses its aim is not kept at all (unfenced).
+    brain.config = replace(brain.config, stale_circle_s=0.0, stale_into_s=0.0)
     brain._stale_since.clear()
     assert brain._keeps_clear_flight(0, into, on, circle, 400.0, gone) is fenced
 

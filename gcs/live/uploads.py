@@ -53,7 +53,8 @@ class UploadScheduler:
         ``busy(sysid) -> bool``: the vehicle may not be sent anything now (its mission is
         being downloaded and compared after a link came back); orders wait as for an upload.
     on_sent : callable, optional
-        ``on_sent(order, items)`` when an upload actually starts.
+        ``on_sent(order, items)`` just before an upload starts (never for an order that
+        waits).
     """
 
     def __init__(self, upload: Callable, items_of: Callable, *, busy: Callable[[int], bool] = lambda sysid: False,
@@ -79,9 +80,12 @@ class UploadScheduler:
             self.pending[sysid] = order
             return False
         items = tuple(self._items_of(order))
-        self._in_flight[sysid] = (self._upload(sysid, list(items)), order, items)
+        # Said before the upload starts: on loopback the vehicle can take the mission and
+        # report its new current item before this thread gets back from starting it, and
+        # the run folder must not show the effect ahead of its cause.
         if self._on_sent is not None:
             self._on_sent(order, items)
+        self._in_flight[sysid] = (self._upload(sysid, list(items)), order, items)
         return True
 
     def drop_pending(self, sysid: int) -> bool:

@@ -351,8 +351,9 @@ def _cmd_plan(args) -> int:
               f"grid {ip.grid.shape[0]}x{ip.grid.shape[1]} cells of {ip.grid.geometry.cell_m:g} m, "
               f"{int(ip.grid.blocked.sum())} blocked")
         for ap in ip.plan.assignments:
-            fly = "" if ap.flyable is None else ("; flyable" if ap.flyable else
-                                                 f"; NOT flyable: {ap.flyability.summary()}")
+            caution = ap.flyability.caution_summary() if ap.flyability is not None else ""
+            fly = "" if ap.flyable is None else (f"; flyable{f', caution: {caution}' if caution else ''}" if ap.flyable
+                                                 else f"; NOT flyable: {ap.flyability.summary()}")
             print(f"  v{ap.agent + 1} -> T{ap.target}: {ap.path_m:8.1f} m, {len(ap.waypoints)} waypoints{fly}")
         if ip.plan.unassigned_targets:
             print(f"  unassigned targets: {', '.join(f'T{k}' for k in ip.plan.unassigned_targets)}")

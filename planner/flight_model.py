@@ -33,7 +33,8 @@ from . import _track_check as checks
 from .grid import OccupancyGrid
 from .mission import G0
 
-__all__ = ["FittedPath", "FlownTrack", "FIT_MARGIN_M", "L1Model", "LOITER_CAPTURE_RADII", "entries", "fit_waypoints",
+__all__ = ["FittedPath", "FlownTrack", "FIT_MARGIN_M", "L1Model", "LOITER_CAPTURE_RADII", "closest_approach", "entries",
+           "fit_waypoints",
            "FlightPrefix", "fly_l1", "fly_prefix", "resample", "sight_keep"]
 
 #: ArduPlane flies to a loiter point as to a waypoint until within this many radii of it.
@@ -309,6 +310,43 @@ def entries(grid: OccupancyGrid, track: FlownTrack, *, goal_xy, goal_free_m: flo
     return checks.transit_hits(grid.cells_u8, np.ascontiguousarray(xy, dtype=float), float(geom.xmin),
                                float(geom.ymin), float(geom.cell_m), float(max(margin_m, 0.0)), ok_r, ok_c, gx, gy,
                                float(goal_free_m))
+
+
+def closest_approach(grid: OccupancyGrid, track: FlownTrack, *, goal_xy, goal_free_m: float,
+                     margin_m: float) -> tuple[float, tuple[int, int], int] | None:
+    """The transit sample of ``track`` that comes nearest a blocked cell, among those
+    closer than ``margin_m`` to one (the samples :func:`entries` flags with that margin,
+    outside the grid left out).
+
+    Returns
+    -------
+    (distance_m, cell, sample) or None
+        The distance (m; 0 inside the cell), the cell as (row, col) and the sample's index;
+        None when no sample in the grid comes within ``margin_m``.
+    """
+    near = np.flatnonzero(entries(grid, track, goal_xy=goal_xy, goal_free_m=goal_free_m, margin_m=margin_m))
+    if not near.size:
+        return None
+    geom = grid.geometry
+    cell = float(geom.cell_m)
+    reach = max(1, math.ceil(margin_m / cell))
+    xy = track.xy
+    own = (math.floor((float(xy[0, 1]) - geom.ymin) / cell), math.floor((float(xy[0, 0]) - geom.xmin) / cell))
+    best: tuple[float, tuple[int, int], int] | None = None
+    for i in near:
+        x, y = float(xy[i, 0]), float(xy[i, 1])
+        r0, c0 = math.floor((y - geom.ymin) / cell), math.floor((x - geom.xmin) / cell)
+        if not (0 <= r0 < geom.n_rows and 0 <= c0 < geom.n_cols):
+            continue
+        for r in range(max(r0 - reach, 0), min(r0 + reach, geom.n_rows - 1) + 1):
+            for c in range(max(c0 - reach, 0), min(c0 + reach, geom.n_cols - 1) + 1):
+                if not grid.blocked[r, c] or (r, c) == own:
+                    continue
+                x0, y0 = geom.xmin + c * cell, geom.ymin + r * cell
+                d = math.hypot(max(x0 - x, 0.0, x - x0 - cell), max(y0 - y, 0.0, y - y0 - cell))
+                if best is None or d < best[0]:
+                    best = (d, (r, c), int(i))
+    return best
 
 
 @dataclass(frozen=True, eq=False)

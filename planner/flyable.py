@@ -79,11 +79,21 @@ class Flyability:
         One per leg that is not flyable, in leg order.
     turn_radius_m : float
         The radius the check assumed.
+    cautions : tuple of LegIssue
+        Legs of a flyable path whose modelled track keeps out of the cells only by less
+        than the model's own error (``path_model = "fitted"``: a track clear only without
+        :data:`planner.flight_model.FIT_MARGIN_M`): the aircraft may graze the cell named.
+        Empty for a path that is not flyable (its issues say more).
     """
 
     flyable: bool
     issues: tuple[LegIssue, ...]
     turn_radius_m: float
+    cautions: tuple[LegIssue, ...] = ()
+
+    def caution_summary(self) -> str:
+        """One line: the cautions of a flyable path, or ``""``."""
+        return "; ".join(f"leg {i.leg}: {i.reason}" for i in self.cautions) if self.flyable else ""
 
     def summary(self) -> str:
         """One line: ``"flyable"`` or the first issues."""

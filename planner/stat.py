@@ -37,7 +37,7 @@ from .assignment import assign_targets
 from .astar import GridPath
 from .cost_field import CostFieldCache, DistanceField
 from .danger import DangerMap
-from .flight_model import FIT_MARGIN_M, fit_waypoints
+from .flight_model import FIT_MARGIN_M, closest_approach, fit_waypoints
 from .flyable import Flyability, LegIssue, check_flyable, forward_path, proximity_map
 from .grid import OccupancyGrid
 from .mission import G0, PlannerConfig
@@ -152,6 +152,8 @@ class Plan:
                 {"agent": a.agent, "target": a.target, "path_m": round(a.path_m, 3), "source": a.source,
                  "flyable": a.flyable,
                  **({"not_flyable": a.flyability.summary()} if a.flyable is False else {}),
+                 **({"caution": a.flyability.caution_summary()}
+                    if a.flyability is not None and a.flyability.cautions and a.flyable else {}),
                  **({"acceptance_m": [round(float(v), 1) for v in a.acceptance_m]}
                     if a.acceptance_m is not None else {}),
                  "waypoints": [[round(float(x), 3), round(float(y), 3)] for x, y in a.waypoints]}
@@ -349,8 +351,11 @@ class StatPlanner:
         fit = fit_waypoints(self.grid, chain, keep, margin_m=FIT_MARGIN_M, **kw)
         if not fit.clear:
             fit = fit_waypoints(self.grid, chain, keep, margin_m=0.0, polish_margin_m=FIT_MARGIN_M, **kw)
+        cautions = ()
         if fit.clear:
             issues = ()
+            if fit.margin_m < FIT_MARGIN_M:
+                cautions = _cautions(self.grid, fit.track, goal_xy, self.config.acceptance_radius_m)
         elif fit.missed_by_m is not None:
             issues = (LegIssue(fit.entry_leg, f"the predicted L1 track passes its goal {fit.missed_by_m:.0f} m off"),)
         elif fit.entry_cell is not None:
@@ -359,7 +364,7 @@ class StatPlanner:
         else:
             close = f"comes within {fit.margin_m:.0f} m of a blocked cell or " if fit.margin_m > 0 else ""
             issues = (LegIssue(fit.entry_leg, f"the predicted L1 track {close}leaves the area"),)
-        check = Flyability(fit.clear, issues, radius)
+        check = Flyability(fit.clear, issues, radius, cautions)
         return AgentPlan(int(a), int(t), path, fit.waypoints, check, "fitted", None, fit.acceptance_m)
 
     def _forward(self, start_xy, heading: float, goal_xy, goal_rc, agent_rc, radius: float):
@@ -429,6 +434,19 @@ def _flag_reversal(plan: AgentPlan, origin, radius: float) -> AgentPlan:
     old = plan.flyability.issues if plan.flyability is not None and not plan.flyability.flyable else ()
     return AgentPlan(plan.agent, plan.target, plan.path, wps, Flyability(False, (issue,) + tuple(old), radius),
                      plan.source, plan.length_m, plan.acceptance_m)
+
+
+def _cautions(grid: OccupancyGrid, track, goal_xy, goal_free_m: float) -> tuple[LegIssue, ...]:
+    """The caution of a fitted track that is clear but not by :data:`FIT_MARGIN_M`: its
+    closest approach to a blocked cell, on the leg it is flown on (the model's own error
+    is a few metres, so the aircraft may graze that cell)."""
+    near = closest_approach(grid, track, goal_xy=goal_xy, goal_free_m=goal_free_m, margin_m=FIT_MARGIN_M)
+    if near is None:
+        return ()
+    d, cell, i = near
+    leg = max(int(track.active[i]) - 1, 0)
+    return (LegIssue(leg, f"the predicted L1 track passes {d:.1f} m from blocked cell {cell}, within the "
+                          f"flight model's {FIT_MARGIN_M:.0f} m margin", cell),)
 
 
 def _indices_in(chain: np.ndarray, points: np.ndarray) -> list[int]:

@@ -76,6 +76,17 @@ def _predicted_into_cells(order) -> bool:
     return order.flyable is False or "enter" in order.loiter_note
 
 
+def _loiter_caution(loiter, *, leg: int) -> str:
+    """The caution of a predicted loiter that keeps clear of the cells but by less than
+    :data:`planner.loiter.LOITER_MARGIN_M` (the prediction's own error is of that order);
+    ``""`` otherwise (a loiter whose note names a fault says it there)."""
+    c = loiter.clearance_m
+    if c is None or loiter.track_note or c >= LOITER_MARGIN_M:
+        return ""
+    return (f"leg {leg}: its predicted entry and circle keep {c:.0f} m from the blocked cells, within the flight "
+            f"model's {LOITER_MARGIN_M:.0f} m margin")
+
+
 class Brain:
     """Decisions of the ground station.
 
@@ -847,6 +858,7 @@ class Brain:
             wps = np.vstack([xy[None, :], aim[None, :]])
             acceptance = None
         flyable, not_flyable = plan.flyable, plan.flyability.summary() if plan.flyable is False else ""
+        caution = plan.flyability.caution_summary() if plan.flyability is not None else ""
         if self.loiter_entry == "capture":
             loiter = self._station_for(agent, aim, state, wps, acceptance)
             direct = loiter.approach == 0
@@ -860,11 +872,14 @@ class Brain:
                 # Straight into the loiter from where it is: the prediction is the check.
                 flyable = "enter" not in loiter.track_note
                 not_flyable = "" if flyable else f"leg 0: {loiter.track_note}"
+                caution = ""
+            caution = "; ".join(c for c in (caution, _loiter_caution(loiter, leg=0 if direct else len(wps) - 2))
+                                if c) if flyable else ""
         else:
             loiter = self._loiter_for(agent, aim, wps[-2])
             wps = np.vstack([wps[:-1], loiter.centre[None, :]])
         return MissionOrder(agent=agent, t=t, waypoints=wps, target_id=int(tid), reason=why,
-                            plan_index=self._plan_index, flyable=flyable, not_flyable=not_flyable,
+                            plan_index=self._plan_index, flyable=flyable, not_flyable=not_flyable, caution=caution,
                             loiter_radius_m=loiter.radius_m, loiter_note="" if loiter.clear else loiter.summary(),
                             acceptance_m=acceptance, loiter_direction=loiter.direction,
                             loiter_clearance_m=loiter.clearance_m)

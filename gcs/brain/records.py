@@ -182,6 +182,10 @@ class MissionOrder:
         its heading (:func:`planner.flyable.check_flyable`); None when not checked.
     not_flyable : str
         Why not (the legs and the cells they enter), when ``flyable`` is False.
+    caution : str
+        When ``flyable`` is True: the legs whose predicted track, or the loiter's entry and
+        circle, keep out of the blocked cells by less than the flight model's margin (the
+        aircraft may graze the cell named); ``""`` when none does.
     loiter_radius_m : float or None
         Radius of the loiter over the target (m); None: the mission's default. The
         loiter's centre is ``waypoints[-1]``, which may sit beside the aim point to keep
@@ -209,6 +213,7 @@ class MissionOrder:
     plan_index: int
     flyable: bool | None = None
     not_flyable: str = ""
+    caution: str = ""
     loiter_radius_m: float | None = None
     loiter_note: str = ""
     acceptance_m: np.ndarray | None = None

@@ -38,6 +38,8 @@ def mission_event(order: MissionOrder, *, items: int | None = None) -> dict:
         e["flyable"] = order.flyable
         if not order.flyable:
             e["not_flyable"] = order.not_flyable
+        elif order.caution:
+            e["caution"] = order.caution
     e["waypoints"] = [[round(float(x), 2), round(float(y), 2)] for x, y in order.waypoints]
     if order.acceptance_m is not None:
         e["acceptance_m"] = [round(float(a), 1) for a in order.acceptance_m]

@@ -330,6 +330,42 @@ def _not_flyable(orders) -> dict | None:
             "orders_checked": len(checked)}
 
 
+def _field(e, name: str):
+    return e.get(name) if isinstance(e, dict) else getattr(e, name)
+
+
+def named_entries(entries, events) -> dict:
+    """Transit obstacle entries by what the planner said of the mission in force (the
+    agent's last ``mission`` event at or before the entry).
+
+    Returns
+    -------
+    dict
+        ``not_flyable`` (the mission was reported not flyable), ``caution`` (reported
+        flyable only within the flight model's margin, or its loiter noted), ``clear``
+        (reported flyable and clear: nothing named it) and ``before`` (no mission yet).
+    """
+    missions: dict[int, list] = {}
+    for e in events:
+        if e.get("kind") == "mission":
+            missions.setdefault(int(e["sysid"]) - 1, []).append(e)
+    out = {"not_flyable": 0, "caution": 0, "clear": 0, "before": 0}
+    for entry in entries:
+        if _field(entry, "on_station"):
+            continue
+        t, agent = float(_field(entry, "t")), int(_field(entry, "agent"))
+        flown = [m for m in missions.get(agent, ()) if m["t"] <= t]
+        if not flown:
+            out["before"] += 1
+        elif flown[-1].get("flyable") is False:
+            out["not_flyable"] += 1
+        elif flown[-1].get("caution") or flown[-1].get("loiter_note"):
+            out["caution"] += 1
+        else:
+            out["clear"] += 1
+    return out
+
+
 def run_job(job: Job) -> dict:
     """Fly one job and write its ``metrics.json`` (the offline runner's format); returns
     the metrics (less the OSPA series) and the not-flyable count, or the error."""
@@ -345,7 +381,8 @@ def run_job(job: Job) -> dict:
         with open(job.run_dir / "events.jsonl", "w") as f:
             f.writelines(json.dumps(e) + "\n" for e in run.events if e.get("kind") in ("mission", "replan"))
         metrics = {k: v for k, v in run.metrics.items() if k != "ospa_series"}
-        return {"metrics": metrics, "not_flyable": _not_flyable(run.orders), "wall_s": time.perf_counter() - t0}
+        return {"metrics": metrics, "not_flyable": _not_flyable(run.orders),
+                "named": named_entries(run.obstacle_entries, run.events), "wall_s": time.perf_counter() - t0}
     except Exception:   # one failed run is reported in its row, the others still count
         return {"error": traceback.format_exc(limit=8), "wall_s": time.perf_counter() - t0}
 
@@ -361,7 +398,7 @@ def _reached_share(m: dict) -> float:
     return sum(1 for c in caps if c is not None) / len(caps) if caps else 0.0
 
 
-def summarise_cell(metrics: list[dict], not_flyable: list[dict | None]) -> dict:
+def summarise_cell(metrics: list[dict], not_flyable: list[dict | None], named: list[dict] | None = None) -> dict:
     """One table cell group from the per-seed metrics of one scenario and configuration.
 
     Parameters
@@ -371,6 +408,8 @@ def summarise_cell(metrics: list[dict], not_flyable: list[dict | None]) -> dict:
     not_flyable : list of dict or None
         Per seed, the orders and legs reported not flyable (:func:`_not_flyable`; None:
         the planner reported nothing).
+    named : list of dict, optional
+        Per seed, the transit entries by what the planner said (:func:`named_entries`).
     """
     transit = [m["obstacle_entries_transit"] for m in metrics]
     seps = [m["min_separation_3d_m"] for m in metrics if m["min_separation_3d_m"] is not None]
@@ -395,6 +434,10 @@ def summarise_cell(metrics: list[dict], not_flyable: list[dict | None]) -> dict:
         "legs_not_flyable_max": max(legs) if legs else None,
         "legs_not_flyable_total": sum(legs) if legs else None,
         "orders_not_flyable_total": sum(n["orders"] for n in not_flyable if n is not None) if legs else None,
+        # Entries on missions the planner called flyable and clear: the ones it did not name.
+        "transit_unnamed_total": sum(n["clear"] + n["before"] for n in named) if named else None,
+        "transit_caution_total": sum(n["caution"] for n in named) if named else None,
+        "transit_entries_total": sum(transit),
     }
 
 
@@ -445,8 +488,10 @@ def _row(name: str, src: Path, cfg: Config, jobs: list[Job], results: dict[Job, 
         "guidance": cfg.guidance if with_guidance else None,
         "altitude_layers_m": float(planner.get("altitude_layers_m", 0.0)),
         "seeds": [j.seed for j in good], "failed_seeds": [j.seed for j in jobs if "error" in results[j]],
-        **summarise_cell([results[j]["metrics"] for j in good], [results[j]["not_flyable"] for j in good]),
-        "runs": [{"seed": j.seed, "folder": str(j.run_dir.relative_to(out)), "not_flyable": results[j]["not_flyable"]}
+        **summarise_cell([results[j]["metrics"] for j in good], [results[j]["not_flyable"] for j in good],
+                         [results[j]["named"] for j in good if "named" in results[j]]),
+        "runs": [{"seed": j.seed, "folder": str(j.run_dir.relative_to(out)), "not_flyable": results[j]["not_flyable"],
+                  "named": results[j].get("named")}
                  for j in good],
         "errors": {str(j.seed): results[j]["error"] for j in jobs if "error" in results[j]},
     }
@@ -517,6 +562,7 @@ COLUMNS = (  # header, width, cell
     ("upload/min", 10, lambda r: _f(r["uploads_per_vehicle_min_median"], ".3f")),
     ("unflyable med/max", 17,
      lambda r: f"{_f(r['legs_not_flyable_median'], 'g')}/{_f(r['legs_not_flyable_max'], 'd')}"),
+    ("unnamed/all", 11, lambda r: f"{_f(r.get('transit_unnamed_total'), 'd')}/{r.get('transit_entries_total', 0)}"),
 )
 
 
@@ -543,7 +589,9 @@ def format_table(table: dict) -> str:
               "complete: seeds completed, t done their median time; switch/min, upload/min: target switches and "
               "uploads per vehicle per minute (medians);",
               "unflyable: legs of the missions sent that the planner reported not flyable at the turn radius, "
-              "per run."]
+              "per run;",
+              "unnamed/all: transit entries over all seeds made on a mission the planner reported flyable with no "
+              "caution, of all transit entries."]
     lines += [f"note: {n}" for n in table["notes"]]
     return "\n".join(lines)
 

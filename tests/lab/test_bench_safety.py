@@ -125,6 +125,10 @@ def test_rows_hold_the_runs_numbers(bench):
         assert [r["not_flyable"] for r in row["runs"]] == flyable
         legs = [f["legs"] for f in flyable if f is not None]
         assert row["legs_not_flyable_median"] == (statistics.median(legs) if legs else None)
+        # Every transit entry is put in exactly one of the planner's verdicts.
+        assert [sum(r["named"].values()) for r in row["runs"]] == [m["obstacle_entries_transit"] for m in runs]
+        assert row["transit_entries_total"] == sum(m["obstacle_entries_transit"] for m in runs)
+        assert row["transit_unnamed_total"] == sum(r["named"]["clear"] + r["named"]["before"] for r in row["runs"])
         # The printed line shows the same figures.
         line = next(x for x in bench["stdout"].splitlines() if x.split()[:2] == ["tiny", row["config"]])
         assert f"{row['transit_entries_median']:g}/{row['transit_entries_max']:g}" in line
@@ -134,6 +138,26 @@ def test_rows_hold_the_runs_numbers(bench):
     # Progress off a terminal: one line per run, with the count, the failures and the ETA.
     counts = re.findall(rf"\[(\d+)/{n}, 0 failed, ETA [^\]]+\]", bench["stderr"])
     assert [int(c) for c in counts] == list(range(1, n + 1))
+
+
+def test_each_transit_entry_is_named_by_the_verdict_on_the_mission_it_was_flown_on():
+    events = [
+        {"kind": "replan", "t": 0.0},
+        {"kind": "mission", "t": 0.0, "sysid": 1, "flyable": True, "caution": "leg 0: passes 3.0 m from ..."},
+        {"kind": "mission", "t": 0.0, "sysid": 2, "flyable": False, "not_flyable": "leg 1: enters (3, 4)"},
+        {"kind": "mission", "t": 10.0, "sysid": 1, "flyable": True},
+        {"kind": "mission", "t": 20.0, "sysid": 1, "flyable": True, "loiter_note": "its entry comes within 4 m"},
+    ]
+
+    def entry(agent, t, on_station=False):
+        return {"agent": agent, "t": t, "on_station": on_station}
+
+    got = safety.named_entries([entry(0, 5.0), entry(0, 10.0), entry(0, 15.0, on_station=True), entry(0, 25.0),
+                                entry(1, 3.0), entry(2, 1.0)], events)
+    # agent 0: t 5 on the cautioned mission, t 10 on the clear one sent at 10 (at or
+    # before), t 15 on station (not counted), t 25 on the one whose loiter is noted;
+    # agent 1 on its not-flyable mission; agent 2 before it had any.
+    assert got == {"caution": 2, "clear": 1, "not_flyable": 1, "before": 1}
 
 
 def test_variants_carry_each_configuration_and_leave_the_source_alone(bench):

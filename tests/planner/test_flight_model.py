@@ -16,8 +16,18 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from planner.flight_model import FIT_MARGIN_M, L1Model, entries, fit_waypoints, fly_l1, resample, sight_keep
-from planner.grid import build_occupancy
+from planner.flight_model import (
+    FIT_MARGIN_M,
+    FlownTrack,
+    L1Model,
+    closest_approach,
+    entries,
+    fit_waypoints,
+    fly_l1,
+    resample,
+    sight_keep,
+)
+from planner.grid import OccupancyGrid, build_occupancy
 from planner.mission import G0, PlannerConfig, turn_radius_m
 from planner.stat import StatPlanner
 from planner.waypoints import path_to_waypoints
@@ -162,6 +172,7 @@ def test_the_grid_corner_is_predicted_into_the_block_and_the_fitted_mission_is_f
                          goal) > 0
     _, plan = _corner_plan("fitted")
     assert plan.source.startswith("fitted") and plan.flyable is True
+    assert plan.flyability.cautions == ()          # clear with the margin: nothing to caution
     assert plan.acceptance_m.shape == (len(plan.waypoints),) and np.all(plan.acceptance_m <= 255)
     assert _transit_hits(grid, _sim_flight(_corner(), plan.waypoints, plan.acceptance_m), goal) == 0
 
@@ -257,6 +268,37 @@ def test_the_fit_without_the_margin_is_polished_off_the_cell_edges():
     assert plan.source.startswith("fitted") and plan.flyable is True
     flown = _sim_flight(data, plan.waypoints, plan.acceptance_m, seconds=15.0)
     assert _transit_hits(grid, flown, goal) == 0
+    # Flyable, but only inside the model's margin: the plan says so, with the leg and the
+    # cell it passes nearest (one of the S-bend's two), and how near.
+    (caution,) = plan.flyability.cautions
+    assert caution.cell in ((8, 3), (7, 5)) and grid.blocked[caution.cell]
+    assert f"from blocked cell {caution.cell}" in caution.reason and "10 m margin" in caution.reason
+    d, cell, i = closest_approach(grid, plan_track(plan), goal_xy=goal, goal_free_m=50.0, margin_m=FIT_MARGIN_M)
+    assert cell == caution.cell and 0.0 < d < FIT_MARGIN_M and caution.leg == int(plan_track(plan).active[i]) - 1
+    assert planner.plan(np.array([[100.0, 400.0]]), goal[None, :], headings=[math.pi / 2], turn_radius_m=[R],
+                        speeds=[U]).to_json()["assignments"][0]["caution"] == plan.flyability.caution_summary()
+
+
+def plan_track(plan):
+    """The predicted flight of a fitted plan (as the fit predicted it)."""
+    return fly_l1(plan.waypoints, speed=U, bank_limit_deg=BANK, start_heading=math.pi / 2,
+                  acceptance_m=plan.acceptance_m, goal_radius_m=25.0)
+
+
+def test_the_closest_approach_to_a_blocked_cell_in_closed_form():
+    # One blocked cell, x 50-100 m, y 50-100 m; a track along y = 44 m from x = 0 to 140 m.
+    grid = OccupancyGrid.from_array(np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0]], bool), cell_m=50.0)
+    x = np.arange(0.0, 141.0, 1.0)
+    line = FlownTrack(np.column_stack([x, np.full_like(x, 44.0)]), np.ones(len(x), int), 0.04)
+    d, cell, i = closest_approach(grid, line, goal_xy=(1e4, 1e4), goal_free_m=1.0, margin_m=10.0)
+    assert cell == (1, 1) and d == pytest.approx(6.0) and 50.0 <= x[i] <= 100.0
+    # Past the corner the distance is the Euclidean one to the corner: at (104, 47), 5 m.
+    corner = FlownTrack(np.array([[140.0, 47.0], [104.0, 47.0], [104.0, 30.0]]), np.ones(3, int), 1.0)
+    d, cell, i = closest_approach(grid, corner, goal_xy=(1e4, 1e4), goal_free_m=1.0, margin_m=10.0)
+    assert (d, cell, i) == (pytest.approx(5.0), (1, 1), 1)
+    # Farther than the margin everywhere, or inside the goal's circle: nothing.
+    assert closest_approach(grid, line, goal_xy=(1e4, 1e4), goal_free_m=1.0, margin_m=5.0) is None
+    assert closest_approach(grid, line, goal_xy=(75.0, 44.0), goal_free_m=80.0, margin_m=10.0) is None
 
 
 def test_polishing_keeps_a_fit_clear_and_brings_fewer_samples_near_the_cells():

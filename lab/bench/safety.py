@@ -14,7 +14,9 @@ and the ground station's brain in lockstep) over the seeds, once per configurati
 * ``flyable/l1``: ``path_model = "flyable"``, ``guidance = "l1"``,
   ``altitude_layers_m = 60``;
 * ``fitted/l1``: ``path_model = "fitted"`` (the grid path's waypoints and acceptance
-  distances fitted to the L1 flight model), ``guidance = "l1"``, ``altitude_layers_m = 60``.
+  distances fitted to the L1 flight model), ``guidance = "l1"``, ``altitude_layers_m = 60``;
+* ``fitted/pursuit``: the fitted missions flown by the paper's pursuit guidance (is a plan
+  fitted to ArduPlane safe for the other guidance too?), ``altitude_layers_m = 60``.
 
 A configuration is applied by editing the parsed TOML of the scenario and writing it as a
 new file in the benchmark's folder (``OUT/<scenario>/<config>/scenario.toml``); the bundled
@@ -102,6 +104,7 @@ CONFIGS = (
     Config("flyable/pursuit", "flyable", "pursuit", LAYERS_M),
     Config("flyable/l1", "flyable", "l1", LAYERS_M),
     Config("fitted/l1", "fitted", "l1", LAYERS_M),
+    Config("fitted/pursuit", "fitted", "pursuit", LAYERS_M),
 )
 
 

@@ -193,7 +193,8 @@ class Brain:
                                       gate_m=cfg.target_gate_m, confirm_scans=cfg.confirm_scans,
                                       drop_scans=cfg.drop_scans, bounds=self.bounds,
                                       seeds_sigma_m=[tg.sigma_pos_m for tg in mission.targets],
-                                      seeds_sigma_v=[tg.sigma_vel for tg in mission.targets])
+                                      seeds_sigma_v=[tg.sigma_vel for tg in mission.targets],
+                                      acquire_s=cfg.target_acquire_s)
         self._next_check = t0 + self.scenario.planner.replan_period_s
         return self._replan(t0, ("initial plan",), initial=True)
 

@@ -29,6 +29,11 @@ class BrainConfig:
         Largest distance (m) at which an agent track is associated with a vehicle.
     target_gate_m : float
         Largest distance (m) at which a new target track takes over a known target's id.
+    target_acquire_s : float
+        For this long (s) after a listed target appears, the tracks of the listed targets
+        being acquired are bound to them jointly at every scan, by the most likely binding
+        under their stated start spread, instead of each keeping the first track within its
+        gate (:class:`gcs.brain.identity.TargetRegistry`, ``acquire_s``); 0: the first.
     confirm_scans : int
         A target track counts after being estimated on this many scans in a row, so a
         clutter-born track does not trigger a replan.
@@ -127,6 +132,7 @@ class BrainConfig:
     agent_timeout_s: float = 10.0
     agent_gate_m: float = 150.0
     target_gate_m: float = 300.0
+    target_acquire_s: float = 20.0
     confirm_scans: int = 3
     drop_scans: int = 5
     lead_time_s: float = 3.0
@@ -162,6 +168,8 @@ class BrainConfig:
             raise ValueError("confirm_scans, drop_scans and intercept_iterations must be >= 1")
         if not self.intercept_horizon_s > 0:
             raise ValueError("intercept_horizon_s must be > 0")
+        if not 0 <= self.target_acquire_s < float("inf"):
+            raise ValueError("target_acquire_s must be finite and >= 0")
         if not self.lead_time_s >= 0 or not 0 <= self.switch_margin < 1:
             raise ValueError("lead_time_s must be >= 0 and switch_margin in [0, 1)")
         if not 0 <= self.reassign_gain_s < float("inf") or not 0 <= self.path_gain_s < float("inf"):

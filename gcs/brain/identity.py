@@ -56,6 +56,10 @@ class _Target:
     xy_confirmed: np.ndarray | None = None  # its estimate then
     sigma_m: float = 0.0           # a listed target's stated spread around xy, until a track is bound
     sigma_v: float = 0.0           # and of its velocity (m/s)
+    # A listed target's nominal state (xy, v, t_last, sigma_m, sigma_v), to go back to when
+    # the first track bound to it is freed before it held the id for confirm_scans scans.
+    seed: tuple | None = None
+    established: bool = False      # a track held it for confirm_scans scans in a row
 
     def gate(self, t: float, gate_m: float) -> float:
         """How far from :meth:`predicted` a new track may be to take this id: ``gate_m``, or
@@ -87,12 +91,16 @@ class TargetRegistry:
         ``SEED_GATE_SIGMAS`` times that spread (grown with the time since ``t0``) where
         that is wider than ``gate_m``. Default 0: ``gate_m``.
     confirm_scans, drop_scans : int
+    acquire_s : float
+        For this long after a listed target appears its track is chosen again at every
+        scan, jointly with the other listed targets being acquired (:meth:`_acquire`);
+        0 (the default): the first track within its gate keeps it.
     bounds : (xmin, ymin, xmax, ymax)
         Extrapolated positions are kept inside the area.
     """
 
     def __init__(self, seeds_xy, seeds_v, seeds_t_birth, *, t0: float, gate_m: float, confirm_scans: int,
-                 drop_scans: int, bounds, seeds_sigma_m=None, seeds_sigma_v=None) -> None:
+                 drop_scans: int, bounds, seeds_sigma_m=None, seeds_sigma_v=None, acquire_s: float = 0.0) -> None:
         self.gate_m = gate_m
         self.confirm_scans = confirm_scans
         self.drop_scans = drop_scans
@@ -108,9 +116,17 @@ class TargetRegistry:
             # It gets acquisition time before it can be dropped (tracks need scans to form).
             self._targets.append(_Target(j, xy.copy(), v.copy(), t_last=max(t0, tb), t_active=tb,
                                          confirmed=present, missing=-confirm_scans, sigma_m=float(sig_m[j]),
-                                         sigma_v=float(sig_v[j])))
+                                         sigma_v=float(sig_v[j]),
+                                         seed=(xy.copy(), v.copy(), max(t0, tb), float(sig_m[j]), float(sig_v[j]))))
         self._by_label: dict[tuple, _Target] = {}
         self.n_listed = len(self._targets)
+        #: Bound tracks whose estimate jumped out of their target's gate (then matched again).
+        self.relabelled = 0
+        self.acquire_s = float(acquire_s)
+        #: Listed targets given another track by the joint binding while being acquired, and
+        #: found targets dropped because a listed one took their track.
+        self.rebound = 0
+        self.found_dropped = 0
 
     def _clip(self, xy: np.ndarray) -> np.ndarray:
         xmin, ymin, xmax, ymax = self.bounds
@@ -131,6 +147,16 @@ class TargetRegistry:
         unbound = []
         for k, label in enumerate(map(tuple, labels)):
             tgt = self._by_label.get(label)
+            if tgt is not None and self._jumped(tgt, t, positions[k]):
+                # The label now stands for another object: while several birth terms
+                # overlap, the filter's best hypothesis can give a label another target's
+                # detections (paper-random seed 12: label (0, 3) moved 600 m in a second,
+                # onto target 4, and target 3 went on under label (0, 4)). Its id is freed
+                # and the label is matched again, like a new track.
+                del self._by_label[label]
+                self._free(tgt)
+                self.relabelled += 1
+                tgt = None
             if tgt is None:
                 unbound.append(k)
             else:
@@ -139,7 +165,9 @@ class TargetRegistry:
         # Labels that vanished free their target for a successor track.
         live_labels = set(map(tuple, labels))
         for label in [lb for lb in self._by_label if lb not in live_labels]:
-            self._by_label.pop(label).label = None
+            self._free(self._by_label.pop(label))
+        if self.acquire_s > 0.0:
+            unbound = self._acquire(t, labels, positions, velocities, unbound, seen)
         if unbound:
             cands = [g for g in self._targets if g.label is None and g.id not in seen and t >= g.t_active - 1.0]
             if cands:
@@ -175,6 +203,90 @@ class TargetRegistry:
                 if g.confirmed and g.missing >= self.drop_scans:
                     g.gone = True
 
+    def _seed_gate(self, g: _Target, t: float) -> tuple[np.ndarray, float]:
+        """A listed target's nominal position at ``t`` and its gate from the stated spread."""
+        xy, v, t_last, sig_m, sig_v = g.seed
+        dt = max(0.0, t - t_last)
+        return self._clip(xy + v * dt), max(self.gate_m, SEED_GATE_SIGMAS * math.hypot(sig_m, sig_v * dt))
+
+    def _acquire(self, t: float, labels, positions, velocities, unbound: list[int], seen: set[int]) -> list[int]:
+        """Bind the listed targets still being acquired jointly; returns the tracks left unbound.
+
+        Within ``acquire_s`` of its appearance a listed target's track is chosen again at
+        every scan, over all of them at once: the tracks bound to such targets, those bound
+        to targets found in the last ``acquire_s`` and the unbound ones go to those targets
+        by the least sum of squared distances to their nominal positions in units of their
+        gates (the most likely binding under the stated spread), a track left to the
+        matching after this at the cost of a gate's edge. Tracks appear one after another,
+        and the first one takes the nearest nominal position, which can be another
+        target's when the stated spreads overlap (paper-random: 150 m per axis, 400 m
+        apart); a found target whose track a listed one takes is dropped, never reported.
+        """
+        pool = [g for g in self._targets[:self.n_listed]
+                if g.seed is not None and t >= g.t_active - 1.0 and t < g.seed[2] + self.acquire_s]
+        if not pool:
+            return unbound
+        young = [g for g in self._targets[self.n_listed:] if g.label is not None and t - g.t_active < self.acquire_s]
+        index = {lb: k for k, lb in enumerate(map(tuple, labels))}
+        held = {g.label: g for g in pool + young if g.label is not None and g.label in index}
+        ks = sorted(set(unbound) | {index[lb] for lb in held})
+        if not ks:
+            return unbound
+        pred, gates = zip(*(self._seed_gate(g, t) for g in pool))
+        d = np.hypot(*(positions[ks][:, None, :] - np.array(pred)[None, :, :]).transpose(2, 0, 1)) / np.array(gates)
+        n, m = len(ks), len(pool)
+        big = 1e6
+        cost = np.full((n, m + n), big)
+        cost[:, :m] = np.where(d <= 1.0, d * d, big)
+        cost[np.arange(n), m + np.arange(n)] = 1.0
+        wanted: dict[int, tuple] = {}
+        for r, c in zip(*linear_sum_assignment(cost)):
+            if c < m and cost[r, c] < big:
+                wanted[c] = tuple(labels[ks[r]])
+        moved = [j for j, g in enumerate(pool) if g.label != wanted.get(j)]
+        if not moved:
+            return unbound
+        taken = {wanted[j] for j in moved if j in wanted}
+        had = {j for j in moved if pool[j].label is not None}
+        for j in moved:                   # unbind first: a label may pass from one target to another
+            g = pool[j]
+            if g.label is not None:
+                del self._by_label[g.label]
+                self._free(g)
+                seen.discard(g.id)
+        for g in young:
+            if g.label in taken:
+                del self._by_label[g.label]
+                g.label, g.gone, g.confirmed, g.t_confirmed, g.xy_confirmed = None, True, False, None, None
+                seen.discard(g.id)
+                self.found_dropped += 1
+        for j in moved:
+            if j in wanted:
+                g, label = pool[j], wanted[j]
+                g.label, g.gone = label, False
+                self._by_label[label] = g
+                self._observe(g, t, positions[index[label]], velocities[index[label]])
+                seen.add(g.id)
+                self.rebound += int(j in had)
+        return [k for k in ks if tuple(labels[k]) not in self._by_label]
+
+    @staticmethod
+    def _free(g: _Target) -> None:
+        """Unbind ``g``'s track. A listed target whose first track never held it for
+        ``confirm_scans`` scans goes back to its nominal state and stated spread: a track
+        that briefly took the id (the nearest of overlapping nominal positions, or a label
+        that then jumped) says little about where the target is."""
+        g.label = None
+        if not g.established and g.seed is not None:
+            xy, v, t_last, sig_m, sig_v = g.seed
+            g.xy, g.v, g.t_last, g.sigma_m, g.sigma_v = xy.copy(), v.copy(), t_last, sig_m, sig_v
+
+    def _jumped(self, g: _Target, t: float, xy: np.ndarray) -> bool:
+        """Whether a bound track's estimate is farther from where its target should be now
+        than the gate a new track must be within to take the id."""
+        pred = self._clip(g.predicted(t))
+        return bool(math.hypot(xy[0] - pred[0], xy[1] - pred[1]) > g.gate(t, self.gate_m))
+
     def _observe(self, g: _Target, t: float, xy: np.ndarray, v: np.ndarray) -> None:
         g.sigma_m = g.sigma_v = 0.0    # seen: its track says where it is from now on
         g.xy = xy.copy()
@@ -183,6 +295,8 @@ class TargetRegistry:
         g.streak = max(g.streak, 0) + 1
         g.missing = 0
         g.gone = False
+        if g.streak >= self.confirm_scans:
+            g.established = True
         if g.streak >= self.confirm_scans:
             g.confirmed = True
         if g.confirmed and g.t_confirmed is None:

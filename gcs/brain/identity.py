@@ -92,9 +92,10 @@ class TargetRegistry:
         that is wider than ``gate_m``. Default 0: ``gate_m``.
     confirm_scans, drop_scans : int
     acquire_s : float
-        For this long after a listed target appears its track is chosen again at every
-        scan, jointly with the other listed targets being acquired (:meth:`_acquire`);
-        0 (the default): the first track within its gate keeps it.
+        For this long after a listed target with a stated spread appears its track is
+        chosen again at every scan, jointly with the other listed targets being acquired
+        (:meth:`_acquire`); 0 (the default), and targets with no stated spread: the first
+        track within its gate keeps it.
     bounds : (xmin, ymin, xmax, ymax)
         Extrapolated positions are kept inside the area.
     """
@@ -222,8 +223,12 @@ class TargetRegistry:
         target's when the stated spreads overlap (paper-random: 150 m per axis, 400 m
         apart); a found target whose track a listed one takes is dropped, never reported.
         """
+        # Only targets whose start spread is stated: without one the nominal position is
+        # where the target is said to be, and a moving target's distance from it says
+        # nothing of who is who (streets-grid seed 17: two targets 19 s on, each nearer
+        # the other's start, swapped ids, and a reassignment flew one aircraft into a fence).
         pool = [g for g in self._targets[:self.n_listed]
-                if g.seed is not None and t >= g.t_active - 1.0 and t < g.seed[2] + self.acquire_s]
+                if g.seed is not None and g.seed[3] > 0.0 and t >= g.t_active - 1.0 and t < g.seed[2] + self.acquire_s]
         if not pool:
             return unbound
         young = [g for g in self._targets[self.n_listed:] if g.label is not None and t - g.t_active < self.acquire_s]

@@ -110,3 +110,12 @@ def test_a_found_target_whose_track_a_listed_one_takes_is_dropped_unreported():
     reg.update(4.0, [(1, 0)], [[2700.0, 1400.0]], np.zeros((1, 2)))
     assert reg.ids_by_label() == {(1, 0): 2} and reg.found() == [] and reg.found_dropped == 1
     assert 3 not in reg.live(4.0)[0]
+
+
+def test_targets_with_no_stated_spread_keep_their_first_track():
+    # Without a stated spread a moving target's distance from its nominal position says
+    # nothing of who is who: first come, first bound, as without the joint binding.
+    reg = _registry(acquire_s=20.0)
+    reg.update(1.0, [(1, 0)], [[2700.0, 850.0]], np.zeros((1, 2)))
+    reg.update(2.0, [(1, 0), (2, 0)], [[2700.0, 850.0], [2700.0, 1100.0]], np.zeros((2, 2)))
+    assert reg.ids_by_label() == {(1, 0): 2, (2, 0): 3} and reg.rebound == 0

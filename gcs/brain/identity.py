@@ -301,9 +301,7 @@ class TargetRegistry:
         g.missing = 0
         g.gone = False
         if g.streak >= self.confirm_scans:
-            g.established = True
-        if g.streak >= self.confirm_scans:
-            g.confirmed = True
+            g.confirmed = g.established = True
         if g.confirmed and g.t_confirmed is None:
             g.t_confirmed, g.xy_confirmed = t, xy.copy()
 
